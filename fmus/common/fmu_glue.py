@@ -1,0 +1,333 @@
+"""FMI 2.0 co-simulation glue shared by the six servo blocks.
+
+Each block's FMU class derives from ServoSlave and only declares its
+variables and calls its physics module.  This module supplies what
+pythonfmu leaves out and third-party tools rely on:
+
+* a unit on every Real variable, and the UnitDefinitions they refer to;
+* output dependencies (which outputs feed through from which inputs);
+* the block's step constraint as a vendor annotation (and DefaultExperiment);
+* parameter checks at exitInitializationMode with a one-line logged reason;
+* a doStep guard: the start time must be the block's current time, h > 0,
+  and outputs must stay finite;
+* getFMUstate/setFMUstate over the complete internal state, returned as
+  fresh JSON-friendly copies (pythonfmu keeps the object it is given).
+
+The build vendors this file into every FMU under a block-specific module
+name, so two FMUs in one process never share (or shadow) its code.
+"""
+import hashlib
+import inspect
+import math
+import uuid
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer, Boolean
+from pythonfmu.enums import Fmi2Status
+
+# Vendor annotation tool name under which step constraints are declared.
+STEP_ANNOTATION_TOOL = "org.antenna-servo.step-constraints"
+
+_IN3 = 1.6387064e-5          # m^3
+_PSI = 6894.757293168361     # Pa
+_FTLBF = 1.3558179483314004  # N m
+_DEG = math.pi / 180.0
+
+# name -> (factor to SI, {base unit: exponent})
+UNITS = {
+    "1": (1.0, {}),
+    "count": (1.0, {}),
+    "s": (1.0, {"s": 1}),
+    "1/s": (1.0, {"s": -1}),
+    "1/s2": (1.0, {"s": -2}),
+    "rad": (1.0, {"rad": 1}),
+    "deg": (_DEG, {"rad": 1}),
+    "rad/s": (1.0, {"rad": 1, "s": -1}),
+    "deg/s": (_DEG, {"rad": 1, "s": -1}),
+    "deg/s2": (_DEG, {"rad": 1, "s": -2}),
+    "rad2/s2": (1.0, {"rad": 2, "s": -2}),
+    "V": (1.0, {"kg": 1, "m": 2, "s": -3, "A": -1}),
+    "V/s": (1.0, {"kg": 1, "m": 2, "s": -4, "A": -1}),
+    "V.s/rad": (1.0, {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
+    "V.s/deg": (1.0 / _DEG, {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
+    "mA": (1e-3, {"A": 1}),
+    "mA/(V.s)": (1e-3, {"kg": -1, "m": -2, "s": 2, "A": 2}),
+    "in3/s": (_IN3, {"m": 3, "s": -1}),
+    "in3/(s.mA)": (_IN3 / 1e-3, {"m": 3, "s": -1, "A": -1}),
+    "in3/rad": (_IN3, {"m": 3, "rad": -1}),
+    "in3/psi": (_IN3 / _PSI, {"kg": -1, "m": 4, "s": 2}),
+    "in3/(s.psi)": (_IN3 / _PSI, {"kg": -1, "m": 4, "s": 1}),
+    "psi": (_PSI, {"kg": 1, "m": -1, "s": -2}),
+    "ft.lbf": (_FTLBF, {"kg": 1, "m": 2, "s": -2}),
+    "ft.lbf.s2": (_FTLBF, {"kg": 1, "m": 2}),
+    "ft.lbf/rad": (_FTLBF, {"kg": 1, "m": 2, "s": -2, "rad": -1}),
+    "ft.lbf.s/rad": (_FTLBF, {"kg": 1, "m": 2, "s": -1, "rad": -1}),
+}
+
+_BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+CHECKS = {
+    "positive": (lambda v: v > 0, "must be > 0"),
+    "nonnegative": (lambda v: v >= 0, "must be >= 0"),
+    "finite": (lambda v: True, "must be finite"),
+    "fraction": (lambda v: 0 <= v < 1, "must be in [0, 1)"),
+}
+
+
+class ParameterError(ValueError):
+    """A parameter value the block cannot simulate with."""
+
+
+class ServoSlave(Fmi2Slave):
+    """Base of the six block FMUs (see module docstring).
+
+    Subclasses set STEP_KIND ("sampled", "continuous" or "memoryless") and
+    STEP_PARAMETER (the parameter holding the period or largest accurate
+    step), declare variables in __init__, and implement build_model(),
+    advance(t, h), get_model_state() and set_model_state(state).
+    """
+
+    author = "antenna-servo project"
+    version = "0.1.0"
+    STEP_KIND = "continuous"
+    STEP_PARAMETER = None
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.params = {}
+        self._param_checks = {}
+        self._units = {}
+        self._dependencies = {}
+        self._inputs = []
+        self._outputs = []
+        self.time = 0.0
+        self.model = None
+        self._step_warned = False
+
+    # ----------------------------------------------------------- declarations
+    def parameter(self, name, start, unit, description, check="finite", integer=False):
+        self.params[name] = start
+        self._param_checks[name] = check
+
+        def getter(name=name):
+            return self.params[name]
+
+        def setter(value, name=name):
+            self.params[name] = value
+
+        cls = Integer if integer else Real
+        self.register_variable(cls(name, causality=Fmi2Causality.parameter,
+                                   variability=Fmi2Variability.fixed, description=description,
+                                   getter=getter, setter=setter), nested=False)
+        if not integer:
+            self._units[name] = unit
+
+    def parameter_array(self, name, values, unit, description, check="finite"):
+        for i, v in enumerate(values, start=1):
+            self.parameter(f"{name}[{i}]", v, unit, f"{description} ({i})", check)
+
+    def array(self, name, count):
+        return [self.params[f"{name}[{i}]"] for i in range(1, count + 1)]
+
+    def input(self, name, start, unit, description):
+        setattr(self, name, start)
+        self._inputs.append(name)
+        self._units[name] = unit
+        self.register_variable(Real(name, causality=Fmi2Causality.input, start=start,
+                                    description=description), nested=False)
+
+    def output(self, name, unit, description, depends_on=(), boolean=False, getter=None):
+        if not hasattr(self, name):
+            setattr(self, name, False if boolean else 0.0)
+        if getter is None:
+            def getter(name=name):
+                return getattr(self, name)
+        self._outputs.append((name, getter))
+        self._dependencies[name] = tuple(depends_on)
+        if boolean:
+            var = Boolean(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+                          description=description, getter=getter)
+        else:
+            self._units[name] = unit
+            var = Real(name, causality=Fmi2Causality.output, description=description, getter=getter)
+        self.register_variable(var, nested=False)
+
+    # -------------------------------------------------------- life cycle
+    def fail(self, message):
+        """Log a one-line reason as an FMI error and abort the current call."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+        raise ParameterError(message)
+
+    def exit_initialization_mode(self):
+        for name, check in self._param_checks.items():
+            value = self.params[name]
+            if isinstance(value, float) and not math.isfinite(value):
+                self.fail(f"parameter '{name}' is {value}; it must be finite")
+            ok, what = CHECKS[check]
+            if not ok(value):
+                self.fail(f"parameter '{name}' = {value!r} {what}")
+        for name in self._inputs:
+            if not math.isfinite(getattr(self, name)):
+                self.fail(f"input '{name}' is {getattr(self, name)} at initialization")
+        try:
+            self.model = self.build_model()
+        except (ValueError, ArithmeticError) as exc:
+            self.fail(str(exc))
+        self.time = self.start_time
+        self.update_outputs()
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = start_time
+
+    start_time = 0.0
+
+    def do_step(self, current_time, step_size):
+        if self.model is None:
+            self.log(f"{self.instance_name}: doStep before initialization", Fmi2Status.error)
+            return False
+        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            self.log(f"{self.instance_name}: doStep start time {current_time!r} is not the "
+                     f"block's current time {self.time!r}", Fmi2Status.error)
+            return False
+        if not step_size > 0:
+            self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
+                     Fmi2Status.error)
+            return False
+        for name in self._inputs:
+            if not math.isfinite(getattr(self, name)):
+                self.log(f"{self.instance_name}: input '{name}' is {getattr(self, name)} "
+                         f"at t={current_time!r}", Fmi2Status.error)
+                return False
+        if self.STEP_KIND == "continuous" and not self._step_warned:
+            limit = self.params[self.STEP_PARAMETER]
+            if step_size > limit * (1 + 1e-9):
+                self._step_warned = True
+                self.log(f"{self.instance_name}: communication step {step_size!r} s exceeds the "
+                         f"largest accurate step {limit!r} s", Fmi2Status.warning)
+        self.advance(current_time, step_size)
+        self.time = current_time + step_size
+        self.update_outputs()
+        for name, getter in self._outputs:
+            value = getter()
+            if value != value or value in (math.inf, -math.inf):
+                self.log(f"{self.instance_name}: output '{name}' became {value} at "
+                         f"t={self.time!r}", Fmi2Status.error)
+                return False
+        return True
+
+    # ------------------------------------------------------------ hooks
+    def build_model(self):
+        raise NotImplementedError
+
+    def advance(self, t, h):
+        raise NotImplementedError
+
+    def update_outputs(self):
+        """Copy the model's outputs to the output attributes (after each step)."""
+
+    def get_model_state(self):
+        raise NotImplementedError
+
+    def set_model_state(self, state):
+        raise NotImplementedError
+
+    # ------------------------------------------------------------ FMU state
+    def _get_fmu_state(self):
+        return {
+            "time": self.time,
+            "inputs": {name: getattr(self, name) for name in self._inputs},
+            "model": None if self.model is None else self.get_model_state(),
+        }
+
+    def _set_fmu_state(self, state):
+        self.time = state["time"]
+        for name, value in state["inputs"].items():
+            setattr(self, name, value)
+        if state["model"] is not None:
+            self.set_model_state(state["model"])
+            self.update_outputs()
+
+    # ------------------------------------------------------ model description
+    def step_constraint(self):
+        """(kind, value, parameter) of the block's declared step constraint."""
+        if self.STEP_PARAMETER is None:
+            return (self.STEP_KIND, None, None)
+        return (self.STEP_KIND, self.params[self.STEP_PARAMETER], self.STEP_PARAMETER)
+
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        # Reproducible identity: the GUID follows the FMU's source and interface.
+        source = inspect.getsource(type(self))
+        names = ",".join(v.name for v in self.vars.values())
+        digest = hashlib.sha256((source + names).encode()).hexdigest()
+        root.set("guid", "{" + str(uuid.UUID(digest[:32])) + "}")
+        root.attrib.pop("generationDateAndTime", None)
+
+        cosim = root.find("CoSimulation")
+        cosim.set("needsExecutionTool", "false")
+        cosim.set("canGetAndSetFMUstate", "true")
+        cosim.set("canSerializeFMUstate", "true")
+        cosim.set("canHandleVariableCommunicationStepSize", "true")
+
+        children = list(root)
+        for child in children:
+            root.remove(child)
+        used = sorted(set(self._units.values()))
+        unit_defs = Element("UnitDefinitions")
+        for name in used:
+            factor, exps = UNITS[name]
+            unit = SubElement(unit_defs, "Unit", name=name)
+            attrs = {k: str(exps[k]) for k in _BASE_ORDER if k in exps}
+            if factor != 1.0:
+                attrs["factor"] = repr(factor)
+            SubElement(unit, "BaseUnit", attrs)
+
+        kind, value, parameter = self.step_constraint()
+        vendor = Element("VendorAnnotations")
+        tool = SubElement(vendor, "Tool", name=STEP_ANNOTATION_TOOL)
+        attrs = {"kind": kind}
+        if kind == "sampled":
+            attrs.update(samplePeriod=repr(value), parameter=parameter)
+        elif kind == "continuous":
+            attrs.update(maxStepSize=repr(value), parameter=parameter)
+        SubElement(tool, "StepConstraint", attrs)
+
+        experiment = Element("DefaultExperiment", startTime="0.0", stopTime="40.0")
+        if value is not None:
+            experiment.set("stepSize", repr(value))
+
+        for child in children:
+            if child.tag == "CoSimulation":
+                root.append(child)
+                root.append(unit_defs)
+            elif child.tag == "LogCategories":
+                root.append(child)
+                root.append(experiment)
+                root.append(vendor)
+            elif child.tag == "ModelVariables":
+                self._add_units(child)
+                root.append(child)
+            elif child.tag == "ModelStructure":
+                root.append(self._model_structure())
+        return root
+
+    def _add_units(self, variables):
+        for sv in variables:
+            name = sv.get("name")
+            real = sv.find("Real")
+            if real is not None:
+                real.set("unit", self._units[name])
+
+    def _model_structure(self):
+        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
+        structure = Element("ModelStructure")
+        for tag in ("Outputs", "InitialUnknowns"):
+            node = SubElement(structure, tag)
+            for name, _ in self._outputs:
+                deps = self._dependencies[name]
+                attrs = {"index": str(index[name]),
+                         "dependencies": " ".join(str(index[d]) for d in deps)}
+                if deps:
+                    attrs["dependenciesKind"] = " ".join("dependent" for _ in deps)
+                SubElement(node, "Unknown", attrs)
+        return structure

@@ -1,0 +1,188 @@
+"""Hydraulic motor with friction (Hill 1988, Fig. 6 and Table 1).
+
+    C dP/dt   = Q - V w - D P                 P: differential pressure [psi]
+    J dw/dt   = V P / 12 - T_R - T_f          w: motor shaft rate [rad/s]
+
+V P is in in.lbf, /12 gives ft.lbf.  Q is the valve's no-load flow [in^3/s],
+T_R the structure's reaction torque at the motor shaft [ft.lbf], T_f friction.
+Values [paper]: V = 1.528 in^3/rad, C = 0.00314 in^3/psi, D/C = 0.60 1/s
+(D = 0.001884 in^3/s/psi), J = 1.00 (AZ) / 0.664 (EL) ft.lbf.s^2, gear ratio
+28730, Coulomb friction 44.57 ft.lbf (350 psi), static 53.48 ft.lbf (420 psi).
+
+Friction: Hill's sampled predictive algorithm, friction sample interval
+h_f = 5 ms [paper: JMFT = [J_M, FRC, 0.005]].  At each friction sample, with
+the applied torque T_a = V P/12 - T_R:
+
+* stuck and |T_a| <= STC: friction cancels T_a, the shaft stays at rest;
+* stuck and |T_a| >  STC: break away, friction sign(T_a) FRC;
+* moving: predict the rate at the end of the interval with friction
+  sign(w) FRC (the prediction uses the exact solution of the coupled
+  pressure/shaft equations, not just the inertia); if the rate would change
+  sign, apply instead the constant friction that brings it exactly to zero at
+  the end of the interval (bounded by STC) and stick there.
+
+One refinement over a purely sampled block: while stuck, the pressure follows
+an analytic exponential, so the instant at which |T_a| reaches STC is located
+exactly inside the interval and the shaft breaks away there rather than at
+the next sample.  Between events everything is advanced with the exact
+discretization of the linear equations (inputs held over the step).
+"""
+import math
+
+import numpy as np
+
+from lti import DiscretizationCache, discretize
+
+STICK, SLIDE, STOPPING = range(3)
+
+AZIMUTH = {
+    "displacement": 1.528,
+    "compressibility": 0.00314,
+    "leakage": 0.00314 * 0.60,
+    "inertia": 1.00,
+    "coulomb_friction": 44.57,
+    "static_friction": 53.48,
+    "friction_interval": 0.005,
+    "gear_ratio": 28730.0,
+}
+ELEVATION = dict(AZIMUTH, inertia=0.664)
+
+
+class Motor:
+    """State x = [P, w]; inputs u = [Q, T_R, T_f]."""
+
+    def __init__(self, displacement, compressibility, leakage, inertia, coulomb_friction,
+                 static_friction, friction_interval, gear_ratio):
+        if static_friction < coulomb_friction:
+            raise ValueError(f"parameter 'static_friction' = {static_friction} is below "
+                             f"'coulomb_friction' = {coulomb_friction}")
+        v, c, d, j = displacement, compressibility, leakage, inertia
+        self.v12 = v / 12.0
+        self.lam = d / c
+        self.d = d
+        self.frc = coulomb_friction
+        self.stc = static_friction
+        self.gear_ratio = gear_ratio
+        self.interval_ns = round(friction_interval * 1e9)
+        if self.interval_ns <= 0:
+            raise ValueError(f"parameter 'friction_interval' = {friction_interval} is below 1 ns")
+        b = np.array([[1.0 / c, 0.0, 0.0], [0.0, -1.0 / j, -1.0 / j]])
+        self.moving = DiscretizationCache(np.array([[-d / c, -v / c], [v / (12.0 * j), 0.0]]), b)
+        self.sticking = DiscretizationCache(np.array([[-d / c, 0.0], [0.0, 0.0]]),
+                                            np.array([[1.0 / c, 0.0, 0.0], [0.0, 0.0, 0.0]]))
+        self.x = np.zeros(2)
+        self.stuck = True
+        self.mode = STICK
+        self.friction = 0.0          # held friction torque while sliding/stopping
+        self.stop_at = None          # tick at which a STOPPING interval ends
+        self.tick = 0
+        self._u = np.zeros(3)
+
+    # ------------------------------------------------------------ friction
+    def applied_torque(self, load_torque):
+        return self.v12 * self.x[0] - load_torque
+
+    def _sample(self, flow, load_torque):
+        """Friction decision at a friction sample instant."""
+        t_a = self.applied_torque(load_torque)
+        self.stop_at = None
+        if self.stuck or self.x[1] == 0.0:
+            if abs(t_a) > self.stc:
+                self._break_away(t_a)
+            else:
+                self.stuck, self.mode = True, STICK
+            return
+        w = self.x[1]
+        t_f = math.copysign(self.frc, w)
+        ad, bd = self.moving.get(self.interval_ns * 1e-9)
+        u = self._u
+        u[0], u[1], u[2] = flow, load_torque, 0.0
+        w_free = ad[1] @ self.x + bd[1] @ u            # end rate without friction
+        gain = bd[1, 2]                                # d(end rate)/d(T_f) < 0
+        w_pred = w_free + gain * t_f
+        if w_pred == 0.0 or (w_pred > 0) == (w > 0):
+            self.mode, self.friction = SLIDE, t_f
+            return
+        t_stop = -w_free / gain
+        if abs(t_stop) <= self.stc:
+            self.mode, self.friction = STOPPING, t_stop
+            self.stop_at = self.tick + self.interval_ns
+        else:   # even static friction cannot hold it: it reverses through zero
+            self.mode, self.friction = SLIDE, math.copysign(self.stc, t_stop)
+
+    def _break_away(self, t_a):
+        self.stuck = False
+        self.mode, self.friction = SLIDE, math.copysign(self.frc, t_a)
+
+    def _time_to_break_away(self, flow, load_torque, duration):
+        """Time within `duration` at which a stuck shaft's |T_a| reaches STC, or None."""
+        p0 = self.x[0]
+        if self.lam == 0.0:
+            return None
+        p_inf = flow / self.d
+        best = None
+        for sign in (1.0, -1.0):
+            p_edge = (sign * self.stc + load_torque) / self.v12
+            if (p_inf - p_edge) * sign > 0 and (p0 - p_edge) * sign < 0:
+                t = math.log((p0 - p_inf) / (p_edge - p_inf)) / self.lam
+                if 0.0 <= t < duration and (best is None or t < best):
+                    best = t
+        return best
+
+    # ------------------------------------------------------------ stepping
+    def _advance(self, cache, duration, flow, load_torque, friction, full_step):
+        ad, bd = cache.get(duration) if full_step else discretize(cache.a, cache.b, duration)
+        u = self._u
+        u[0], u[1], u[2] = flow, load_torque, friction
+        self.x = ad @ self.x + bd @ u
+
+    def step(self, flow, load_torque, h):
+        """Advance by h [s] with the flow [in^3/s] and load torque [ft.lbf] held."""
+        end = self.tick + round(h * 1e9)
+        hf = self.interval_ns
+        while self.tick < end:
+            if self.tick % hf == 0:
+                self._sample(flow, load_torque)
+            seg_end = min(end, (self.tick // hf + 1) * hf)
+            duration = (seg_end - self.tick) * 1e-9
+            full = seg_end - self.tick == round(h * 1e9) or seg_end - self.tick == hf
+            if self.mode == STICK:
+                t_b = self._time_to_break_away(flow, load_torque, duration)
+                if t_b is None:
+                    self._advance(self.sticking, duration, flow, load_torque, 0.0, full)
+                else:
+                    if t_b > 0:
+                        self._advance(self.sticking, t_b, flow, load_torque, 0.0, False)
+                    self._break_away(self.applied_torque(load_torque))
+                    self._advance(self.moving, duration - t_b, flow, load_torque,
+                                  self.friction, False)
+            else:
+                self._advance(self.moving, duration, flow, load_torque, self.friction, full)
+            self.tick = seg_end
+            if self.stop_at is not None and self.tick >= self.stop_at:
+                self.x[1] = 0.0
+                self.stuck, self.mode, self.stop_at = True, STICK, None
+
+    # ------------------------------------------------------------ outputs
+    @property
+    def pressure(self):
+        return self.x[0]
+
+    @property
+    def rate(self):
+        return self.x[1]
+
+    def friction_torque(self, load_torque):
+        """Friction torque acting now [ft.lbf] (while stuck: what holds the shaft)."""
+        if self.mode == STICK:
+            return self.applied_torque(load_torque)
+        return self.friction
+
+    def get_state(self):
+        return {"x": self.x.tolist(), "stuck": self.stuck, "mode": self.mode,
+                "friction": self.friction, "stop_at": self.stop_at, "tick": self.tick}
+
+    def set_state(self, s):
+        self.x = np.array(s["x"], dtype=float)
+        self.stuck, self.mode = s["stuck"], s["mode"]
+        self.friction, self.stop_at, self.tick = s["friction"], s["stop_at"], s["tick"]

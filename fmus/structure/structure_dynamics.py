@@ -1,0 +1,154 @@
+"""Flexible antenna structure with gearbox, pedestal/alidade and encoder (Hill 1988, Figs. 7-8, Table 1).
+
+States x (17): theta_G, theta_B, w_B, theta_1..5, w_1..5, theta_P1..2, w_P1..2.
+
+  theta_G' = omega_m / N                     gearbox output angle, relative to the base
+  T_G      = K_G (theta_G - theta_E)         gearbox torque; theta_E = theta_B - theta_base
+  J_B w_B' = T_G - B w_B - sum_i [K_i (theta_B - theta_i) + c_i (w_B - w_i)] + T_d
+  J_i w_i' = K_i (theta_B - theta_i) + c_i (w_B - w_i),   J_i = K_i / omega_i^2,  c_i = 2 zeta omega_i J_i
+  J_Pj w_Pj' = -K_Pj theta_Pj - T_G,        K_Pj = J_Pj omega_Pj^2,  theta_base = sum_j theta_Pj
+
+Outputs: theta_B (inertial), theta_E = theta_B - theta_base (what the encoder
+sees, relative to the base), theta_IRA = a0 theta_B + sum a_i theta_i with
+a0 = 1 - sum a_i (inertial), T_R = T_G / N (reaction torque at the motor
+shaft), encoder rate w_B - w_base, and encoder counts round(theta_E / q),
+q = 2 pi / 2^20.
+
+[paper]: K_G, J_B, B, the modal K_i, omega_i^2, a_i, and the base inertias
+and squared frequencies (pedestal for AZ, alidade for EL).
+[assumed]: the coupling form of the base -- two modes in parallel, driven by
+the reaction of the gearbox torque, their angles summing to the base angle
+("the same form" as the flexible modes, Hill's eq. 7), with the motor and
+gearbox housing riding on the base -- and modal damping ratio zeta = 0
+(the paper's model has none).
+"""
+import math
+
+import numpy as np
+
+from lti import DiscretizationCache
+
+N_MODES = 5
+N_BASE = 2
+N_STATES = 3 + 2 * N_MODES + 2 * N_BASE
+
+AZIMUTH = {
+    "gear_ratio": 28730.0,
+    "gear_stiffness": 2.1654e11,
+    "bullgear_inertia": 1.4965e8,
+    "axis_damping": 2.13e8,
+    "mode_stiffness": [2.238e9, 4.516e9, 3.651e9, 1.233e9, 0.564e9],
+    "mode_frequency_squared": [63.47, 69.09, 97.81, 189.0, 285.68],
+    "ira_coefficient": [0.1331, 0.2767, 0.1169, 0.0099, 0.0376],
+    "modal_damping": 0.0,
+    "base_inertia": [2.105e8, 1.74e8],
+    "base_frequency_squared": [3.0936e4, 4.063e4],
+    "counts_per_rev": float(2 ** 20),
+}
+ELEVATION = dict(
+    AZIMUTH,
+    gear_stiffness=3.0759e11,
+    bullgear_inertia=8.7989e7,
+    mode_stiffness=[22.61e9, 6.564e9, 1.566e9, 3.406e9, 0.699e9],
+    mode_frequency_squared=[218.77, 313.04, 411.12, 476.72, 656.85],
+    ira_coefficient=[0.2939, 0.0977, 0.0266, 0.0309, 0.0050],
+    base_inertia=[1.197e7, 1.098e8],
+    base_frequency_squared=[4600.0, 1026.0],
+)
+
+# Output rows of the output matrix.
+BULLGEAR, ENCODER, IRA, REACTION, ENCODER_RATE = range(5)
+
+
+def state_space(gear_ratio, gear_stiffness, bullgear_inertia, axis_damping, mode_stiffness,
+                mode_frequency_squared, ira_coefficient, modal_damping, base_inertia,
+                base_frequency_squared, counts_per_rev=None):
+    """Continuous (A, B, C): inputs [omega_m, T_d], outputs in the order of the constants above."""
+    a = np.zeros((N_STATES, N_STATES))
+    b = np.zeros((N_STATES, 2))
+    g, tb, wb = 0, 1, 2
+    th = lambda i: 3 + i                     # noqa: E731  modal angle
+    wm = lambda i: 3 + N_MODES + i           # noqa: E731  modal rate
+    tp = lambda j: 3 + 2 * N_MODES + j       # noqa: E731  base angle
+    wp = lambda j: 3 + 2 * N_MODES + N_BASE + j  # noqa: E731  base rate
+    kg, jb = gear_stiffness, bullgear_inertia
+
+    tg = np.zeros(N_STATES)                  # T_G as a row over the states
+    tg[g], tg[tb] = kg, -kg
+    for j in range(N_BASE):
+        tg[tp(j)] = kg
+
+    b[g, 0] = 1.0 / gear_ratio
+    a[tb, wb] = 1.0
+    a[wb] += tg / jb
+    a[wb, wb] -= axis_damping / jb
+    b[wb, 1] = 1.0 / jb
+    for i in range(N_MODES):
+        k, w2 = mode_stiffness[i], mode_frequency_squared[i]
+        ji = k / w2
+        ci = 2.0 * modal_damping * math.sqrt(w2) * ji
+        a[th(i), wm(i)] = 1.0
+        a[wb, tb] -= k / jb
+        a[wb, th(i)] += k / jb
+        a[wb, wb] -= ci / jb
+        a[wb, wm(i)] += ci / jb
+        a[wm(i), tb] += k / ji
+        a[wm(i), th(i)] -= k / ji
+        a[wm(i), wb] += ci / ji
+        a[wm(i), wm(i)] -= ci / ji
+    for j in range(N_BASE):
+        jp, w2 = base_inertia[j], base_frequency_squared[j]
+        a[tp(j), wp(j)] = 1.0
+        a[wp(j)] -= tg / jp
+        a[wp(j), tp(j)] -= w2
+
+    c = np.zeros((5, N_STATES))
+    c[BULLGEAR, tb] = 1.0
+    c[ENCODER, tb] = 1.0
+    c[ENCODER_RATE, wb] = 1.0
+    for j in range(N_BASE):
+        c[ENCODER, tp(j)] = -1.0
+        c[ENCODER_RATE, wp(j)] = -1.0
+    c[IRA, tb] = 1.0 - sum(ira_coefficient)
+    for i in range(N_MODES):
+        c[IRA, th(i)] = ira_coefficient[i]
+    c[REACTION] = tg / gear_ratio
+    return a, b, c
+
+
+class Structure:
+    def __init__(self, **params):
+        for name in ("mode_stiffness", "mode_frequency_squared", "ira_coefficient"):
+            if len(params[name]) != N_MODES:
+                raise ValueError(f"parameter '{name}' needs {N_MODES} values")
+        for name in ("base_inertia", "base_frequency_squared"):
+            if len(params[name]) != N_BASE:
+                raise ValueError(f"parameter '{name}' needs {N_BASE} values")
+        a, b, c = state_space(**params)
+        self.cache = DiscretizationCache(a, b)
+        self.c = c
+        self.count_angle = 2.0 * math.pi / params["counts_per_rev"]
+        self.x = np.zeros(N_STATES)
+        self.y = np.zeros(5)
+        self._u = np.zeros(2)
+
+    def step(self, motor_rate, disturbance_torque, h):
+        ad, bd = self.cache.get(h)
+        u = self._u
+        u[0], u[1] = motor_rate, disturbance_torque
+        self.x = ad @ self.x + bd @ u
+        self.y = self.c @ self.x
+
+    def outputs(self):
+        self.y = self.c @ self.x
+        return self.y
+
+    def encoder_counts(self):
+        return float(math.floor(self.y[ENCODER] / self.count_angle + 0.5))
+
+    def get_state(self):
+        return {"x": self.x.tolist()}
+
+    def set_state(self, s):
+        self.x = np.array(s["x"], dtype=float)
+        self.y = self.c @ self.x
