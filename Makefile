@@ -1,0 +1,51 @@
+# Every target sets up what it needs: a fresh clone needs only python3 (and,
+# for the third-party engine tests, Debian's libtbb12, which .ci/run installs).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py)
+BLOCKS := controller dac amplifier valve motor structure
+FMUS := $(BLOCKS:%=build/fmus/%.fmu)
+
+.PHONY: all venv fmus ssp run test bench validate clean
+
+all: fmus
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $@
+
+venv: $(STAMP)
+
+fmus: $(STAMP) $(FMUS)
+
+$(FMUS) &: $(FMU_SOURCES) $(STAMP)
+	$(PY) -m fmus.build --out build/fmus
+
+test: fmus $(SSP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf build results
+
+# ---- system package (ssp/) -------------------------------------------------
+SSP := build/antenna_servo.ssp
+SSP_SOURCES := $(wildcard ssp/*.py ssp/*.xml ssp/*.ssv ssp/*.ssd)
+
+ssp: $(SSP)
+
+$(SSP): $(FMUS) $(SSP_SOURCES)
+	$(PY) -m ssp.build --fmus build/fmus --out $(SSP)
+
+# ---- the paper's limit-cycle case (orchestrator/) ---------------------------
+run: $(SSP)
+	$(PY) -m orchestrator run $(SSP) --parameter-set az --stop-time 40 \
+	    --input position_command=step:3counts@0 \
+	    --csv results/limit_cycle_az.csv --plot results/limit_cycle_az.png --summary
+
+bench: $(SSP)
+	$(PY) -m bench

@@ -1,0 +1,40 @@
+"""Shared test fixtures: block physics on sys.path, built FMUs loaded with fmpy."""
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_DIR = ROOT / "build" / "fmus"
+for sub in ("common", "controller", "amplifier", "hydraulics", "structure"):
+    sys.path.insert(0, str(ROOT / "fmus" / sub))
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from fmu_runner import FmuRunner  # noqa: E402
+
+BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+
+
+@pytest.fixture(scope="session")
+def fmu_paths():
+    missing = [b for b in BLOCKS if not (FMU_DIR / f"{b}.fmu").exists()]
+    if missing:
+        pytest.fail(f"FMUs not built: {missing}; run `make fmus`")
+    return {b: FMU_DIR / f"{b}.fmu" for b in BLOCKS}
+
+
+@pytest.fixture
+def load(fmu_paths):
+    """load(block, **params) -> an initialized FmuRunner; terminated after the test."""
+    opened = []
+
+    def _load(block, start_time=0.0, instance=None, **params):
+        runner = FmuRunner(fmu_paths[block], instance or block)
+        runner.initialize(start_time, params)
+        opened.append(runner)
+        return runner
+
+    yield _load
+    for r in opened:
+        r.close()
