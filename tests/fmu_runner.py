@@ -1,6 +1,8 @@
 """A thin fmpy wrapper for driving one FMU by variable name in tests."""
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import calloc, free
 
 _EXTRACTED = {}
 
@@ -16,7 +18,15 @@ class FmuRunner:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_EXTRACTED[path],
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        self.fmu.instantiate(loggingOn=True, callbacks=None)
+        def logger(env, instance, status, category, message):
+            self.log.append((status, message.decode()))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = callbacks     # keep alive while the FMU may call back
+        self.fmu.instantiate(loggingOn=True, callbacks=callbacks)
         self.time = 0.0
 
     def initialize(self, start_time=0.0, params=None):
