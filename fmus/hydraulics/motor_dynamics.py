@@ -123,7 +123,8 @@ class Motor:
         best = None
         for sign in (1.0, -1.0):
             p_edge = (sign * self.stc + load_torque) / self.v12
-            if (p_inf - p_edge) * sign > 0 and (p0 - p_edge) * sign < 0:
+            # heading out through the edge (a state exactly on it breaks away at once)
+            if (p_inf - p_edge) * sign > 0 and (p0 - p_edge) * sign <= 0:
                 t = math.log((p0 - p_inf) / (p_edge - p_inf)) / self.lam
                 if 0.0 <= t < duration and (best is None or t < best):
                     best = t

@@ -9,6 +9,7 @@ SCALARS = {
     "bullgear_inertia": ("ft.lbf.s2", "Residual (bull-gear) inertia J_B [paper]", "positive"),
     "axis_damping": ("ft.lbf.s/rad", "Axis damping B, 1000 psi per deg/s [paper]", "nonnegative"),
     "modal_damping": ("1", "Modal damping ratio of the flexible modes [assumed 0]", "fraction"),
+    "base_damping": ("1", "Damping ratio of the pedestal/alidade modes [assumed 0]", "fraction"),
     "counts_per_rev": ("count", "Encoder counts per revolution [paper: 2^20]", "positive"),
 }
 ARRAYS = {

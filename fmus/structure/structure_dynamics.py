@@ -6,7 +6,8 @@ States x (17): theta_G, theta_B, w_B, theta_1..5, w_1..5, theta_P1..2, w_P1..2.
   T_G      = K_G (theta_G - theta_E)         gearbox torque; theta_E = theta_B - theta_base
   J_B w_B' = T_G - B w_B - sum_i [K_i (theta_B - theta_i) + c_i (w_B - w_i)] + T_d
   J_i w_i' = K_i (theta_B - theta_i) + c_i (w_B - w_i),   J_i = K_i / omega_i^2,  c_i = 2 zeta omega_i J_i
-  J_Pj w_Pj' = -K_Pj theta_Pj - T_G,        K_Pj = J_Pj omega_Pj^2,  theta_base = sum_j theta_Pj
+  J_Pj w_Pj' = -K_Pj theta_Pj - c_Pj w_Pj - T_G,   K_Pj = J_Pj omega_Pj^2,  c_Pj = 2 zeta_P omega_Pj J_Pj,
+                                             theta_base = sum_j theta_Pj
 
 Outputs: theta_B (inertial), theta_E = theta_B - theta_base (what the encoder
 sees, relative to the base), theta_IRA = a0 theta_B + sum a_i theta_i with
@@ -19,8 +20,10 @@ and squared frequencies (pedestal for AZ, alidade for EL).
 [assumed]: the coupling form of the base -- two modes in parallel, driven by
 the reaction of the gearbox torque, their angles summing to the base angle
 ("the same form" as the flexible modes, Hill's eq. 7), with the motor and
-gearbox housing riding on the base -- and modal damping ratio zeta = 0
-(the paper's model has none).
+gearbox housing riding on the base -- and the damping ratios zeta of the
+flexible modes and zeta_P of the base modes, both 0 by default (the paper's
+model has none; with zeta_P = 0 the base modes at 178 and 205 rad/s decay
+only through the axis damping, at about 0.001 1/s).
 """
 import math
 
@@ -41,6 +44,7 @@ AZIMUTH = {
     "mode_frequency_squared": [63.47, 69.09, 97.81, 189.0, 285.68],
     "ira_coefficient": [0.1331, 0.2767, 0.1169, 0.0099, 0.0376],
     "modal_damping": 0.0,
+    "base_damping": 0.0,
     "base_inertia": [2.105e8, 1.74e8],
     "base_frequency_squared": [3.0936e4, 4.063e4],
     "counts_per_rev": float(2 ** 20),
@@ -61,7 +65,7 @@ BULLGEAR, ENCODER, IRA, REACTION, ENCODER_RATE = range(5)
 
 
 def state_space(gear_ratio, gear_stiffness, bullgear_inertia, axis_damping, mode_stiffness,
-                mode_frequency_squared, ira_coefficient, modal_damping, base_inertia,
+                mode_frequency_squared, ira_coefficient, modal_damping, base_damping, base_inertia,
                 base_frequency_squared, counts_per_rev=None):
     """Continuous (A, B, C): inputs [omega_m, T_d], outputs in the order of the constants above."""
     a = np.zeros((N_STATES, N_STATES))
@@ -101,6 +105,7 @@ def state_space(gear_ratio, gear_stiffness, bullgear_inertia, axis_damping, mode
         a[tp(j), wp(j)] = 1.0
         a[wp(j)] -= tg / jp
         a[wp(j), tp(j)] -= w2
+        a[wp(j), wp(j)] -= 2.0 * base_damping * math.sqrt(w2)
 
     c = np.zeros((5, N_STATES))
     c[BULLGEAR, tb] = 1.0

@@ -1,0 +1,103 @@
+"""Controller through its FMU: own 50 ms clock, feedthrough at sample instants, PID and state-space forms."""
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+COUNT = 2 * math.pi / 2 ** 20          # rad per encoder count
+DEG_PER_COUNT = 360 / 2 ** 20
+
+
+def test_output_feeds_through_at_a_sample_instant_and_is_held_between(load):
+    ctl = load("controller", kp=2.0, ki=0.0)
+    ctl.set("position_command", 10 * COUNT)
+    ctl.set("encoder_counts", 4)
+    # at t = 0 (a sample instant) the output reflects the inputs just set
+    assert ctl.get("rate_command") == pytest.approx(2.0 * 6 * DEG_PER_COUNT, rel=1e-12)
+    ctl.step(1e-3)
+    held = ctl.get("rate_command")
+    for k in range(1, 50):             # inside the sample interval: inputs are ignored
+        ctl.set("encoder_counts", 4 + k)
+        assert ctl.get("rate_command") == held
+        ctl.step(1e-3)
+    ctl.set("encoder_counts", 9)       # t = 50 ms: a new sample
+    assert ctl.get("rate_command") == pytest.approx(2.0 * 1 * DEG_PER_COUNT, rel=1e-12)
+
+
+def test_sampling_follows_the_block_clock_whatever_the_master_step(load):
+    """Commands read at each 50 ms instant are the same at 1 ms, 5 ms and 50 ms master steps."""
+    seqs = []
+    for h in (1e-3, 5e-3, 50e-3):
+        ctl = load("controller", instance=f"c{h}", kp=1.0, ki=0.5)
+        ctl.set("position_command", 20 * COUNT)
+        per = int(round(0.05 / h))
+        seq = []
+        for k in range(int(round(1.0 / h))):
+            t = k * h
+            ctl.set("encoder_counts", math.floor(40 * t + 1e-9))
+            if k % per == 0:
+                seq.append(ctl.get("rate_command"))
+            ctl.time = t
+            ctl.step(h)
+        seqs.append(np.array(seq))
+    assert len(set(seqs[0])) > 10
+    assert np.array_equal(seqs[0], seqs[1]) and np.array_equal(seqs[0], seqs[2])
+
+
+def test_pid_integral_and_rate_limit_anti_windup(load):
+    kp, ki, T = 1.0, 0.5, 0.05
+    ctl = load("controller", kp=kp, ki=ki)
+    e_counts = 100
+    ctl.set("position_command", e_counts * COUNT)
+    ctl.set("encoder_counts", 0)
+    e = e_counts * DEG_PER_COUNT
+    outs = []
+    for _ in range(10):
+        outs.append(ctl.get("rate_command"))
+        ctl.run(1e-3, 50)
+    # u(n) = kp e + ki T e n
+    assert np.allclose(outs, kp * e + ki * T * e * np.arange(10), rtol=1e-12)
+    # a large error saturates at 0.25 deg/s and the integral does not wind up
+    ctl2 = load("controller", instance="sat", kp=kp, ki=ki)
+    ctl2.set("position_command", 0.01)          # 0.57 deg: far beyond the rate limit
+    for _ in range(40):
+        assert ctl2.get("rate_command") == pytest.approx(0.25)
+        ctl2.run(1e-3, 50)
+    # error reverses to -1 count: the output reverses at once (no stored windup)
+    ctl2.set("encoder_counts", round(0.01 / COUNT) + 1)
+    assert ctl2.get("rate_command") < 0
+
+
+def test_state_space_mode_with_default_matrices_reproduces_pid(load):
+    """The shipped A, B, C, D realize the default PID; both modes give the same sequence."""
+    seqs = []
+    for mode in (0, 1):
+        ctl = load("controller", instance=f"m{mode}", mode=mode)
+        rows = ctl.run(1e-3, 2000, {"encoder_counts": lambda t: round(30 * math.sin(3 * t)),
+                                    "position_command": lambda t: 25 * COUNT * (t > 0.3)},
+                       ["rate_command", "position_estimate"])
+        seqs.append(np.array(rows))
+    assert np.any(seqs[0][:, 0] != 0)
+    assert np.allclose(seqs[0], seqs[1], rtol=1e-12, atol=1e-15)
+
+
+def test_state_space_matrices_are_parameters(load):
+    """A pure gain law U = 2 Y through D only: checks the A, B, C, D wiring and input order."""
+    params = {f"{m}[{i},{j}]": 0.0 for m, (r, c) in
+              {"A": (6, 6), "B": (6, 3), "C": (2, 6), "D": (2, 3)}.items()
+              for i in range(1, r + 1) for j in range(1, c + 1)}
+    params.update({"D[1,3]": 2.0, "D[2,1]": 1.0, "mode": 1})
+    ctl = load("controller", **params)
+    ctl.set("position_command", math.radians(0.01))
+    ctl.set("encoder_counts", 7)
+    assert ctl.get("rate_command") == pytest.approx(0.02, rel=1e-12)     # 2 * R(n), deg/s
+    assert ctl.get("position_estimate") == pytest.approx(7 * COUNT, rel=1e-12)
+
+
+def test_do_step_from_a_wrong_time_is_refused(load):
+    ctl = load("controller")
+    ctl.step(1e-3)
+    with pytest.raises(FMICallException):
+        ctl.fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=1e-3)
+    assert any("not the block's current time" in m for _, m in ctl.log)
