@@ -80,4 +80,9 @@ class FmuRunner:
             self.fmu.terminate()
         except Exception:
             pass
-        self.fmu.freeInstance()
+        self.free()
+
+    def free(self):
+        # Free the instance but keep the library mapped: objects the FMU created in this
+        # interpreter can outlive the instance, and unmapping their code crashes the next GC.
+        self.fmu.fmi2FreeInstance(self.fmu.component)

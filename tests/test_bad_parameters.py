@@ -1,6 +1,13 @@
-"""Bad parameter values are refused at initialization with a logged reason, not a crash."""
+"""Bad parameter values are refused at initialization with a logged reason, not a crash.
+
+pythonfmu reports any exception from exitInitializationMode as fmi2Fatal.  FMI 2.0 allows no
+further call on an instance after fmi2Fatal (cppfmu has already torn it down; freeing it
+again corrupts the heap), so these tests, like the orchestrator, leave such instances alone.
+"""
+import gc
 import math
 
+import fmpy
 import pytest
 from fmpy.fmi1 import FMICallException
 
@@ -22,14 +29,19 @@ CASES = [
 @pytest.mark.parametrize("block,params,name", CASES)
 def test_refused_at_initialization_with_the_parameter_named(fmu_paths, block, params, name):
     runner = FmuRunner(fmu_paths[block], block)
-    try:
-        with pytest.raises(FMICallException):
-            runner.initialize(0.0, params)
-        errors = [m for status, m in runner.log if status >= 3]
-        assert any(f"'{name}'" in m for m in errors), runner.log
-        assert all("\n" not in m.strip() for m in errors if f"'{name}'" in m)
-    finally:
-        runner.fmu.freeInstance()
+    with pytest.raises(FMICallException, match="status 4"):
+        runner.initialize(0.0, params)
+    errors = [m for status, m in runner.log if status >= 3]
+    assert any(f"'{name}'" in m for m in errors), runner.log
+    assert all("\n" not in m.strip() for m in errors if f"'{name}'" in m)
+
+
+def test_fmpy_simulate_fmu_reports_the_refusal_and_the_host_survives(fmu_paths):
+    for _ in range(3):
+        with pytest.raises(FMICallException, match="fmi2ExitInitializationMode"):
+            fmpy.simulate_fmu(str(fmu_paths["motor"]), start_values={"inertia": -1.0},
+                              stop_time=0.01, output_interval=1e-3)
+        gc.collect()
 
 
 def test_nan_input_mid_run_is_an_error_status_with_the_input_named(load):
