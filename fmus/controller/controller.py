@@ -7,7 +7,9 @@ from fmu_glue import ServoSlave
 from controller_law import PID, STATES, COUNTS_PER_REV, PositionController, pid_state_space
 
 # Default PID gains of the linear-feedback equivalent (deg/s per deg, per deg.s, s).
-KP, KI, KD = 1.0, 0.2, 0.0
+# With them the AZ servo, linearly stable without friction, limit-cycles with it (+-440 psi,
+# +-1 count, ~4.5 s) after a 3-count step; the controller design script refines them.
+KP, KI, KD = 1.0, 1.0, 0.0
 PERIOD = 0.05
 
 
