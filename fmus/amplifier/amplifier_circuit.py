@@ -87,8 +87,24 @@ class Amplifier:
             elif regime == SLEW_DOWN:
                 b[0, 2] = -self.slew
             self.regimes.append(DiscretizationCache(a, b))
-        self.z = np.zeros(5)
-        self._u = np.array([0.0, 0.0, 1.0])
+        # zu = [z; V_RC; omega_m; 1]: a whole step in one regime is one product [Ad Bd] zu.
+        self._zu = np.zeros(8)
+        self._zu[7] = 1.0
+        self.z = self._zu[:5]
+        self._u = self._zu[5:]
+        self._next = np.zeros(5)
+        self._full = {}
+
+    def _full_step(self, regime, h):
+        key = (regime, h)
+        m = self._full.get(key)
+        if m is None:
+            ad, bd = self.regimes[regime].get(h)
+            m = np.ascontiguousarray(np.hstack([ad, bd]))
+            if len(self._full) > 16:
+                self._full.clear()
+            self._full[key] = m
+        return m
 
     # -------------------------------------------------------------- limiter
     def _regime(self, v, v_rc):
@@ -131,17 +147,20 @@ class Amplifier:
         """Advance by h [s] with V_RC [V] and omega_m [rad/s] held."""
         u = self._u
         u[0], u[1] = v_rc, omega_m
+        regime = self._regime(self.z[0], v_rc)
+        duration, v_end = self._segment(regime, self.z[0], v_rc, h)
+        if duration == h:       # the usual case: no regime change inside the step
+            np.dot(self._full_step(regime, h), self._zu, out=self._next)
+            self.z[:] = self._next
+            return
         remaining = h
         for _ in range(8):     # at most slew -> linear -> clamp and back within one step
             regime = self._regime(self.z[0], v_rc)
             duration, v_end = self._segment(regime, self.z[0], v_rc, remaining)
             if duration > 0:
-                if duration == h:
-                    ad, bd = self.regimes[regime].get(h)
-                else:
-                    cache = self.regimes[regime]
-                    ad, bd = discretize(cache.a, cache.b, duration)
-                self.z = ad @ self.z + bd @ u
+                cache = self.regimes[regime]
+                ad, bd = discretize(cache.a, cache.b, duration)
+                self.z[:] = ad @ self.z + bd @ u
             if v_end is not None:
                 self.z[0] = v_end   # land exactly on the regime boundary
             remaining -= duration
@@ -165,4 +184,4 @@ class Amplifier:
         return {"z": self.z.tolist()}
 
     def set_state(self, s):
-        self.z = np.array(s["z"], dtype=float)
+        self.z[:] = s["z"]

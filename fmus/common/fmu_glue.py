@@ -20,6 +20,8 @@ import hashlib
 import inspect
 import math
 import uuid
+from functools import partial
+from itertools import repeat
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer, Boolean
@@ -78,6 +80,21 @@ class ParameterError(ValueError):
     """A parameter value the block cannot simulate with."""
 
 
+class _VariableTable(dict):
+    """value reference -> getter or setter of the Real variables, filled on first use."""
+
+    def __init__(self, slave, attribute, kind):
+        super().__init__()
+        self._slave, self._attribute, self._kind = slave, attribute, kind
+
+    def __missing__(self, vr):
+        var = self._slave.vars.get(vr)
+        if not isinstance(var, self._kind) or getattr(var, self._attribute) is None:
+            raise TypeError(f"valueReference={vr} is not a settable/gettable Real")
+        self[vr] = getattr(var, self._attribute)
+        return self[vr]
+
+
 class ServoSlave(Fmi2Slave):
     """Base of the six block FMUs (see module docstring).
 
@@ -102,7 +119,9 @@ class ServoSlave(Fmi2Slave):
         self._outputs = []
         self.time = 0.0
         self.model = None
-        self._step_warned = False
+        self._step_limit = math.inf
+        self._real_getters = _VariableTable(self, "getter", Real)
+        self._real_setters = _VariableTable(self, "setter", Real)
 
     # ----------------------------------------------------------- declarations
     def parameter(self, name, start, unit, description, check="finite", integer=False):
@@ -134,14 +153,14 @@ class ServoSlave(Fmi2Slave):
         self._inputs.append(name)
         self._units[name] = unit
         self.register_variable(Real(name, causality=Fmi2Causality.input, start=start,
-                                    description=description), nested=False)
+                                    description=description, getter=partial(getattr, self, name),
+                                    setter=partial(setattr, self, name)), nested=False)
 
     def output(self, name, unit, description, depends_on=(), boolean=False, getter=None):
         if not hasattr(self, name):
             setattr(self, name, False if boolean else 0.0)
         if getter is None:
-            def getter(name=name):
-                return getattr(self, name)
+            getter = partial(getattr, self, name)
         self._outputs.append((name, getter))
         self._dependencies[name] = tuple(depends_on)
         if boolean:
@@ -174,6 +193,9 @@ class ServoSlave(Fmi2Slave):
         except (ValueError, ArithmeticError) as exc:
             self.fail(str(exc))
         self.time = self.start_time
+        self._step_limit = math.inf
+        if self.STEP_KIND == "continuous":
+            self._step_limit = self.params[self.STEP_PARAMETER] * (1 + 1e-9)
         self.update_outputs()
 
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -193,27 +215,48 @@ class ServoSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
                      Fmi2Status.error)
             return False
-        for name in self._inputs:
-            if not math.isfinite(getattr(self, name)):
-                self.log(f"{self.instance_name}: input '{name}' is {getattr(self, name)} "
-                         f"at t={current_time!r}", Fmi2Status.error)
-                return False
-        if self.STEP_KIND == "continuous" and not self._step_warned:
-            limit = self.params[self.STEP_PARAMETER]
-            if step_size > limit * (1 + 1e-9):
-                self._step_warned = True
-                self.log(f"{self.instance_name}: communication step {step_size!r} s exceeds the "
-                         f"largest accurate step {limit!r} s", Fmi2Status.warning)
+        # One sum tells whether any input is NaN or infinite (x - x is then NaN).
+        total = sum(map(getattr, repeat(self, len(self._inputs)), self._inputs))
+        if total - total != 0.0:
+            return self._refuse_input(current_time)
+        if step_size > self._step_limit:
+            self._warn_step(step_size)
         self.advance(current_time, step_size)
         self.time = current_time + step_size
         self.update_outputs()
-        for name, getter in self._outputs:
-            value = getter()
-            if value != value or value in (math.inf, -math.inf):
-                self.log(f"{self.instance_name}: output '{name}' became {value} at "
-                         f"t={self.time!r}", Fmi2Status.error)
-                return False
+        total = sum(getter() for _, getter in self._outputs)
+        if total - total != 0.0:
+            return self._refuse_output()
         return True
+
+    def _refuse_input(self, t):
+        bad = next(n for n in self._inputs if not math.isfinite(getattr(self, n)))
+        self.log(f"{self.instance_name}: input '{bad}' is {getattr(self, bad)} at t={t!r}",
+                 Fmi2Status.error)
+        return False
+
+    def _refuse_output(self):
+        name, value = next((n, g()) for n, g in self._outputs if not math.isfinite(g()))
+        self.log(f"{self.instance_name}: output '{name}' became {value} at t={self.time!r}",
+                 Fmi2Status.error)
+        return False
+
+    def _warn_step(self, step_size):
+        self._step_limit = math.inf     # warn once
+        limit = self.params[self.STEP_PARAMETER]
+        self.log(f"{self.instance_name}: communication step {step_size!r} s exceeds the "
+                 f"largest accurate step {limit!r} s", Fmi2Status.warning)
+
+    # Faster than pythonfmu's generic accessors (no per-call type dispatch): they run on
+    # every step of every block.
+    def get_real(self, vrs):
+        getters = self._real_getters
+        return [getters[vr]() for vr in vrs]
+
+    def set_real(self, vrs, values):
+        setters = self._real_setters
+        for vr, value in zip(vrs, values):
+            setters[vr](value)
 
     # ------------------------------------------------------------ hooks
     def build_model(self):

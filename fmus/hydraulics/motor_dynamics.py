@@ -70,35 +70,50 @@ class Motor:
         self.moving = DiscretizationCache(np.array([[-d / c, -v / c], [v / (12.0 * j), 0.0]]), b)
         self.sticking = DiscretizationCache(np.array([[-d / c, 0.0], [0.0, 0.0]]),
                                             np.array([[1.0 / c, 0.0, 0.0], [0.0, 0.0, 0.0]]))
-        self.x = np.zeros(2)
+        self._coefficients = {}
+        self.p = 0.0                 # differential pressure [psi]
+        self.w = 0.0                 # motor shaft rate [rad/s]
         self.stuck = True
         self.mode = STICK
         self.friction = 0.0          # held friction torque while sliding/stopping
         self.stop_at = None          # tick at which a STOPPING interval ends
         self.tick = 0
-        self._u = np.zeros(3)
+
+    def _coef(self, cache, duration_ns):
+        """Discretization over duration_ns as plain floats (a 2x2 system is faster unrolled)."""
+        key = (cache is self.moving, duration_ns)
+        coef = self._coefficients.get(key)
+        if coef is None:
+            ad, bd = cache.get(duration_ns * 1e-9)
+            coef = (*ad.ravel().tolist(), *bd.ravel().tolist())
+            if len(self._coefficients) > 16:
+                self._coefficients.clear()
+            self._coefficients[key] = coef
+        return coef
 
     # ------------------------------------------------------------ friction
+    @property
+    def x(self):
+        return np.array([self.p, self.w])
+
     def applied_torque(self, load_torque):
-        return self.v12 * self.x[0] - load_torque
+        return self.v12 * self.p - load_torque
 
     def _sample(self, flow, load_torque):
         """Friction decision at a friction sample instant."""
         t_a = self.applied_torque(load_torque)
         self.stop_at = None
-        if self.stuck or self.x[1] == 0.0:
+        if self.stuck or self.w == 0.0:
             if abs(t_a) > self.stc:
                 self._break_away(t_a)
             else:
                 self.stuck, self.mode = True, STICK
             return
-        w = self.x[1]
+        w = self.w
         t_f = math.copysign(self.frc, w)
-        ad, bd = self.moving.get(self.interval_ns * 1e-9)
-        u = self._u
-        u[0], u[1], u[2] = flow, load_torque, 0.0
-        w_free = ad[1] @ self.x + bd[1] @ u            # end rate without friction
-        gain = bd[1, 2]                                # d(end rate)/d(T_f) < 0
+        _, _, a10, a11, _, _, _, b10, b11, b12 = self._coef(self.moving, self.interval_ns)
+        w_free = a10 * self.p + a11 * w + b10 * flow + b11 * load_torque   # end rate, no friction
+        gain = b12                                     # d(end rate)/d(T_f) < 0
         w_pred = w_free + gain * t_f
         if w_pred == 0.0 or (w_pred > 0) == (w > 0):
             self.mode, self.friction = SLIDE, t_f
@@ -116,7 +131,7 @@ class Motor:
 
     def _time_to_break_away(self, flow, load_torque, duration):
         """Time within `duration` at which a stuck shaft's |T_a| reaches STC, or None."""
-        p0 = self.x[0]
+        p0 = self.p
         if self.lam == 0.0:
             return None
         p_inf = flow / self.d
@@ -131,47 +146,53 @@ class Motor:
         return best
 
     # ------------------------------------------------------------ stepping
-    def _advance(self, cache, duration, flow, load_torque, friction, full_step):
-        ad, bd = cache.get(duration) if full_step else discretize(cache.a, cache.b, duration)
-        u = self._u
-        u[0], u[1], u[2] = flow, load_torque, friction
-        self.x = ad @ self.x + bd @ u
+    def _advance(self, cache, duration_ns, flow, load_torque, friction, full_step):
+        if full_step:
+            a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = self._coef(cache, duration_ns)
+        else:       # event-split pieces have arbitrary lengths: not worth caching
+            ad, bd = discretize(cache.a, cache.b, duration_ns * 1e-9)
+            a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = (*ad.ravel(), *bd.ravel())
+        p, w = self.p, self.w
+        self.p = a00 * p + a01 * w + b00 * flow + b01 * load_torque + b02 * friction
+        self.w = a10 * p + a11 * w + b10 * flow + b11 * load_torque + b12 * friction
 
     def step(self, flow, load_torque, h):
         """Advance by h [s] with the flow [in^3/s] and load torque [ft.lbf] held."""
-        end = self.tick + round(h * 1e9)
+        step_ns = round(h * 1e9)
+        end = self.tick + step_ns
         hf = self.interval_ns
         while self.tick < end:
             if self.tick % hf == 0:
                 self._sample(flow, load_torque)
             seg_end = min(end, (self.tick // hf + 1) * hf)
-            duration = (seg_end - self.tick) * 1e-9
-            full = seg_end - self.tick == round(h * 1e9) or seg_end - self.tick == hf
+            seg_ns = seg_end - self.tick
+            full = True      # grid segments: a few distinct lengths, all cached
             if self.mode == STICK:
-                t_b = self._time_to_break_away(flow, load_torque, duration)
+                t_b = self._time_to_break_away(flow, load_torque, seg_ns * 1e-9)
                 if t_b is None:
-                    self._advance(self.sticking, duration, flow, load_torque, 0.0, full)
+                    self._advance(self.sticking, seg_ns, flow, load_torque, 0.0, full)
                 else:
-                    if t_b > 0:
-                        self._advance(self.sticking, t_b, flow, load_torque, 0.0, False)
+                    t_b_ns = t_b * 1e9
+                    if t_b_ns > 0:
+                        self._advance(self.sticking, t_b_ns, flow, load_torque, 0.0, False)
                     self._break_away(self.applied_torque(load_torque))
-                    self._advance(self.moving, duration - t_b, flow, load_torque,
+                    self._advance(self.moving, seg_ns - t_b_ns, flow, load_torque,
                                   self.friction, False)
             else:
-                self._advance(self.moving, duration, flow, load_torque, self.friction, full)
+                self._advance(self.moving, seg_ns, flow, load_torque, self.friction, full)
             self.tick = seg_end
             if self.stop_at is not None and self.tick >= self.stop_at:
-                self.x[1] = 0.0
+                self.w = 0.0
                 self.stuck, self.mode, self.stop_at = True, STICK, None
 
     # ------------------------------------------------------------ outputs
     @property
     def pressure(self):
-        return self.x[0]
+        return self.p
 
     @property
     def rate(self):
-        return self.x[1]
+        return self.w
 
     def friction_torque(self, load_torque):
         """Friction torque acting now [ft.lbf] (while stuck: what holds the shaft)."""
@@ -180,10 +201,10 @@ class Motor:
         return self.friction
 
     def get_state(self):
-        return {"x": self.x.tolist(), "stuck": self.stuck, "mode": self.mode,
+        return {"x": [self.p, self.w], "stuck": self.stuck, "mode": self.mode,
                 "friction": self.friction, "stop_at": self.stop_at, "tick": self.tick}
 
     def set_state(self, s):
-        self.x = np.array(s["x"], dtype=float)
+        self.p, self.w = s["x"]
         self.stuck, self.mode = s["stuck"], s["mode"]
         self.friction, self.stop_at, self.tick = s["friction"], s["stop_at"], s["tick"]

@@ -133,27 +133,42 @@ class Structure:
         self.cache = DiscretizationCache(a, b)
         self.c = c
         self.count_angle = 2.0 * math.pi / params["counts_per_rev"]
-        self.x = np.zeros(N_STATES)
-        self.y = np.zeros(5)
-        self._u = np.zeros(2)
+        # xu = [x; u] and one matrix G = [[Ad, Bd], [C Ad, C Bd]] per step length: a step is
+        # then a single matrix-vector product giving the new state and the outputs together.
+        self._xu = np.zeros(N_STATES + 2)
+        self._out = np.zeros(N_STATES + 5)
+        self.x = self._xu[:N_STATES]
+        self.y = self._out[N_STATES:]
+        self._h = None
+        self._g = None
+
+    def _step_matrix(self, h):
+        ad, bd = self.cache.get(h)
+        top = np.hstack([ad, bd])
+        return np.ascontiguousarray(np.vstack([top, self.c @ top]))
 
     def step(self, motor_rate, disturbance_torque, h):
-        ad, bd = self.cache.get(h)
-        u = self._u
-        u[0], u[1] = motor_rate, disturbance_torque
-        self.x = ad @ self.x + bd @ u
-        self.y = self.c @ self.x
+        if h != self._h:
+            self._g, self._h = self._step_matrix(h), h
+        xu = self._xu
+        xu[N_STATES] = motor_rate
+        xu[N_STATES + 1] = disturbance_torque
+        np.dot(self._g, xu, out=self._out)
+        xu[:N_STATES] = self._out[:N_STATES]
 
     def outputs(self):
-        self.y = self.c @ self.x
+        """Outputs of the current state (after a step they are already up to date)."""
         return self.y
 
     def encoder_counts(self):
         return float(math.floor(self.y[ENCODER] / self.count_angle + 0.5))
 
+    def refresh_outputs(self):
+        self.y[:] = self.c @ self.x
+
     def get_state(self):
         return {"x": self.x.tolist()}
 
     def set_state(self, s):
-        self.x = np.array(s["x"], dtype=float)
-        self.y = self.c @ self.x
+        self.x[:] = s["x"]
+        self.refresh_outputs()
