@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py)
 BLOCKS := controller dac amplifier valve motor structure
-FMUS := $(BLOCKS:%=build/fmus/%.fmu)
+FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
 
 .PHONY: all venv fmus ssp run test bench validate clean
 

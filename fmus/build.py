@@ -31,6 +31,10 @@ BLOCKS = {
     "motor": ("hydraulics/motor.py", ["hydraulics/motor_dynamics.py"]),
     "structure": ("structure/structure.py", ["structure/structure_dynamics.py"]),
 }
+# Hardware-tuned variants that can replace a block (built into <out>/variants/).
+VARIANTS = {
+    "valve_measured": ("variants/valve_measured.py", ["variants/valve_measured_flow.py"]),
+}
 
 
 def vendor(source_text, prefix):
@@ -95,11 +99,13 @@ def build_fmu(script, modules, out_file, prefix=None):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="build/fmus", help="output folder")
-    parser.add_argument("blocks", nargs="*", choices=[[], *BLOCKS], help="blocks to build (all)")
+    parser.add_argument("blocks", nargs="*", choices=[[], *BLOCKS, *VARIANTS],
+                        help="blocks or variants to build (all)")
     args = parser.parse_args(argv)
-    for block in args.blocks or BLOCKS:
-        script, modules = BLOCKS[block]
-        path = build_fmu(ROOT / script, [ROOT / m for m in modules], Path(args.out) / f"{block}.fmu")
+    for name in args.blocks or [*BLOCKS, *VARIANTS]:
+        script, modules = BLOCKS.get(name) or VARIANTS[name]
+        out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
+        path = build_fmu(ROOT / script, [ROOT / m for m in modules], out)
         print(f"built {path}")
 
 
