@@ -1,0 +1,12 @@
+"""`make bench`: every benchmark of the project, one after another."""
+import sys
+
+from bench import fmu_step_cost
+
+
+def main():
+    return fmu_step_cost.main([])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
