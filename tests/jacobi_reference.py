@@ -12,6 +12,12 @@ exchanging with a multi-rate FMU, the two the engines use:
   read only after its own steps.
 * "every-step" (ecos): after every base step all connections transfer, and every
   FMU gets its inputs set and its outputs read, stepping or not.
+
+And two clocks, as the engines pass time to fmi2DoStep:
+
+* "ns" (libcosim): integer nanoseconds; t_n = n*h_ns/1e9 and the step is
+  t_(n+m) - t_n in doubles, so it jitters by an ulp around m*h;
+* "float" (ecos): t accumulates t += h; the step is m*h.
 """
 import math
 import tempfile
@@ -71,10 +77,12 @@ def component_connections(package):
             for c in system.connections if c.startElement and c.endElement]
 
 
-def run(package, set_name, n_steps, h, inputs, multiples, exchange, record):
+def run(package, set_name, n_steps, h, inputs, multiples, exchange, clock, record):
     """Returns (times, {"<component>.<variable>": values}) after each base step."""
     if exchange not in ("own-step", "every-step"):
         raise ValueError(f"exchange '{exchange}' is neither 'own-step' nor 'every-step'")
+    if clock not in ("ns", "float"):
+        raise ValueError(f"clock '{clock}' is neither 'ns' nor 'float'")
     params = read_parameter_set(package, set_name)
     connections = component_connections(package)
     with tempfile.TemporaryDirectory(prefix="jacobi_") as tmp:
@@ -84,15 +92,16 @@ def run(package, set_name, n_steps, h, inputs, multiples, exchange, record):
         fmus = {n: _Fmu(Path(tmp) / "resources" / f"{n}.fmu", n) for n in names}
         try:
             return _loop(fmus, params, connections, n_steps, h, inputs, multiples,
-                         exchange, record)
+                         exchange, clock, record)
         finally:
             for f in fmus.values():
                 f.fmu.terminate()
                 f.fmu.freeInstance()
 
 
-def _loop(fmus, params, connections, n_steps, h, inputs, multiples, exchange, record):
+def _loop(fmus, params, connections, n_steps, h, inputs, multiples, exchange, clock, record):
     m = {n: multiples.get(n, 1) for n in fmus}
+    h_ns = round(h * 1e9)
     for name, f in fmus.items():
         f.fmu.setupExperiment(startTime=0.0)
         f.fmu.enterInitializationMode()
@@ -104,28 +113,39 @@ def _loop(fmus, params, connections, n_steps, h, inputs, multiples, exchange, re
     for f in fmus.values():
         f.fmu.exitInitializationMode()
         f.read()
+    # What a master shows of an FMU: in "own-step" its outputs as of its last
+    # finished step (a multi-rate FMU's new outputs belong to the end of its step).
+    shown = {n: dict(f.cache) for n, f in fmus.items()}
 
     def transfer(n_done):
         for src, sv, dst, dv in connections:
             if exchange == "every-step" or n_done % math.lcm(m[src], m[dst]) == 0:
-                fmus[dst].set(dv, fmus[src].cache[sv])
+                fmus[dst].set(dv, shown[src][sv])
+
+    def time_at(n):
+        return n * h_ns / 1e9
 
     transfer(0)
-    if exchange == "every-step":
-        for f in fmus.values():
-            f.read()
     where = [(c, v) for c, _, v in (r.partition(".") for r in record)]
     times, rows = [], []
+    t = 0.0
     for n in range(n_steps):
-        t = n * h
+        if clock == "ns":
+            t = time_at(n)
         for name, f in fmus.items():
             if n % m[name] == 0:
-                f.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=m[name] * h)
+                dt = time_at(n + m[name]) - t if clock == "ns" else m[name] * h
+                f.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
                 f.read()
+        for name, f in fmus.items():
+            if exchange == "every-step" or (n + 1) % m[name] == 0:
+                shown[name] = dict(f.cache)
         transfer(n + 1)
         if exchange == "every-step":
-            for f in fmus.values():
+            for name, f in fmus.items():
                 f.read()
-        times.append((n + 1) * h)
-        rows.append([fmus[c].cache[v] for c, v in where])
+                shown[name] = dict(f.cache)
+        t = time_at(n + 1) if clock == "ns" else t + h
+        times.append(t)
+        rows.append([shown[c][v] for c, v in where])
     return times, dict(zip(record, map(list, zip(*rows))))
