@@ -83,3 +83,17 @@ def test_dac_bits_are_a_parameter(load):
     dac.set("rate_command", 0.01)
     lsb = 10.0 / 2 ** 16
     assert dac.get("voltage") == pytest.approx(round(0.1948 / lsb) * lsb, abs=1e-15)
+
+
+def test_valve_rolloff_phase_reaches_45_degrees_at_200_rad_s(load):
+    """Jacobs' first standard test on the roll-off: -45 deg and gain 0.707 at 1/tau."""
+    valve = load("valve")
+    w, h = 1 / TAU, 1e-5
+    n = int(round(20 * 2 * math.pi / w / h))
+    rows = np.ravel(valve.run(h, n, {"valve_current": lambda t: math.sin(w * (t + h / 2))}, ["flow"]))
+    t = h * np.arange(1, n + 1)
+    tail = t > 10 * 2 * math.pi / w
+    (a, b), *_ = np.linalg.lstsq(np.column_stack([np.sin(w * t[tail]), np.cos(w * t[tail])]),
+                                 rows[tail] / K_V, rcond=None)
+    assert math.hypot(a, b) == pytest.approx(1 / math.sqrt(2), rel=2e-3)
+    assert math.degrees(math.atan2(b, a)) == pytest.approx(-45.0, abs=0.2)
