@@ -11,7 +11,6 @@ Usage: python -m fmus.build [--out build/fmus] [block ...]
 """
 import argparse
 import re
-import shutil
 import sys
 import tempfile
 import zipfile

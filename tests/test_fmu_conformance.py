@@ -101,10 +101,13 @@ def test_all_six_load_together_and_twice_each_without_interfering(fmu_paths):
         s1.step(1e-3)
         s2.step(1e-3)
         assert s1.get("encoder_angle") == 0.0 and s2.get("encoder_angle") > 0.0
-        # every other instance is alive and answers
+        # every instance not driven steps too and stays exactly at rest: no cross-talk
         for (block, k), r in runners.items():
+            if (block, k) in (("valve", 2), ("structure", 2)):
+                continue
             r.step(1e-3) if r.time == 0.0 else None
-            assert r.fmu.getReal([r.md.outputs[0].variable.valueReference])
+            reals = [u.variable.valueReference for u in r.md.outputs if u.variable.type == "Real"]
+            assert r.fmu.getReal(reals) == [0.0] * len(reals), (block, k)
     finally:
         for r in runners.values():
             r.close()
