@@ -26,7 +26,7 @@ fmus: $(STAMP) $(FMUS)
 $(FMUS) &: $(FMU_SOURCES) $(STAMP)
 	$(PY) -m fmus.build --out build/fmus
 
-test: fmus
+test: fmus $(SSP)
 	$(PY) -m pytest -q
 
 clean:
