@@ -1,0 +1,394 @@
+"""The master algorithm: multi-rate fixed-step co-simulation on integer ticks.
+
+Conventions (times in s, values in each connector's own unit):
+* Tick k is the communication point t_k = start + k*base (see steps.py).
+  Component i is "due" at tick k when k is a multiple of its factor m_i; it
+  then receives its inputs and is stepped from t_k to t_{k+m_i}.  Inputs are
+  held (zero-order hold) over a step.
+* gauss-seidel: at a communication point the due components are visited in
+  dependency order (graph.py); each gets its inputs, and a component whose
+  connected outputs feed through from its inputs is read again right away,
+  so the chain encoder -> controller -> DAC -> amplifier is evaluated at the
+  same instant (no artificial delay).  Then the due components step.
+* jacobi: every component's outputs are read after its step only; at a
+  communication point all due components get the values read then.  Each
+  direct-feedthrough link therefore adds one step of delay (what most
+  co-simulation engines do).
+* Coupling-error monitor (the 1949 thesis's third test): when an input is
+  renewed, |new value - value the component used over its last step| is the
+  defect of that connection for that step; the run keeps the largest and the
+  largest |value| (to express it relative to the signal).
+
+The per-tick work is compiled once per run into a small Python function
+(straight-line calls on preallocated ctypes arrays), so that the time spent
+outside the FMUs stays a small fraction.  `Engine.source()` shows that code.
+"""
+import ctypes
+import math
+import time
+from dataclasses import dataclass
+
+from .errors import AlgebraicLoopError, NonFiniteError
+
+
+@dataclass
+class Link:
+    """A resolved connection feeding a component input.
+
+    src: component name, or None for a stimulus (system input `src_var`).
+    Values: dst = factor * src + offset.
+    """
+    index: int
+    label: str
+    src: object
+    src_var: str
+    dst: str
+    dst_var: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+class Engine:
+    """One run's compiled schedule over instantiated components."""
+
+    def __init__(self, instances, order, plan, links, feedthrough, algorithm, start_time,
+                 n_ticks, record_every, columns, stimuli, on_record, realtime=None,
+                 extra_outputs=()):
+        """
+        instances: {name: runtime.Instance} in SSD order.
+        order: Gauss-Seidel component order; plan: steps.Plan.
+        links: [Link]; feedthrough: {comp: {output: (inputs...)}}.
+        stimuli: {system input name: list of values on the tick grid 0..n_ticks}.
+        columns: ['comp.var', ...] recorded every `record_every` ticks via on_record(k, t, row).
+        realtime: None or the real-time factor (1.0 = wall clock = simulated time).
+        extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
+        """
+        self.instances = instances
+        self.names = list(instances)
+        self.order = order
+        self.plan = plan
+        self.links = links
+        self.algorithm = algorithm
+        self.start = float(start_time)
+        self.n_ticks = int(n_ticks)
+        self.record_every = max(1, int(record_every))
+        self.columns = list(columns)
+        self.on_record = on_record
+        self.realtime = realtime
+        self.overruns = 0
+        self.max_lateness = 0.0
+        self.defect = [0.0] * len(links)
+        self.peak = [0.0] * len(links)
+        self.used = [0.0] * len(links)
+        self.stimuli = stimuli
+        idx = {n: i for i, n in enumerate(self.names)}
+        self.idx = idx
+        # buffers: connected outputs and connected inputs of each component
+        outs = {n: [] for n in self.names}
+        ins = {n: [] for n in self.names}
+        for l in links:
+            if l.src is not None and l.src_var not in outs[l.src]:
+                outs[l.src].append(l.src_var)
+            if l.dst_var not in ins[l.dst]:
+                ins[l.dst].append(l.dst_var)
+        for c, v in extra_outputs:
+            if v not in outs[c]:
+                outs[c].append(v)
+        self.out_vars, self.in_vars = outs, ins
+        vrs = {n: instances[n].info.variables for n in self.names}
+        self.OV = {n: (ctypes.c_uint * len(outs[n]))(*[vrs[n][v].vr for v in outs[n]]) for n in self.names}
+        self.O = {n: (ctypes.c_double * len(outs[n]))() for n in self.names}
+        self.IV = {n: (ctypes.c_uint * len(ins[n]))(*[vrs[n][v].vr for v in ins[n]]) for n in self.names}
+        self.I = {n: (ctypes.c_double * len(ins[n]))() for n in self.names}
+        fts = {n: {o: d for o, d in feedthrough.get(n, {}).items() if d} for n in self.names}
+        # re-read at a communication point (GS): components with a connected feedthrough output
+        self.ft_read = {n: any(v in fts[n] for v in outs[n]) for n in self.names}
+        # read after the step: unless every connected output feeds through (then re-read anyway)
+        self.post_read = {n: bool(outs[n]) and (algorithm == "jacobi" or
+                                                 not all(v in fts[n] for v in outs[n]))
+                          for n in self.names}
+        # recorded columns: from the buffers where possible, else read at record time
+        self.R = {}
+        self.RV = {}
+        extra = {n: [] for n in self.names}
+        cols = []
+        for col in self.columns:
+            comp, var = col.split(".", 1)
+            if var in outs[comp]:
+                cols.append((self.O[comp], outs[comp].index(var)))
+            elif var in ins[comp]:
+                cols.append((self.I[comp], ins[comp].index(var)))
+            else:
+                extra[comp].append(var)
+                cols.append((comp, len(extra[comp]) - 1))
+        for n in self.names:
+            self.RV[n] = (ctypes.c_uint * len(extra[n]))(*[vrs[n][v].vr for v in extra[n]])
+            self.R[n] = (ctypes.c_double * len(extra[n]))()
+        self.rec_cols = [(self.R[c], i) if isinstance(c, str) else (c, i) for c, i in cols]
+        self.rec_reads = [n for n in self.names if extra[n]]
+        self._compile()
+
+    # ------------------------------------------------------------------ code generation
+    def _transfer_code(self, dst, ind):
+        lines = []
+        n = self.idx[dst]
+        for l in self.links:
+            if l.dst != dst:
+                continue
+            j = self.in_vars[dst].index(l.dst_var)
+            if l.src is None:
+                if l.src_var not in self.stimuli:
+                    continue
+                src = f"S_{l.src_var}[k]"
+            else:
+                s = self.idx[l.src]
+                src = f"O{s}[{self.out_vars[l.src].index(l.src_var)}]"
+            if l.factor != 1.0:
+                src += f" * {l.factor!r}"
+            if l.offset != 0.0:
+                src += f" + {l.offset!r}"
+            li = l.index
+            # monitor state in fast locals: u = value used, m = largest defect, p = peak |value|
+            lines += [f"v = {src}",
+                      f"d = v - u{li}",
+                      "if d < 0.0: d = -d",
+                      f"if not d <= m{li}:",
+                      f"    if d != d or d == INF: nan({li}, t)",
+                      f"    m{li} = d",
+                      f"if v > p{li}: p{li} = v",
+                      f"elif -v > p{li}: p{li} = -v",
+                      f"u{li} = v",
+                      f"I{n}[{j}] = v"]
+        return [ind + x for x in lines]
+
+    def _set_code(self, dst, ind):
+        n = self.idx[dst]
+        if not self.in_vars[dst]:
+            return []
+        return [ind + f"s = SR{n}(C{n}, IV{n}, NI{n}, I{n})",
+                ind + f"if s > 1: fail({n}, 'fmi2SetReal', s, t)"]
+
+    def _get_code(self, comp, ind):
+        n = self.idx[comp]
+        return [ind + f"s = GR{n}(C{n}, OV{n}, NO{n}, O{n})",
+                ind + f"if s > 1: fail({n}, 'fmi2GetReal', s, t)"]
+
+    def _comm_code(self, due, ind):
+        """Communication point for the due components."""
+        code = []
+        seq = [c for c in self.order if c in due] if self.algorithm == "gauss-seidel" else \
+            [c for c in self.names if c in due]
+        for c in seq:
+            code += self._transfer_code(c, ind)
+            code += self._set_code(c, ind)
+            if self.algorithm == "gauss-seidel" and self.ft_read[c] and self.out_vars[c]:
+                code += self._get_code(c, ind)
+        return code
+
+    def _step_code(self, due, ind, tail):
+        code = []
+        for c in [c for c in self.names if c in due]:
+            n = self.idx[c]
+            h = f"dbl((min({self.plan.blocks[c].factor}, KN - k) * NUM) / DEN)" if tail else f"H{n}"
+            code += [ind + f"s = DS{n}(C{n}, ct, {h}, TRUE)",
+                     ind + f"if s > 1: fail({n}, 'fmi2DoStep', s, t)"]
+        for c in [c for c in self.names if c in due]:
+            if self.post_read[c]:
+                code += self._get_code(c, ind)
+        return code
+
+    def _patterns(self):
+        L = self.plan.hyperperiod
+        pats, phase = [], []
+        for p in range(L):
+            due = frozenset(c for c in self.names if p % self.plan.blocks[c].factor == 0)
+            if due not in pats:
+                pats.append(due)
+            phase.append(pats.index(due))
+        return pats, phase
+
+    def _loop_source(self, name, tail):
+        pats, _ = self._patterns()
+        t_expr = "(k * NUM) / DEN" if self.start == 0.0 else "T0 + (k * NUM) / DEN"
+        code = [f"def {name}(k0, k1):"] + self._monitor_prologue("    ") + [
+                "    try:",
+                "      for k in range(k0, k1):",
+                f"        t = {t_expr}",
+                "        ct = dbl(t)"]
+        if len(pats) > 1:
+            code.append("        p = PH[k % L]")
+        for i, due in enumerate(pats):
+            ind = "        "
+            if len(pats) > 1:
+                code.append(f"        {'if' if i == 0 else 'elif'} p == {i}:")
+                ind = "            "
+            body = self._comm_code(due, ind)
+            body.append(ind + "if k % RE == 0: record(k, t)")
+            body += self._step_code(due, ind, tail)
+            code += body
+        if self.realtime:
+            code += ["        w = clock() - W[0]",
+                     f"        g = {'' if self.start == 0.0 else '-T0 + '}(((k + 1) * NUM) / DEN) / RT",
+                     "        if w < g: sleep(g - w)",
+                     "        elif w - g > SLACK: late(w - g)"]
+        code += ["    finally:"] + self._monitor_epilogue("        ")
+        code.append("    return k1")
+        return "\n".join(code)
+
+    def _monitor_prologue(self, ind):
+        return [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
+                for l in self.links]
+
+    def _monitor_epilogue(self, ind):
+        return [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
+                for l in self.links] or [ind + "pass"]
+
+    def _final_source(self):
+        ind = "    "
+        code = ["def final(k):", f"    t = {'(k * NUM) / DEN' if self.start == 0.0 else 'T0 + (k * NUM) / DEN'}"]
+        code += self._monitor_prologue(ind)
+        if self.algorithm == "gauss-seidel":
+            code += self._comm_code(frozenset(self.names), ind)
+        code += self._monitor_epilogue(ind)
+        code.append("    record(k, t)")
+        return "\n".join(code)
+
+    def _init_source(self):
+        """One Gauss-Seidel sweep over all components at tick k (no monitor effect wanted:
+        the caller resets it)."""
+        ind = "    "
+        code = ["def sweep(k):", "    t = T0 + (k * NUM) / DEN"] + self._monitor_prologue(ind)
+        for c in self.order:
+            code += self._transfer_code(c, ind)
+            code += self._set_code(c, ind)
+            if self.out_vars[c]:
+                code += self._get_code(c, ind)
+        code += self._monitor_epilogue(ind)
+        code.append("    return 0")
+        return "\n".join(code)
+
+    def source(self):
+        """The generated per-tick code (for inspection and tests)."""
+        return "\n\n".join([self._loop_source("loop", False), self._loop_source("tail", True),
+                            self._final_source(), self._init_source()])
+
+    def _compile(self):
+        base = self.plan.base
+        _, phase = self._patterns()
+        ns = {"NUM": base.numerator, "DEN": base.denominator, "T0": self.start,
+              "L": self.plan.hyperperiod, "PH": tuple(phase), "RE": self.record_every,
+              "KN": self.n_ticks, "MX": self.defect, "PK": self.peak,
+              "fail": self._fail, "nan": self._nan, "record": self._record,
+              "clock": time.perf_counter, "sleep": time.sleep, "W": [0.0],
+              "RT": self.realtime or 1.0, "SLACK": float(base) / (self.realtime or 1.0),
+              "late": self._late, "min": min, "U": self.used, "INF": math.inf,
+              "dbl": ctypes.c_double, "TRUE": ctypes.c_int(1)}
+        for c, n in self.idx.items():
+            raw = self.instances[c].raw
+            ns.update({f"C{n}": raw.c, f"DS{n}": raw.do_step, f"GR{n}": raw.get_real,
+                       f"SR{n}": raw.set_real, f"OV{n}": self.OV[c], f"O{n}": self.O[c],
+                       f"IV{n}": self.IV[c], f"I{n}": self.I[c],
+                       f"NO{n}": ctypes.c_size_t(len(self.out_vars[c])),
+                       f"NI{n}": ctypes.c_size_t(len(self.in_vars[c])),
+                       f"H{n}": ctypes.c_double((self.plan.blocks[c].factor * base.numerator)
+                                                / base.denominator)})
+        for name, values in self.stimuli.items():
+            ns[f"S_{name}"] = values
+        exec(compile(self.source(), f"<schedule {self.algorithm}>", "exec"), ns)
+        self._ns = ns
+        self._loop, self._tail, self._final, self._sweep = ns["loop"], ns["tail"], ns["final"], ns["sweep"]
+
+    # ------------------------------------------------------------------ callbacks
+    def _fail(self, n, what, status, t):
+        raise self.instances[self.names[n]].status_error(what, status, t)
+
+    def _nan(self, li, t):
+        l = self.links[li]
+        if l.src is None:
+            raise NonFiniteError(f"stimulus for system input '{l.src_var}' is not finite at t={t:.6g} s")
+        info = self.instances[l.src].info
+        raise NonFiniteError(f"{l.src} ({info.path.name}): output '{l.src_var}' became "
+                             f"{self.O[l.src][self.out_vars[l.src].index(l.src_var)]} at or before "
+                             f"t={t:.6g} s (connection {l.label})")
+
+    def _late(self, lateness):
+        self.overruns += 1
+        if lateness > self.max_lateness:
+            self.max_lateness = lateness
+
+    def _record(self, k, t):
+        for c in self.rec_reads:
+            raw = self.instances[c].raw
+            s = raw.get_real(raw.c, self.RV[c], ctypes.c_size_t(len(self.RV[c])), self.R[c])
+            if s > 1:
+                self._fail(self.idx[c], "fmi2GetReal", s, t)
+        row = [a[i] for a, i in self.rec_cols]
+        total = sum(row)
+        if total != total or total - total != 0.0:
+            for name, v in zip(self.columns, row):
+                if not math.isfinite(v):
+                    comp, var = name.split(".", 1)
+                    raise NonFiniteError(f"{comp} ({self.instances[comp].info.path.name}): output "
+                                         f"'{var}' became {v} at or before t={t:.6g} s")
+        self.on_record(k, t, row)
+
+    # ------------------------------------------------------------------ running
+    def initialize(self, max_sweeps=None):
+        """Propagate outputs to inputs at tick 0 until every connected input equals its source."""
+        max_sweeps = max_sweeps or len(self.names) + 2
+        sweep = self._sweep
+        for _ in range(max_sweeps):
+            sweep(0)
+            before = {c: list(self.I[c]) for c in self.names}
+            sweep(0)
+            if all(list(self.I[c]) == before[c] for c in self.names):
+                break
+        else:
+            changing = [l.label for l in self.links if l.src is not None and
+                        self.I[l.dst][self.in_vars[l.dst].index(l.dst_var)] !=
+                        l.factor * self.O[l.src][self.out_vars[l.src].index(l.src_var)] + l.offset]
+            raise AlgebraicLoopError(f"initialization did not converge after {max_sweeps} sweeps; "
+                                     f"still changing: {', '.join(changing) or 'unknown'}")
+        self.reset_monitor()
+
+    def reset_monitor(self):
+        for i in range(len(self.defect)):
+            self.defect[i] = 0.0
+            self.peak[i] = 0.0
+        for l in self.links:      # the current input value is the one used over the first step
+            v = self.I[l.dst][self.in_vars[l.dst].index(l.dst_var)]
+            self.used[l.index] = v
+            self.peak[l.index] = abs(v)
+
+    def run(self, k0=0, k1=None):
+        """Step ticks k0..k1-1 (k1 default: the end) and, at the end, evaluate and record t_end."""
+        k1 = self.n_ticks if k1 is None else k1
+        L = self.plan.hyperperiod
+        full = min(k1, (self.n_ticks // L) * L)
+        self._ns["W"][0] = time.perf_counter() - float(k0 * self.plan.base) / (self.realtime or 1.0)
+        if k0 < full:
+            self._loop(k0, full)
+        if max(k0, full) < k1:
+            self._tail(max(k0, full), k1)
+        if k1 == self.n_ticks:
+            self._final(k1)
+
+    # ------------------------------------------------------------------ state save/restore
+    def snapshot(self):
+        states = {c: inst.get_state() for c, inst in self.instances.items()}
+        bufs = ({c: list(self.O[c]) for c in self.names}, {c: list(self.I[c]) for c in self.names})
+        return states, bufs
+
+    def restore(self, snap, free=False):
+        states, (outs, ins) = snap
+        for c, inst in self.instances.items():
+            inst.set_state(states[c])
+            if free:
+                inst.free_state(states[c])
+        self.load_buffers(outs, ins)
+
+    def load_buffers(self, outs, ins):
+        for c in self.names:
+            self.O[c][:] = outs[c]
+            self.I[c][:] = ins[c]
+        self.reset_monitor()

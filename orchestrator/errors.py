@@ -1,0 +1,75 @@
+"""Errors the orchestrator reports, each with its own process exit code.
+
+Every error carries a one-line message that names the file, element or
+variable at fault.  The command line prints that line (no traceback unless
+--debug) and exits with the class's ``exit_code``, so scripts can tell the
+cases apart.  A run that fails mid-way attaches the partial result
+(``error.result``) and the CSV written so far stays on disk.
+"""
+
+
+class OrchestratorError(Exception):
+    """Base class: a problem with the user's input or the simulated system."""
+
+    exit_code = 1
+    #: partial Result of a run that failed mid-way (None before the run started)
+    result = None
+
+
+class FileMissingError(OrchestratorError):
+    """A .ssp/.ssd/.ssv/.ssm/.fmu/.csv file that does not exist."""
+    exit_code = 3
+
+
+class CorruptFileError(OrchestratorError):
+    """A file that is not a valid zip, not well-formed XML, or fails the SSP/FMI schema."""
+    exit_code = 4
+
+
+class UnsafeArchiveError(OrchestratorError):
+    """A zip entry that would land outside the extraction folder (absolute, '..', link)."""
+    exit_code = 5
+
+
+class UnknownReferenceError(OrchestratorError):
+    """An unknown component, connector, variable or parameter named in the input."""
+    exit_code = 6
+
+
+class MismatchError(OrchestratorError):
+    """A type, causality or unit mismatch (connections, parameters, swapped blocks)."""
+    exit_code = 7
+
+
+class StepError(OrchestratorError):
+    """A communication step that breaks a block's declared constraint."""
+    exit_code = 8
+
+
+class AlgebraicLoopError(OrchestratorError):
+    """A cycle of direct-feedthrough couplings (cannot be ordered for Gauss-Seidel)."""
+    exit_code = 9
+
+
+class FmuError(OrchestratorError):
+    """An FMU call that returned discard/error/fatal (the FMU's logged reason is included)."""
+    exit_code = 10
+
+
+class NonFiniteError(OrchestratorError):
+    """An FMU output that became NaN or infinite during the run."""
+    exit_code = 11
+
+
+class StimulusError(OrchestratorError):
+    """A stimulus specification or input file that cannot be used."""
+    exit_code = 12
+
+
+class UnsupportedError(OrchestratorError):
+    """A valid SSP feature this orchestrator does not implement (named in the message)."""
+    exit_code = 13
+
+
+#: exit code for an interrupted run (Ctrl-C), as shells use for SIGINT
+INTERRUPTED_EXIT_CODE = 130

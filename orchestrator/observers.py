@@ -1,0 +1,134 @@
+"""Observers of a run: CSV recorder, progress bar, and the limit-cycle summary.
+
+The CSV has a header `time,<component>.<variable>,...` (values in each
+variable's FMU unit, time in s) and is flushed after every row, so a run
+that dies leaves a readable file with everything recorded up to then.
+"""
+import io
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class CsvRecorder:
+    """Streams rows to a CSV file as they are recorded."""
+
+    def __init__(self, path, columns):
+        self.path = Path(path)
+        if self.path.parent and not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "w", newline="")
+        self._f.write(",".join(["time", *columns]) + "\n")
+        self._f.flush()
+        self.rows = 0
+
+    def write(self, t, row):
+        self._f.write(repr(t) + "," + ",".join(map(repr, row)) + "\n")
+        self._f.flush()
+        self.rows += 1
+
+    def close(self):
+        if not self._f.closed:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal (stderr); silent otherwise."""
+
+    def __init__(self, start, stop, stream=None, enabled=None, width=30, interval=0.1):
+        self.stream = stream or sys.stderr
+        if enabled is None:
+            enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.enabled = enabled
+        self.start, self.stop = start, stop
+        self.width, self.interval = width, interval
+        self.t0 = time.perf_counter()
+        self._last = 0.0
+
+    def update(self, t, force=False):
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if not force and now - self._last < self.interval:
+            return
+        self._last = now
+        span = max(self.stop - self.start, 1e-300)
+        frac = min(max((t - self.start) / span, 0.0), 1.0)
+        wall = now - self.t0
+        rate = (t - self.start) / wall if wall > 0 else 0.0
+        fill = int(frac * self.width)
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {frac * 100:5.1f}%  "
+                          f"t={t:.3f} s  {rate:.1f}x real time ")
+        self.stream.flush()
+
+    def close(self, t=None):
+        if self.enabled:
+            if t is not None:
+                self.update(t, force=True)
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def oscillation(t, y, reference=None):
+    """Peak-to-peak of `y` over the last half of the run and its period.
+
+    The period is the mean spacing of same-direction crossings of the mean of
+    `reference` (default `y`) over the last half.  Returns a dict with
+    peak_to_peak, period (s or None) and sustained (False when the signal
+    decays: the last quarter's peak-to-peak is below half the third
+    quarter's, or fewer than two full periods fit in the last half).
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    ref = y if reference is None else np.asarray(reference, float)
+    if len(t) < 8:
+        return {"peak_to_peak": float("nan"), "period": None, "sustained": False}
+    t_mid = t[0] + (t[-1] - t[0]) / 2
+    half = t >= t_mid
+    p2p = float(np.ptp(y[half]))
+    q3 = (t >= t_mid) & (t < t_mid + (t[-1] - t_mid) / 2)
+    q4 = t >= t_mid + (t[-1] - t_mid) / 2
+    r = ref[half]
+    rt = t[half]
+    period = None
+    if np.ptp(r) > 0:
+        m = r.mean()
+        up = np.nonzero((r[:-1] < m) & (r[1:] >= m))[0]
+        if len(up) >= 3:
+            # crossing instants by linear interpolation
+            tc = rt[up] + (m - r[up]) * (rt[up + 1] - rt[up]) / (r[up + 1] - r[up])
+            period = float(np.mean(np.diff(tc)))
+    p3, p4 = (float(np.ptp(y[q])) if q.any() else 0.0 for q in (q3, q4))
+    sustained = bool(p2p > 0 and period is not None and p4 >= 0.5 * p3)
+    return {"peak_to_peak": p2p, "period": period, "sustained": sustained}
+
+
+def limit_cycle_summary(result, signals):
+    """Lines describing the oscillation of `signals` [(label, column or system output, unit)]."""
+    lines = []
+    ref_name = signals[0][1] if signals else None
+    ref = result[ref_name] if ref_name else None
+    any_sustained = False
+    rows = []
+    for label, name, unit in signals:
+        try:
+            y = result[name]
+        except KeyError:
+            continue
+        osc = oscillation(result.time, y, ref)
+        any_sustained |= osc["sustained"]
+        rows.append((label, name, unit, osc))
+    period = oscillation(result.time, ref)["period"] if ref is not None else None
+    for label, name, unit, osc in rows:
+        lines.append(f"  {label:<16} peak-to-peak {osc['peak_to_peak']:.6g} {unit}")
+    if any_sustained and period:
+        lines.append(f"  period (mean crossings of {signals[0][0]}): {period:.4g} s "
+                     f"({1 / period:.4g} Hz)")
+    else:
+        lines.append("  no sustained oscillation (the response decays over the last half)")
+    return lines, any_sustained, period

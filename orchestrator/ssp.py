@@ -1,0 +1,314 @@
+"""Read and validate an SSP 1.0 package (.ssp), an unpacked folder, or a bare .ssd.
+
+Every SSD, SSV and SSM file is validated against the SSP 1.0 XML schemas
+that fmpy ships before it is read.  Supported: one flat system of FMU
+components, system and component connectors, connections with
+ssc:LinearTransformation, ssd:Units, ssd:DefaultExperiment, and parameter
+bindings on the system and on components (from .ssv files or inline, with
+prefix and an optional .ssm/inline parameter mapping).  Nested systems,
+SSP-in-SSP components, signal dictionaries and non-linear transformations
+are refused as unsupported (each named in the message).
+"""
+import functools
+import urllib.parse
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from .archive import extract_once, is_zip
+from .errors import (CorruptFileError, FileMissingError, UnknownReferenceError,
+                     UnsupportedError)
+from .model import (Binding, ComponentSpec, Connection, Connector, ParameterValue,
+                    SystemSpec, Transformation)
+from .units import from_base_unit_attrs
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+}
+SCHEMAS = {"ssd": "SystemStructureDescription.xsd", "ssv": "SystemStructureParameterValues.xsd",
+           "ssm": "SystemStructureParameterMapping.xsd"}
+TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+DEFAULT_SSD = "SystemStructure.ssd"
+
+
+def _q(prefix, tag):
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+@functools.lru_cache(maxsize=None)
+def _schema(kind):
+    import xmlschema
+    import fmpy
+    folder = Path(fmpy.__file__).parent / "ssp" / "schema"
+    return xmlschema.XMLSchema(str(folder / SCHEMAS[kind]))
+
+
+def parse_xml(path, kind):
+    """Parse `path` and validate it against the SSP schema `kind` ('ssd', 'ssv' or 'ssm')."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileMissingError(f"{path}: file not found")
+    try:
+        tree = ET.parse(path)
+    except ET.ParseError as exc:
+        raise CorruptFileError(f"{path}: not well-formed XML ({exc})") from None
+    root = tree.getroot()
+    expected = {"ssd": _q("ssd", "SystemStructureDescription"), "ssv": _q("ssv", "ParameterSet"),
+                "ssm": _q("ssm", "ParameterMapping")}[kind]
+    if root.tag != expected:
+        raise CorruptFileError(f"{path}: root element is {root.tag}, expected {expected}")
+    error = _schema(kind).iter_errors(tree)
+    first = next(iter(error), None)
+    if first is not None:
+        where = first.path or ""
+        reason = (first.reason or str(first)).splitlines()[0]
+        raise CorruptFileError(f"{path}: fails the SSP 1.0 schema at {where}: {reason}")
+    return root
+
+
+def locate(path):
+    """(ssd file, package root folder) for a .ssp, a folder or a .ssd (`pkg.ssp#Variant.ssd` allowed)."""
+    text = str(path)
+    fragment = None
+    if "#" in text:
+        text, fragment = text.split("#", 1)
+    p = Path(text)
+    if not p.exists():
+        raise FileMissingError(f"{p}: file not found")
+    if p.is_dir():
+        root = p
+    elif is_zip(p):
+        root = extract_once(p)
+    elif p.suffix.lower() == ".ssp":
+        raise CorruptFileError(f"{p}: not a valid zip archive")
+    else:
+        return p, p.parent
+    ssd = root / (fragment or DEFAULT_SSD)
+    if not ssd.is_file():
+        raise FileMissingError(f"{p}: contains no {fragment or DEFAULT_SSD}")
+    return ssd, root
+
+
+def _resolve_uri(base_file, uri, what):
+    """A relative URI (RFC 3986) against the folder of `base_file`, as a local path."""
+    parsed = urllib.parse.urlparse(uri)
+    if parsed.scheme == "file":
+        return Path(urllib.parse.unquote(parsed.path))
+    if parsed.scheme or parsed.netloc:
+        raise UnsupportedError(f"{base_file}: {what} '{uri}': only relative or file: URIs are supported")
+    return (Path(base_file).parent / urllib.parse.unquote(parsed.path)).resolve()
+
+
+def _type_of(node, prefix="ssc"):
+    """(type name, unit) of the type child (ssc:Real etc.) of a connector, or (None, None)."""
+    for t in TYPES:
+        child = node.find(_q(prefix, t))
+        if child is not None:
+            return t, child.get("unit")
+    return None, None
+
+
+def _read_units(node, table, where):
+    if node is None:
+        return
+    for u in node.findall(_q("ssc", "Unit")):
+        base = u.find(_q("ssc", "BaseUnit"))
+        table.add(from_base_unit_attrs(u.get("name"), {} if base is None else base.attrib), where)
+
+
+def _read_connectors(node):
+    out = {}
+    holder = node.find(_q("ssd", "Connectors"))
+    if holder is None:
+        return out
+    for c in holder.findall(_q("ssd", "Connector")):
+        t, unit = _type_of(c)
+        out[c.get("name")] = Connector(c.get("name"), c.get("kind"), t, unit)
+    return out
+
+
+def read_ssv(path, units=None, prefix=""):
+    """Parameter values of an .ssv file (names with `prefix` prepended)."""
+    root = parse_xml(path, "ssv")
+    return _read_parameter_set(root, path, units, prefix)
+
+
+def _read_parameter_set(root, origin, units, prefix):
+    if units is not None:
+        _read_units(root.find(_q("ssv", "Units")), units, origin)
+    values = []
+    params = root.find(_q("ssv", "Parameters"))
+    for p in [] if params is None else params.findall(_q("ssv", "Parameter")):
+        name = prefix + p.get("name")
+        for t in TYPES:
+            child = p.find(_q("ssv", t))
+            if child is None:
+                continue
+            if t == "Binary":
+                raise UnsupportedError(f"{origin}: parameter '{name}': Binary values are not supported")
+            raw = child.get("value")
+            value = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip() in ("true", "1")}.get(
+                t, str)(raw)
+            values.append(ParameterValue(name, t, value, child.get("unit"), f"{origin}"))
+    return values
+
+
+def _read_mapping(node, binding_node, ssd_file):
+    """Mapping entries {source name: (target name, Transformation or None)} of a binding."""
+    mapping = binding_node.find(_q("ssd", "ParameterMapping"))
+    if mapping is None:
+        return None
+    source = mapping.get("source")
+    if source:
+        root = parse_xml(_resolve_uri(ssd_file, source, "parameter mapping"), "ssm")
+    else:
+        root = mapping.find(_q("ssm", "ParameterMapping"))
+        if root is None:
+            return None
+    entries = {}
+    for e in root.findall(_q("ssm", "MappingEntry")):
+        lin = e.find(_q("ssc", "LinearTransformation"))
+        tr = None if lin is None else Transformation(float(lin.get("factor", 1.0)),
+                                                     float(lin.get("offset", 0.0)))
+        entries[e.get("source")] = (e.get("target"), tr)
+    return entries
+
+
+def _read_bindings(node, element, ssd_file, units):
+    bindings = []
+    holder = node.find(_q("ssd", "ParameterBindings"))
+    if holder is None:
+        return bindings
+    for b in holder.findall(_q("ssd", "ParameterBinding")):
+        mime = b.get("type", "application/x-ssp-parameter-set")
+        if mime != "application/x-ssp-parameter-set":
+            raise UnsupportedError(f"{ssd_file}: parameter binding of type '{mime}' is not supported")
+        if b.get("sourceBase", "SSD") != "SSD":
+            raise UnsupportedError(f"{ssd_file}: parameter binding with sourceBase='component' "
+                                   "is not supported")
+        prefix = b.get("prefix", "")
+        source = b.get("source")
+        if source:
+            path = _resolve_uri(ssd_file, source, "parameter binding source")
+            values = read_ssv(path, units, prefix)
+        else:
+            inline = b.find(_q("ssd", "ParameterValues"))
+            pset = None if inline is None else inline.find(_q("ssv", "ParameterSet"))
+            if pset is None:
+                continue
+            path = None
+            values = _read_parameter_set(pset, f"{ssd_file} (inline parameter set)", units, prefix)
+        mapping = _read_mapping(node, b, ssd_file)
+        if mapping is not None:
+            mapped = []
+            for v in values:
+                if v.name in mapping:
+                    target, tr = mapping[v.name]
+                    value = v.value if tr is None else tr.factor * v.value + tr.offset
+                    mapped.append(ParameterValue(target, v.type, value, None if tr else v.unit,
+                                                 f"{v.origin} (mapped)"))
+                else:
+                    mapped.append(v)
+            values = mapped
+        bindings.append(Binding(element, path, values))
+    return bindings
+
+
+def _find_parameter_sets(root):
+    found = {}
+    for path in sorted(Path(root).rglob("*.ssv")):
+        found.setdefault(path.stem, path)
+        try:
+            name = ET.parse(path).getroot().get("name")
+        except ET.ParseError:
+            continue
+        if name:
+            found.setdefault(name, path)
+    return found
+
+
+def read_system(path):
+    """Read `path` (.ssp, folder or .ssd) into a SystemSpec, validating every file."""
+    ssd_file, root_dir = locate(path)
+    root = parse_xml(ssd_file, "ssd")
+    system = root.find(_q("ssd", "System"))
+    spec = SystemSpec(name=system.get("name"), ssd_file=ssd_file)
+    _read_units(root.find(_q("ssd", "Units")), spec.units, ssd_file)
+    exp = root.find(_q("ssd", "DefaultExperiment"))
+    if exp is not None:
+        spec.start_time = float(exp.get("startTime")) if exp.get("startTime") else None
+        spec.stop_time = float(exp.get("stopTime")) if exp.get("stopTime") else None
+    if system.find(_q("ssd", "SignalDictionaries")) is not None:
+        raise UnsupportedError(f"{ssd_file}: signal dictionaries are not supported")
+    spec.connectors = _read_connectors(system)
+    elements = system.find(_q("ssd", "Elements"))
+    for el in [] if elements is None else list(elements):
+        tag = el.tag.split("}")[-1]
+        name = el.get("name")
+        if tag != "Component":
+            raise UnsupportedError(f"{ssd_file}: element '{name}' is a {tag}; only FMU components "
+                                   "in one flat system are supported")
+        mime = el.get("type", "application/x-fmu-sharedlibrary")
+        if mime != "application/x-fmu-sharedlibrary":
+            raise UnsupportedError(f"{ssd_file}: component '{name}' has type '{mime}'; only FMUs "
+                                   "are supported")
+        if el.get("implementation", "any") == "ModelExchange":
+            raise UnsupportedError(f"{ssd_file}: component '{name}' requests ModelExchange; "
+                                   "only CoSimulation is supported")
+        if name in spec.components:
+            raise CorruptFileError(f"{ssd_file}: component name '{name}' is not unique")
+        source = _resolve_uri(ssd_file, el.get("source"), f"component '{name}' source")
+        comp = ComponentSpec(name, source, _read_connectors(el), el.get("implementation", "any"))
+        comp.bindings = _read_bindings(el, name, ssd_file, spec.units)
+        spec.components[name] = comp
+    spec.bindings = _read_bindings(system, None, ssd_file, spec.units)
+    conns = system.find(_q("ssd", "Connections"))
+    for c in [] if conns is None else conns.findall(_q("ssd", "Connection")):
+        tr = None
+        for t in ("BooleanMappingTransformation", "IntegerMappingTransformation",
+                  "EnumerationMappingTransformation"):
+            if c.find(_q("ssc", t)) is not None:
+                raise UnsupportedError(f"{ssd_file}: connection {c.get('startElement')}."
+                                       f"{c.get('startConnector')}: ssc:{t} is not supported")
+        lin = c.find(_q("ssc", "LinearTransformation"))
+        if lin is not None:
+            tr = Transformation(float(lin.get("factor", 1.0)), float(lin.get("offset", 0.0)))
+        spec.connections.append(Connection(c.get("startElement"), c.get("startConnector"),
+                                           c.get("endElement"), c.get("endConnector"), tr,
+                                           c.get("suppressUnitConversion", "false") == "true"))
+    for conn in spec.connections:
+        for element, connector in ((conn.start_element, conn.start_connector),
+                                   (conn.end_element, conn.end_connector)):
+            holder = spec.connectors if element is None else (
+                spec.components[element].connectors if element in spec.components else None)
+            if holder is None:
+                raise UnknownReferenceError(f"{ssd_file}: connection {conn.label}: unknown "
+                                            f"component '{element}'")
+            if connector not in holder:
+                owner = "the system" if element is None else f"component '{element}'"
+                raise UnknownReferenceError(f"{ssd_file}: connection {conn.label}: {owner} has no "
+                                            f"connector '{connector}'")
+    spec.parameter_sets = _find_parameter_sets(root_dir)
+    return spec
+
+
+def select_parameter_set(spec, name_or_path):
+    """Replace the system-level file bindings by the parameter set `name_or_path`.
+
+    `name_or_path` is an .ssv file, or the file stem / ssv:ParameterSet name
+    of an .ssv in the package.  Component-level and inline bindings stay.
+    """
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".ssv" and candidate.is_file():
+        path = candidate
+    elif name_or_path in spec.parameter_sets:
+        path = spec.parameter_sets[name_or_path]
+    else:
+        known = ", ".join(sorted(spec.parameter_sets)) or "none"
+        raise UnknownReferenceError(f"{spec.ssd_file}: no parameter set '{name_or_path}' "
+                                    f"(available: {known})")
+    kept = [b for b in spec.bindings if b.source is None]
+    spec.bindings = kept + [Binding(None, path, read_ssv(path, spec.units))]
+    return path

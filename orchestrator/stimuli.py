@@ -1,0 +1,173 @@
+"""Stimuli for system inputs: step, ramp, sine, constant and CSV (manipulators).
+
+Command-line form NAME=KIND:ARGS, with values that may carry a unit
+(converted to the input connector's unit):
+
+  step:VALUE[@T0]             0 before T0 (default 0 s), VALUE from T0 on
+  ramp:RATE[@T0][~T1]         RATE (e.g. 0.01deg/s) from T0, held after T1
+  sine:AMP,FREQ_HZ[,PHASE_DEG][@T0]   AMP*sin(2*pi*f*(t-T0) + phase) from T0
+  const:VALUE                 VALUE at all times
+  csv:FILE[:COLUMN]           linear interpolation in a CSV file (first column
+                              time in s; COLUMN defaults to NAME); held
+                              beyond its ends
+
+Several stimuli on one input add up.  Units: anything defined in the SSD or
+the FMUs, plus rad, deg, mdeg, arcsec, mrad, s, ms, N.m, ft.lbf, psi, V, mA.
+'counts' is an encoder count as an angle, 2*pi/counts_per_rev rad (the
+counts_per_rev parameter of the system if there is one, else 2**20).
+"""
+import csv
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FileMissingError, StimulusError
+from .units import make_unit
+
+_NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?)\s*$")
+
+
+class Converter:
+    """Converts 'value+unit' text to a target unit, using a lookup for unit names."""
+
+    def __init__(self, lookup, counts_per_rev=2**20):
+        self.lookup = lookup
+        self.counts = make_unit("counts", 2 * math.pi / counts_per_rev, rad=1)
+
+    def unit(self, name, target):
+        if name in ("counts", "count", "cnt") and target is not None and target.exponents == self.counts.exponents:
+            return self.counts
+        return self.lookup(name)
+
+    def quantity(self, text, target, what, per_second=False):
+        """The number in `text` converted to unit `target` (a Unit or None); `per_second`
+        for rates (the unit must end in /s)."""
+        m = _NUMBER.match(text)
+        if not m:
+            raise StimulusError(f"{what}: '{text}' is not a number with an optional unit")
+        value, unit_name = float(m.group(1)), m.group(2)
+        if not unit_name:
+            return value
+        if per_second:
+            if not unit_name.endswith("/s"):
+                raise StimulusError(f"{what}: rate '{text}' needs a unit per second (e.g. deg/s)")
+            unit_name = unit_name[:-2]
+        if target is None:
+            raise StimulusError(f"{what}: '{text}' has a unit but the input has none")
+        unit = self.unit(unit_name, target)
+        if unit is None:
+            raise StimulusError(f"{what}: unknown unit '{unit_name}'")
+        if not unit.compatible(target):
+            raise StimulusError(f"{what}: unit '{unit_name}' cannot be converted to '{target.name}'")
+        if per_second:
+            return value * unit.factor / target.factor
+        return unit.convert(value, target)
+
+
+@dataclass
+class Stimulus:
+    """A time function (s -> value in the input connector's unit)."""
+    name: str
+    kind: str
+    spec: str
+    fn: object
+
+    def __call__(self, t):
+        return self.fn(np.asarray(t, dtype=float))
+
+
+def _split_at(text):
+    """'body@t0~t1' -> (body, t0 text or None, t1 text or None)."""
+    t1 = None
+    if "~" in text:
+        text, t1 = text.rsplit("~", 1)
+    t0 = None
+    if "@" in text:
+        text, t0 = text.rsplit("@", 1)
+    return text, t0, t1
+
+
+def _time(text, what, conv):
+    if text is None:
+        return None
+    return conv.quantity(text, make_unit("s", s=1), what) if text.strip() else None
+
+
+def parse(name, spec, target_unit, conv):
+    """A Stimulus for input `name` from `spec` (KIND:ARGS), in unit `target_unit` (Unit or None)."""
+    what = f"--input {name}={spec}"
+    if ":" not in spec:
+        raise StimulusError(f"{what}: expected KIND:ARGS with KIND step, ramp, sine, const or csv")
+    kind, args = spec.split(":", 1)
+    kind = kind.strip().lower()
+    if kind == "csv":
+        path, column = args, name
+        if re.match(r"^.*\.csv:[^/\\]+$", args):
+            path, column = args.rsplit(":", 1)
+        return from_csv(name, path, column, target_unit, conv)
+    body, t0s, t1s = _split_at(args)
+    t0 = _time(t0s, what, conv) or 0.0
+    t1 = _time(t1s, what, conv)
+    if kind == "step":
+        a = conv.quantity(body, target_unit, what)
+        return Stimulus(name, kind, spec, lambda t: np.where(t >= t0 - 1e-12, a, 0.0))
+    if kind == "const":
+        a = conv.quantity(body, target_unit, what)
+        return Stimulus(name, kind, spec, lambda t: np.full_like(t, a))
+    if kind == "ramp":
+        rate = conv.quantity(body, target_unit, what, per_second=True)
+        end = math.inf if t1 is None else t1
+        return Stimulus(name, kind, spec, lambda t: rate * (np.clip(t, t0, end) - t0))
+    if kind == "sine":
+        parts = [p for p in body.split(",")]
+        if len(parts) not in (2, 3):
+            raise StimulusError(f"{what}: sine needs AMP,FREQ_HZ[,PHASE_DEG]")
+        amp = conv.quantity(parts[0], target_unit, what)
+        freq = conv.quantity(parts[1].replace("Hz", ""), None, what)
+        phase = math.radians(conv.quantity(parts[2].replace("deg", ""), None, what)) if len(parts) == 3 else 0.0
+        w = 2 * math.pi * freq
+        return Stimulus(name, kind, spec,
+                        lambda t: np.where(t >= t0 - 1e-12, amp * np.sin(w * (t - t0) + phase), 0.0))
+    raise StimulusError(f"{what}: unknown stimulus kind '{kind}' (step, ramp, sine, const, csv)")
+
+
+def read_csv_columns(path):
+    """(header names, units or None per column, float array rows) of a CSV stimulus file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileMissingError(f"{path}: file not found")
+    try:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StimulusError(f"{path}: cannot be read ({exc})") from None
+    if len(rows) < 2:
+        raise StimulusError(f"{path}: needs a header row and at least one data row")
+    names, units = [], []
+    for h in rows[0]:
+        m = re.match(r"^\s*([^\[]+?)\s*(?:\[(.*)\])?\s*$", h)
+        names.append(m.group(1) if m else h.strip())
+        units.append(m.group(2) if m and m.group(2) else None)
+    try:
+        data = np.array([[float(x) for x in r] for r in rows[1:]], dtype=float)
+    except ValueError as exc:
+        raise StimulusError(f"{path}: non-numeric value ({exc})") from None
+    if data.shape[1] != len(names):
+        raise StimulusError(f"{path}: rows do not have {len(names)} columns")
+    if np.any(np.diff(data[:, 0]) < 0) or not np.all(np.isfinite(data)):
+        raise StimulusError(f"{path}: time (first column) must be finite and non-decreasing")
+    return names, units, data
+
+
+def from_csv(name, path, column, target_unit, conv):
+    names, units, data = read_csv_columns(path)
+    if column not in names[1:]:
+        raise StimulusError(f"{path}: no column '{column}' (columns: {', '.join(names[1:])})")
+    j = names.index(column)
+    t, y = data[:, 0].copy(), data[:, j].copy()
+    if units[j]:
+        y = np.array([conv.quantity(f"{float(v)!r}{units[j]}", target_unit, f"{path} column {column}") for v in y])
+    return Stimulus(name, "csv", f"csv:{path}:{column}", lambda tt: np.interp(tt, t, y))

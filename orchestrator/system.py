@@ -1,0 +1,603 @@
+"""The Python API: load a system, plan its schedule, run it.
+
+    import orchestrator
+    system = orchestrator.load("build/antenna_servo.ssp", parameter_set="az",
+                               swaps={"valve": "variant.fmu"})
+    result = system.run(stop_time=40, inputs={"position_command": "step:3counts@0"},
+                        csv="out.csv")
+    result["pressure"]          # a system output, numpy array over result.time
+    result["motor.pressure"]    # a component variable
+
+A System can run many times in one process; each run instantiates its FMUs
+and frees them at the end (the FMU files are extracted once per process).
+"""
+import fnmatch
+import math
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from . import ssp, steps
+from .algorithm import Engine, Link
+from .errors import (AlgebraicLoopError, FileMissingError, MismatchError, OrchestratorError,
+                     StepError, StimulusError, UnknownReferenceError, UnsupportedError)
+from .graph import component_order, find_cycle, variable_graph
+from .observers import CsvRecorder, ProgressBar
+from .runtime import Instance, read_fmu
+from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns, from_csv
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
+                     "calculatedParameter": "calculatedParameter"}
+
+
+@dataclass
+class CouplingDefect:
+    """Largest coupling defect of one connection over a run (units of its destination)."""
+    label: str
+    destination_kind: str          # the destination block's step-constraint kind
+    max_defect: float
+    peak: float                    # largest |value| carried
+    unit: str
+    checked: bool                  # held inputs of continuous blocks are checked against the tolerance
+
+    @property
+    def relative(self):
+        return self.max_defect / self.peak if self.peak > 0 else 0.0
+
+
+@dataclass
+class Result:
+    """Recorded signals and run statistics.  Index with a column name ('comp.var') or a
+    system output connector name; `time` is in s."""
+    time: np.ndarray
+    columns: list
+    data: np.ndarray
+    plan: object
+    algorithm: str
+    start_time: float
+    stop_time: float
+    aliases: dict = field(default_factory=dict)   # system output -> (column, factor, offset)
+    units: dict = field(default_factory=dict)     # column or output -> unit
+    wall_time: float = 0.0
+    coupling: list = field(default_factory=list)
+    coupling_tolerance: float = 0.0
+    warnings: list = field(default_factory=list)
+    messages: dict = field(default_factory=dict)  # component -> [(status, message)]
+    step_check: object = None
+    overruns: int = 0
+    max_lateness: float = 0.0
+    complete: bool = False
+    csv_path: object = None
+
+    def __getitem__(self, name):
+        if name in self.aliases:
+            col, f, o = self.aliases[name]
+            return self.data[:, self.columns.index(col)] * f + o
+        if name in self.columns:
+            return self.data[:, self.columns.index(name)]
+        raise KeyError(f"no recorded signal '{name}' (columns: {', '.join(self.columns)})")
+
+    @property
+    def simulated_time(self):
+        return (self.time[-1] - self.start_time) if len(self.time) else 0.0
+
+    @property
+    def realtime_factor(self):
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def coupling_warnings(self):
+        return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
+
+
+class System:
+    """A loaded, checked system (see module docstring)."""
+
+    def __init__(self, spec, swaps, extra_parameters):
+        self.spec = spec
+        self.name = spec.name
+        self.swaps = dict(swaps or {})
+        self.components = list(spec.components)
+        self.infos = {}
+        for name, comp in spec.components.items():
+            if not Path(comp.source).is_file():
+                raise FileMissingError(f"{spec.ssd_file}: component '{name}' source "
+                                       f"{comp.source}: file not found")
+            self.infos[name] = read_fmu(comp.source)
+        for name, comp in spec.components.items():
+            problems = self._interface_problems(comp, self.infos[name])
+            if problems:
+                what = (f"{name}: swapped FMU {comp.source} does not match the SSD connectors"
+                        if name in self.swaps else f"{spec.ssd_file}: component '{name}' ({comp.source.name}) "
+                        "does not match its FMU")
+                raise MismatchError(f"{what}: " + "; ".join(problems))
+        self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
+        self._resolve_connections()
+        self.parameters = self._resolve_parameters(extra_parameters or {})
+        self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
+        pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in self.links if l.src is not None]
+        self.algebraic_loop = find_cycle(variable_graph(pairs, self.feedthrough))
+        self.order, self._comp_cyclic = component_order(self.components, pairs, self.feedthrough)
+        self.constraints = {n: self._constraint(n) for n in self.components}
+
+    # ------------------------------------------------------------------ checks
+    def _unit(self, comp, name):
+        """Unit object for unit `name` as seen from component `comp` (None = system)."""
+        if name is None:
+            return None
+        if comp is not None:
+            u = self.infos[comp].units.get(name)
+            if u is not None:
+                return u
+        return self.spec.units.get(name)
+
+    def _interface_problems(self, comp, info):
+        problems = []
+        for c in comp.connectors.values():
+            v = info.variables.get(c.name)
+            if v is None:
+                problems.append(f"connector '{c.name}': no such variable in the FMU")
+                continue
+            if c.kind == "inout" or KIND_OF_CAUSALITY.get(c.kind) != v.causality:
+                problems.append(f"connector '{c.name}': kind {c.kind} but the FMU's causality is {v.causality}")
+            if c.type is not None and c.type != v.type:
+                problems.append(f"connector '{c.name}': type {c.type} but the FMU's is {v.type}")
+            if c.unit is not None and c.unit != v.unit:
+                a, b = self.spec.units.get(c.unit), info.units.get(v.unit) if v.unit else None
+                if v.unit is None or a is None or b is None or not a.same(b):
+                    problems.append(f"connector '{c.name}': unit {c.unit} but the FMU's is {v.unit or 'none'}")
+        return problems
+
+    def _effective_unit(self, element, connector):
+        if element is None:
+            c = self.spec.connectors[connector]
+            if c.unit:
+                return c.unit
+            for conn in self.spec.connections:   # from what it is connected to
+                for a, b, x, y in ((conn.start_element, conn.start_connector, conn.end_element, conn.end_connector),
+                                   (conn.end_element, conn.end_connector, conn.start_element, conn.start_connector)):
+                    if a is None and b == connector and x is not None:
+                        return self.infos[x].variables[y].unit
+            return None
+        c = self.spec.components[element].connectors[connector]
+        return c.unit or self.infos[element].variables[connector].unit
+
+    def _kind(self, element, connector):
+        if element is None:
+            return self.spec.connectors[connector].kind
+        return self.spec.components[element].connectors[connector].kind
+
+    def _type(self, element, connector):
+        if element is None:
+            return self.spec.connectors[connector].type or "Real"
+        return self.infos[element].variables[connector].type
+
+    def _resolve_connections(self):
+        where = self.spec.ssd_file
+        fed = {}
+        for conn in self.spec.connections:
+            a = (conn.start_element, conn.start_connector)
+            b = (conn.end_element, conn.end_connector)
+            ka, kb = self._kind(*a), self._kind(*b)
+            if "parameter" in ka.lower() or "parameter" in kb.lower():
+                raise UnsupportedError(f"{where}: connection {conn.label}: parameter connections "
+                                       "are not supported")
+            # direction: component-to-component output -> input; system input -> component input;
+            # component output -> system output (SSP: start/end do not imply direction)
+            if a[0] is not None and b[0] is not None:
+                if (ka, kb) == ("input", "output"):
+                    a, b = b, a
+                elif (ka, kb) != ("output", "input"):
+                    raise MismatchError(f"{where}: connection {conn.label}: connects a {ka} to a {kb}; "
+                                        "one end must be an output and the other an input")
+            elif a[0] is None and b[0] is None:
+                raise UnsupportedError(f"{where}: connection {conn.label}: system-to-system "
+                                       "connections are not supported")
+            else:
+                sys_end, comp_end = (a, b) if a[0] is None else (b, a)
+                ks, kc = self._kind(*sys_end), self._kind(*comp_end)
+                if ks != kc:
+                    raise MismatchError(f"{where}: connection {conn.label}: system connector is "
+                                        f"{ks} but component connector is {kc}")
+                a, b = (sys_end, comp_end) if ks == "input" else (comp_end, sys_end)
+            ta, tb = self._type(*a), self._type(*b)
+            if ta != tb:
+                raise MismatchError(f"{where}: connection {conn.label}: type {ta} -> {tb}")
+            if ta != "Real":
+                raise UnsupportedError(f"{where}: connection {conn.label}: only Real connections "
+                                       f"are supported (this one is {ta})")
+            ua, ub = self._effective_unit(*a), self._effective_unit(*b)
+            tr = conn.transformation
+            if ua != ub and tr is None:
+                Ua, Ub = self._unit(a[0], ua), self._unit(b[0], ub)
+                if Ua is None or Ub is None or not Ua.same(Ub):
+                    hint = (f"; add an ssc:LinearTransformation factor="
+                            f"{Ua.convert(1.0, Ub) - Ua.convert(0.0, Ub):.10g} to convert"
+                            if Ua is not None and Ub is not None and Ua.compatible(Ub) else
+                            " (incompatible dimensions)")
+                    raise MismatchError(f"{where}: connection {conn.label}: unit {ua or 'none'} -> "
+                                        f"{ub or 'none'}{hint}")
+            factor, offset = (tr.factor, tr.offset) if tr else (1.0, 0.0)
+            if b[0] is None:       # component output -> system output
+                self.system_outputs[b[1]] = (a[0], a[1], factor, offset, ub)
+                self.output_aliases[b[1]] = (f"{a[0]}.{a[1]}", factor, offset)
+                continue
+            key = b
+            if key in fed:
+                raise MismatchError(f"{where}: input {b[0]}.{b[1]} is fed by two connections "
+                                    f"({fed[key]} and {conn.label})")
+            fed[key] = conn.label
+            if a[0] is None:
+                self.system_inputs.setdefault(a[1], []).append((b[0], b[1], factor, offset))
+            self.links.append(Link(len(self.links), conn.label, a[0], a[1], b[0], b[1], factor, offset))
+        for name, c in self.spec.connectors.items():
+            if c.kind == "input":
+                self.system_inputs.setdefault(name, [])
+
+    def _resolve_parameters(self, extra):
+        params = {n: {} for n in self.components}
+        ordered = []
+        for name, comp in self.spec.components.items():      # component level first
+            for b in comp.bindings:
+                ordered += [(f"{name}.{v.name}", v) for v in b.values]
+        for b in self.spec.bindings:                         # then system level (overrides)
+            ordered += [(v.name, v) for v in b.values]
+        from .model import ParameterValue
+        for name, value in extra.items():                    # then the caller's overrides
+            t = "Real" if isinstance(value, float) else "Integer" if isinstance(value, int) and \
+                not isinstance(value, bool) else "Boolean" if isinstance(value, bool) else "String"
+            ordered.append((name, ParameterValue(name, t, value, None, "parameter override")))
+        for full, v in ordered:
+            comp, _, var = full.partition(".")
+            if comp not in params or not var:
+                raise UnknownReferenceError(f"{v.origin}: parameter '{full}': no component "
+                                            f"'{comp}' in system '{self.name}'")
+            info = self.infos[comp]
+            fv = info.variables.get(var)
+            if fv is None:
+                raise UnknownReferenceError(f"{v.origin}: parameter '{full}': component '{comp}' "
+                                            f"({info.path.name}) has no variable '{var}'")
+            if fv.causality not in ("parameter", "input"):
+                raise MismatchError(f"{v.origin}: parameter '{full}': the variable's causality is "
+                                    f"{fv.causality}; only parameters and inputs can be set")
+            value = v.value
+            if v.origin == "parameter override" and fv.type == "Real" and v.type == "Integer":
+                value, vtype = float(value), "Real"
+            else:
+                vtype = v.type
+            if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
+                raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
+                                    f"{fv.type} variable")
+            if vtype == "Real" and v.unit and fv.unit and v.unit != fv.unit:
+                us, ut = self.spec.units.get(v.unit), info.units.get(fv.unit) or self.spec.units.get(fv.unit)
+                if us is None or ut is None or not us.compatible(ut):
+                    raise MismatchError(f"{v.origin}: parameter '{full}': unit {v.unit} cannot be "
+                                        f"converted to the variable's unit {fv.unit}")
+                value = us.convert(value, ut)
+            params[comp][var] = value
+        return params
+
+    def _constraint(self, comp):
+        info = self.infos[comp]
+        c = info.constraint
+        value = c.value
+        if c.parameter:
+            if c.parameter in self.parameters[comp]:
+                value = float(self.parameters[comp][c.parameter])
+            elif c.parameter in info.variables and info.variables[c.parameter].start is not None:
+                value = float(info.variables[c.parameter].start)
+        return (c.kind, value, c.parameter)
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, step=None, uniform=False):
+        """The negotiated schedule (steps.Plan); `step` forces the base step (s)."""
+        sources = {n: set() for n in self.components}
+        for l in self.links:
+            sources[l.dst].add(l.src or "")
+        fallback = min([i.default_step for i in self.infos.values() if i.default_step] or [None]) \
+            if any(i.default_step for i in self.infos.values()) else None
+        return steps.negotiate(self.constraints, sources, step, uniform, fallback)
+
+    def describe(self):
+        lines = [f"system '{self.name}' ({self.spec.ssd_file})"]
+        for n in self.components:
+            swapped = " [swapped]" if n in self.swaps else ""
+            lines.append(f"  {n}: {self.spec.components[n].source.name}{swapped}")
+        return "\n".join(lines)
+
+    def default_columns(self):
+        cols = []
+        stim_fed = {(c, v) for targets in self.system_inputs.values() for c, v, _, _ in targets}
+        for n in self.components:
+            for v in self.infos[n].variables.values():
+                if v.type == "Real" and (v.causality == "output" or (n, v.name) in stim_fed):
+                    cols.append(f"{n}.{v.name}")
+        return cols
+
+    def _columns(self, record):
+        if not record:
+            return self.default_columns()
+        cols = []
+        for pattern in record:
+            hits = [f"{n}.{v.name}" for n in self.components for v in self.infos[n].variables.values()
+                    if v.type == "Real" and v.causality in ("output", "input") and
+                    fnmatch.fnmatchcase(f"{n}.{v.name}", pattern)]
+            if pattern in self.system_outputs:
+                hits = [self.output_aliases[pattern][0]]
+            if not hits:
+                raise UnknownReferenceError(f"--record {pattern}: matches no Real input or output")
+            cols += [h for h in hits if h not in cols]
+        for col, _, _ in self.output_aliases.values():   # system outputs are always available
+            if col not in cols:
+                cols.append(col)
+        return cols
+
+    def _stimuli(self, inputs, ticks_time):
+        """{system input: list of values on the tick grid}, and extra links for component inputs."""
+        counts = 2**20
+        for n in self.components:
+            if "counts_per_rev" in self.parameters[n]:
+                counts = float(self.parameters[n]["counts_per_rev"])
+                break
+            v = self.infos[n].variables.get("counts_per_rev")
+            if v is not None and v.start is not None:
+                counts = float(v.start)
+        conv = Converter(lambda name: self.spec.units.get(name) or next(
+            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None), counts)
+        out, extra_links = {}, []
+        items = []
+        for name, spec in (inputs or {}).items():
+            for s in (spec if isinstance(spec, (list, tuple)) else [spec]):
+                items.append((name, s))
+        for name, spec in items:
+            if name in self.system_inputs:
+                unit_name = self._effective_unit(None, name)
+                unit = self._unit(None, unit_name) if unit_name else None
+                if unit is None and unit_name:
+                    targets = self.system_inputs[name]
+                    unit = self._unit(targets[0][0], unit_name) if targets else None
+            elif "." in name and name.split(".", 1)[0] in self.components:
+                comp, var = name.split(".", 1)
+                v = self.infos[comp].variables.get(var)
+                if v is None or v.causality != "input":
+                    raise UnknownReferenceError(f"--input {name}: component '{comp}' has no input '{var}'")
+                if any(l.dst == comp and l.dst_var == var for l in self.links):
+                    raise StimulusError(f"--input {name}: this input is already fed by a connection")
+                unit = self._unit(comp, v.unit)
+            else:
+                known = ", ".join(sorted(self.system_inputs)) or "none"
+                raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
+                                            f"(system inputs: {known})")
+            stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
+                parse_stimulus(name, str(spec), unit, conv)
+            values = np.asarray(stim(ticks_time), dtype=float)
+            if values.shape != ticks_time.shape:
+                values = np.broadcast_to(values, ticks_time.shape)
+            if not np.all(np.isfinite(values)):
+                raise StimulusError(f"--input {name}={spec}: produces non-finite values")
+            key = name.replace(".", "__")
+            out[key] = (out[key] + values) if key in out else values
+            if name not in self.system_inputs and not any(l.dst == name.split(".")[0] and
+                                                          l.dst_var == name.split(".", 1)[1] and
+                                                          l.src_var == key for l in extra_links):
+                comp, var = name.split(".", 1)
+                extra_links.append((key, comp, var))
+        return {k: v.tolist() for k, v in out.items()}, extra_links
+
+    # ------------------------------------------------------------------ running
+    def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
+            output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
+            check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
+            input_file=None):
+        """Simulate and return a Result.
+
+        stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
+        inputs: {system input (or 'comp.input'): stimulus text (see stimuli.py), a
+            callable f(t array in s) -> values in the connector's unit, or a list of those}.
+        input_file: CSV with a time column and columns named after system inputs.
+        step: force the base step (s); uniform: every block at the base step.
+        algorithm: 'gauss-seidel' or 'jacobi'.
+        output_interval: s between recorded rows (rounded to a multiple of the base step).
+        csv: path of a CSV file to stream the rows to.
+        record: glob patterns of 'comp.var' to record (default: all Real outputs).
+        coupling_tolerance: relative defect above which a connection into a continuous
+            block is reported in Result.warnings.
+        check_step: window (s) for a step-doubling check at the start (None: off).
+        real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
+        progress: show a progress bar (True: on a terminal only).
+        """
+        if algorithm not in ALGORITHMS:
+            raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
+        if algorithm == "gauss-seidel" and self.algebraic_loop:
+            raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
+                                     + " -> ".join(self.algebraic_loop)
+                                     + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
+        plan = self.plan(step, uniform)
+        start = float(start_time if start_time is not None else (self.spec.start_time or 0.0))
+        stop = stop_time if stop_time is not None else self.spec.stop_time
+        if stop is None:
+            raise StepError("no stop time: give --stop-time (the SSD has no DefaultExperiment stopTime)")
+        stop = float(stop)
+        span = steps.to_fraction(stop) - steps.to_fraction(start)
+        if span <= 0:
+            raise StepError(f"stop time {stop} s is not after the start time {start} s")
+        n_float = span / plan.base
+        if n_float.denominator != 1:
+            raise StepError(f"the run length {float(span)} s is not a whole number of base steps "
+                            f"({steps.fmt_time(plan.base)})")
+        n_ticks = int(n_float)
+        every = max(1, round(output_interval / float(plan.base))) if output_interval else 1
+        notes = []
+        if output_interval and abs(every * float(plan.base) - output_interval) > 1e-12:
+            notes.append(f"output interval {output_interval} s rounded to {every * float(plan.base):g} s "
+                         "(a whole number of base steps)")
+        columns = self._columns(record)
+        grid = start + (np.arange(n_ticks + 1) * plan.base.numerator) / plan.base.denominator
+        inputs = dict(inputs or {})
+        if input_file:
+            names, units, _ = read_csv_columns(input_file)
+            for col in names[1:]:
+                if col in inputs:
+                    continue
+                inputs[col] = f"csv:{input_file}:{col}"
+        stimuli, extra = self._stimuli(inputs, grid)
+        links = list(self.links)
+        for key, comp, var in extra:
+            links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
+        # system-input links without a stimulus keep the FMU start values
+        links = [l for l in links if l.src is not None or l.src_var in stimuli]
+        links = [Link(i, l.label, l.src, l.src_var, l.dst, l.dst_var, l.factor, l.offset)
+                 for i, l in enumerate(links)]
+
+        n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
+        data = np.full((n_rows, len(columns)), np.nan)
+        times = np.full(n_rows, np.nan)
+        state = {"row": 0}
+        recorder = CsvRecorder(csv, columns) if csv else None
+        bar = ProgressBar(start, stop, enabled=None if progress is True else bool(progress)) \
+            if progress else None
+
+        def on_record(k, t, row):
+            i = state["row"]
+            data[i] = row
+            times[i] = t
+            state["row"] = i + 1
+            if recorder is not None:
+                recorder.write(t, row)
+            if bar is not None:
+                bar.update(t)
+
+        result = Result(times, columns, data, plan, algorithm, start, stop,
+                        aliases=dict(self.output_aliases), csv_path=csv,
+                        coupling_tolerance=coupling_tolerance)
+        result.units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
+        for name, (comp, var, f, o, unit) in self.system_outputs.items():
+            result.units[name] = unit
+        result.warnings += notes
+        instances = {}
+        wall0 = time.perf_counter()
+        engine = None
+        try:
+            for n in self.components:
+                instances[n] = Instance(self.infos[n], n)
+                instances[n].setup(start, stop, self.parameters[n])
+            extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
+            engine = Engine(instances, self.order, plan, links, self.feedthrough, algorithm, start,
+                            n_ticks, every, columns, stimuli, on_record, real_time, extra_out)
+            engine.initialize()
+            if check_step:
+                result.step_check = self._check_step(engine, plan, links, algorithm, start, every,
+                                                     columns, inputs, float(check_step), extra_out)
+                engine.reset_monitor()
+            wall0 = time.perf_counter()
+            engine.run()
+            result.complete = True
+        except OrchestratorError as exc:
+            exc.result = result
+            raise
+        except KeyboardInterrupt as exc:
+            result.warnings.append("interrupted")
+            raise
+        finally:
+            result.wall_time = time.perf_counter() - wall0
+            rows = state["row"]
+            result.time, result.data = times[:rows], data[:rows]
+            if recorder is not None:
+                recorder.close()
+            if bar is not None:
+                bar.close()
+            for n, inst in instances.items():
+                result.messages[n] = list(inst.messages)
+                inst.close()
+            if engine is not None:
+                result.overruns, result.max_lateness = engine.overruns, engine.max_lateness
+                result.coupling = self._coupling(engine, links)
+            for n, msgs in result.messages.items():
+                for status, m in msgs:
+                    if status == "warning":
+                        result.warnings.append(f"{n}: {m}")
+            for c in result.coupling_warnings():
+                result.warnings.append(f"coupling defect of {c.label} reached {c.max_defect:.3g} "
+                                       f"{c.unit} ({100 * c.relative:.2g}% of its peak), above the "
+                                       f"tolerance {100 * coupling_tolerance:.2g}%")
+            if real_time and result.overruns:
+                result.warnings.append(f"real-time pacing: {result.overruns} overruns, worst "
+                                       f"{result.max_lateness * 1e3:.3g} ms late")
+        return result
+
+    def _coupling(self, engine, links):
+        out = []
+        for l in links:
+            kind = self.constraints[l.dst][0]
+            src_kind = self.constraints[l.src][0] if l.src is not None else "stimulus"
+            unit = self.infos[l.dst].variables[l.dst_var].unit or ""
+            # Only a hold between two continuous blocks approximates: a sampled or memoryless
+            # source is piecewise constant on its own schedule and a sampled destination reads
+            # its input at the instant, so there the hold is the model, not an error.
+            checked = kind in ("continuous", "none") and src_kind in ("continuous", "none")
+            out.append(CouplingDefect(l.label, kind, engine.defect[l.index], engine.peak[l.index], unit,
+                                      checked))
+        return out
+
+    def _check_step(self, engine, plan, links, algorithm, start, every, columns, inputs, window,
+                    extra_out):
+        """Step-doubling: run `window` s at the plan and at half its steps from the same saved
+        state; the estimated error of the chosen step is 2*|y_h - y_h/2| (first-order coupling)."""
+        if not all(inst.info.can_get_set_state for inst in engine.instances.values()):
+            raise UnsupportedError("--check-step needs FMUs that can get and set their state")
+        L = plan.hyperperiod
+        n_w = max(L, int(round(window / float(plan.base))) // L * L)
+        n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
+        half = steps.halve(plan)
+        grid2 = start + (np.arange(2 * n_w + 1) * half.base.numerator) / half.base.denominator
+        stim2, _ = self._stimuli(inputs, grid2)
+        rows = {"a": [], "b": []}
+        saved_cb = engine.on_record
+        snap = engine.snapshot()
+        try:
+            engine.on_record = lambda k, t, row: rows["a"].append((t, row))
+            engine.run(0, n_w)
+            engine.restore(snap)
+            eng2 = Engine(engine.instances, self.order, half, links, self.feedthrough, algorithm, start,
+                          2 * n_w, 2 * every, columns, stim2,
+                          lambda k, t, row: rows["b"].append((t, row)), None, extra_out)
+            eng2.load_buffers(*snap[1])
+            eng2.run(0, 2 * n_w)
+            engine.restore(snap, free=True)
+        finally:
+            engine.on_record = saved_cb
+        a = np.array([r for _, r in rows["a"]])
+        b = np.array([r for _, r in rows["b"]])
+        m = min(len(a), len(b))
+        diff = np.abs(a[:m] - b[:m]).max(axis=0) if m else np.zeros(len(columns))
+        span = np.ptp(b[:m], axis=0) if m else np.zeros(len(columns))
+        return {"window": n_w * float(plan.base), "step": float(plan.base),
+                "half_step": float(half.base),
+                "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
+                "range": {c: float(s) for c, s in zip(columns, span)}}
+
+
+def load(path, parameter_set=None, swaps=None, parameters=None):
+    """Read, validate and check a system; returns a System ready to run.
+
+    path: .ssp file, unpacked SSP folder, or .ssd file.
+    parameter_set: name (file stem or ssv:ParameterSet name) or path of an .ssv that
+        replaces the system-level .ssv bindings.
+    swaps: {component: path of a replacement FMU}; its interface is checked against the
+        component's SSD connectors (names, kinds, types, units).
+    parameters: {'comp.var': value} applied after all bindings.
+    """
+    spec = ssp.read_system(path)
+    if parameter_set:
+        ssp.select_parameter_set(spec, parameter_set)
+    for comp, fmu in (swaps or {}).items():
+        if comp not in spec.components:
+            raise UnknownReferenceError(f"--swap {comp}={fmu}: no component '{comp}' in "
+                                        f"{spec.ssd_file} (components: {', '.join(spec.components)})")
+        if not Path(fmu).is_file():
+            raise FileMissingError(f"{fmu}: file not found (--swap {comp})")
+        spec.components[comp].source = Path(fmu).resolve()
+    return System(spec, swaps, parameters)
