@@ -1,0 +1,152 @@
+"""Eigenvalues of the rate loop from the coupled FMUs themselves.
+
+Method: the four rate-loop FMUs (amplifier, valve, motor, structure; rate
+command 0, friction 0) are coupled by the Gauss-Seidel communication step of
+cosim_loop at step h.  Their serialized FMU states give the co-simulation's
+state vector X (amplifier z[5], valve roll-off output, motor [P, w],
+structure x[17]).  Each column of the one-step map Phi_h = dX(t+h)/dX(t) is
+obtained by setting a perturbed state with setFMUstate, taking one coupled
+step and reading the states back (central difference; the map is linear, so
+this is exact up to round-off).  The co-simulation's eigenvalues are
+lambda_k(h) = log(mu_k(Phi_h)) / h; they differ from the continuous ones by
+the zero-order-hold coupling error, which is a power series in h.
+Richardson extrapolation over h, h/2, h/4, ... removes it.
+
+Linearization conditions set in the FMU states: motor sliding with zero
+friction, the step taken between friction samples (t = 1 ms), the limiter in
+its linear regime (perturbations far below its 7.5 mV slewing threshold).
+"""
+import copy
+
+import numpy as np
+
+from . import cases, physics
+from .cosim_loop import Block, case_parameters
+from .linear_model import sort_eigenvalues
+
+RATE_LOOP = ("amplifier", "valve", "motor", "structure")
+T0_NS = 1_000_000          # linearize at t = 1 ms: between two 5 ms friction samples
+
+
+class RateLoopFmus:
+    """The four rate-loop FMUs, with state access as one vector X (units of the blocks)."""
+
+    def __init__(self, case=None):
+        case = case or cases.limit_cycle_case(1.0, overrides=cases.NO_FRICTION)
+        params = case_parameters(case)
+        self.b = {k: Block(k, physics.BUILD_FMUS, f"lin_{k}") for k in RATE_LOOP}
+        for k, blk in self.b.items():
+            blk.initialize(params[k])
+        self.template = {k: blk.get_state() for k, blk in self.b.items()}
+        m = self.template["motor"]["model"]
+        self.motor_sliding = {"stuck": False, "mode": 1, "friction": 0.0, "stop_at": None}
+        if set(self.motor_sliding) - set(m):
+            raise RuntimeError(f"motor FMU state has changed its fields: {sorted(m)}")
+        self.n_struct = len(self.template["structure"]["model"]["x"])
+        self.n = 5 + 1 + 2 + self.n_struct
+        v = {k: blk.vr for k, blk in self.b.items()}
+        self.vr = {"a_in": [v["amplifier"]("rate_command_voltage"), v["amplifier"]("motor_rate")],
+                   "a_out": [v["amplifier"]("valve_current")],
+                   "v_in": [v["valve"]("valve_current")], "v_out": [v["valve"]("flow")],
+                   "m_in": [v["motor"]("flow"), v["motor"]("load_torque")],
+                   "m_out": [v["motor"]("motor_rate")],
+                   "s_in": [v["structure"]("motor_rate"), v["structure"]("disturbance_torque")],
+                   "s_out": [v["structure"]("reaction_torque")]}
+
+    def close(self):
+        for blk in self.b.values():
+            blk.close()
+
+    def set_x(self, x, t_ns=T0_NS):
+        st = copy.deepcopy(self.template)
+        for s in st.values():
+            s["time"] = t_ns * 1e-9
+        st["amplifier"]["model"]["z"] = list(x[0:5])
+        st["valve"]["model"].update(lagged=x[5], spool=x[5])
+        st["motor"]["model"].update(self.motor_sliding, x=list(x[6:8]), tick=t_ns)
+        st["structure"]["model"]["x"] = list(x[8:])
+        for k, blk in self.b.items():
+            blk.set_state(st[k])
+
+    def get_x(self):
+        st = {k: blk.get_state() for k, blk in self.b.items()}
+        return np.concatenate([st["amplifier"]["model"]["z"], [st["valve"]["model"]["lagged"]],
+                               st["motor"]["model"]["x"], st["structure"]["model"]["x"]])
+
+    def step(self, h_ns, t_ns=T0_NS):
+        """One Gauss-Seidel step of the rate loop (rate command 0), as cosim_loop orders it."""
+        a, v, m, s = (self.b[k].fmu for k in RATE_LOOP)
+        t, h = t_ns * 1e-9, h_ns * 1e-9
+        r = self.vr
+        t_r = s.getReal(r["s_out"])[0]
+        a.setReal(r["a_in"], [0.0, m.getReal(r["m_out"])[0]])
+        a.doStep(t, h)
+        v.setReal(r["v_in"], a.getReal(r["a_out"]))
+        v.doStep(t, h)
+        m.setReal(r["m_in"], [v.getReal(r["v_out"])[0], t_r])
+        m.doStep(t, h)
+        s.setReal(r["s_in"], [m.getReal(r["m_out"])[0], 0.0])
+        s.doStep(t, h)
+
+    def step_map(self, h, scale=None):
+        """Phi_h (n x n): the coupled FMUs' one-step map at communication step h [s]."""
+        h_ns = round(h * 1e9)
+        scale = np.full(self.n, 1e-6) if scale is None else scale
+        phi = np.zeros((self.n, self.n))
+        for j in range(self.n):
+            cols = []
+            for sign in (1.0, -1.0):
+                x = np.zeros(self.n)
+                x[j] = sign * scale[j]
+                self.set_x(x)
+                self.step(h_ns)
+                cols.append(self.get_x())
+            phi[:, j] = (cols[0] - cols[1]) / (2 * scale[j])
+        return phi
+
+
+def _match(ref, lam):
+    """Reorder lam to pair each with the nearest entry of ref (greedy, nearest first)."""
+    lam = list(lam)
+    out = np.empty(len(ref), dtype=complex)
+    order = np.argsort([min(abs(r - l) for l in lam) for r in ref])
+    for i in order:
+        k = int(np.argmin([abs(ref[i] - l) for l in lam]))
+        out[i] = lam.pop(k)
+    return out
+
+
+def eigenvalues(h0=1e-4, levels=4, fmus=None):
+    """Richardson-extrapolated eigenvalues [1/s] of the coupled FMUs' rate loop.
+
+    Returns (lam, table): lam sorted like linear_model.eigenvalues; table[h] the raw
+    co-simulation eigenvalues at step h (matched to lam's order)."""
+    own = fmus is None
+    fmus = fmus or RateLoopFmus()
+    try:
+        steps = [h0 / 2 ** k for k in range(levels)]
+        raw = []
+        for h in steps:
+            mu = np.linalg.eigvals(fmus.step_map(h))
+            raw.append(np.log(mu.astype(complex)) / h)
+    finally:
+        if own:
+            fmus.close()
+    base = sort_eigenvalues(raw[-1])
+    raw = [_match(base, r) for r in raw]
+    # Richardson tableau for an error series in h, h^2, ... (step ratio 2)
+    t = [np.array(r) for r in raw]
+    for p in range(1, levels):
+        t = [(2 ** p * t[i + 1] - t[i]) / (2 ** p - 1) for i in range(len(t) - 1)]
+    lam = t[0]
+    # the rigid-body (position) mode is exactly 0 in the continuous model and log(1) = 0 here
+    return lam, dict(zip(steps, raw))
+
+
+def agree(a, b, abs_tol=1e-3, rel_tol=1e-3, knee=100.0):
+    """The cross-check's "three decimal places": per eigenvalue, real and imaginary parts
+    each within abs_tol [1/s] where |lambda| < knee [1/s], within rel_tol * |lambda| above.
+    Returns a boolean array over the (matched) pairs."""
+    a, b = np.asarray(a), _match(np.asarray(a), b)
+    tol = np.where(np.abs(a) < knee, abs_tol, rel_tol * np.abs(a))
+    return (np.abs(a.real - b.real) <= tol) & (np.abs(a.imag - b.imag) <= tol)
