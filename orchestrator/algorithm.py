@@ -53,7 +53,7 @@ class Engine:
 
     def __init__(self, instances, order, plan, links, feedthrough, algorithm, start_time,
                  n_ticks, record_every, columns, stimuli, on_record, realtime=None,
-                 extra_outputs=()):
+                 extra_outputs=(), timing=False):
         """
         instances: {name: runtime.Instance} in SSD order.
         order: Gauss-Seidel component order; plan: steps.Plan.
@@ -61,6 +61,8 @@ class Engine:
         stimuli: {system input name: list of values on the tick grid 0..n_ticks}.
         columns: ['comp.var', ...] recorded every `record_every` ticks via on_record(k, t, row).
         realtime: None or the real-time factor (1.0 = wall clock = simulated time).
+        timing: measure the wall time spent inside FMU calls (self.fmu_time[0], s); costs
+            two clock reads per call, which count as master time.
         extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
         """
         self.instances = instances
@@ -80,6 +82,8 @@ class Engine:
         self.defect = [0.0] * len(links)
         self.peak = [0.0] * len(links)
         self.used = [0.0] * len(links)
+        self.timing = timing
+        self.fmu_time = [0.0]
         self.stimuli = stimuli
         idx = {n: i for i, n in enumerate(self.names)}
         self.idx = idx
@@ -161,17 +165,22 @@ class Engine:
                       f"I{n}[{j}] = v"]
         return [ind + x for x in lines]
 
+    def _call(self, ind, n, fn, what):
+        """Lines for one FMU call `fn` (expression) with status check, optionally timed."""
+        if self.timing:
+            return [ind + "a0 = clock()", ind + f"s = {fn}", ind + "ft += clock() - a0",
+                    ind + f"if s > 1: fail({n}, '{what}', s, t)"]
+        return [ind + f"s = {fn}", ind + f"if s > 1: fail({n}, '{what}', s, t)"]
+
     def _set_code(self, dst, ind):
         n = self.idx[dst]
         if not self.in_vars[dst]:
             return []
-        return [ind + f"s = SR{n}(C{n}, IV{n}, NI{n}, I{n})",
-                ind + f"if s > 1: fail({n}, 'fmi2SetReal', s, t)"]
+        return self._call(ind, n, f"SR{n}(C{n}, IV{n}, NI{n}, I{n})", "fmi2SetReal")
 
     def _get_code(self, comp, ind):
         n = self.idx[comp]
-        return [ind + f"s = GR{n}(C{n}, OV{n}, NO{n}, O{n})",
-                ind + f"if s > 1: fail({n}, 'fmi2GetReal', s, t)"]
+        return self._call(ind, n, f"GR{n}(C{n}, OV{n}, NO{n}, O{n})", "fmi2GetReal")
 
     def _comm_code(self, due, ind):
         """Communication point for the due components."""
@@ -190,8 +199,7 @@ class Engine:
         for c in [c for c in self.names if c in due]:
             n = self.idx[c]
             h = f"dbl((min({self.plan.blocks[c].factor}, KN - k) * NUM) / DEN)" if tail else f"H{n}"
-            code += [ind + f"s = DS{n}(C{n}, ct, {h}, TRUE)",
-                     ind + f"if s > 1: fail({n}, 'fmi2DoStep', s, t)"]
+            code += self._call(ind, n, f"DS{n}(C{n}, ct, {h}, TRUE)", "fmi2DoStep")
         for c in [c for c in self.names if c in due]:
             if self.post_read[c]:
                 code += self._get_code(c, ind)
@@ -236,11 +244,11 @@ class Engine:
         return "\n".join(code)
 
     def _monitor_prologue(self, ind):
-        return [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
+        return [ind + "ft = FT[0]"] + [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
                 for l in self.links]
 
     def _monitor_epilogue(self, ind):
-        return [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
+        return [ind + "FT[0] = ft"] + [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
                 for l in self.links] or [ind + "pass"]
 
     def _final_source(self):
@@ -282,7 +290,7 @@ class Engine:
               "clock": time.perf_counter, "sleep": time.sleep, "W": [0.0],
               "RT": self.realtime or 1.0, "SLACK": float(base) / (self.realtime or 1.0),
               "late": self._late, "min": min, "U": self.used, "INF": math.inf,
-              "dbl": ctypes.c_double, "TRUE": ctypes.c_int(1)}
+              "dbl": ctypes.c_double, "TRUE": ctypes.c_int(1), "FT": self.fmu_time}
         for c, n in self.idx.items():
             raw = self.instances[c].raw
             ns.update({f"C{n}": raw.c, f"DS{n}": raw.do_step, f"GR{n}": raw.get_real,

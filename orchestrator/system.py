@@ -72,6 +72,14 @@ class Result:
     max_lateness: float = 0.0
     complete: bool = False
     csv_path: object = None
+    fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
+
+    @property
+    def master_overhead(self):
+        """Fraction of the run's wall time spent outside FMU calls (timing=True), else None."""
+        if self.fmu_time is None or self.wall_time <= 0:
+            return None
+        return max(0.0, 1.0 - self.fmu_time / self.wall_time)
 
     def __getitem__(self, name):
         if name in self.aliases:
@@ -391,7 +399,7 @@ class System:
     def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
-            input_file=None):
+            input_file=None, timing=False):
         """Simulate and return a Result.
 
         stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
@@ -408,6 +416,7 @@ class System:
         check_step: window (s) for a step-doubling check at the start (None: off).
         real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
         progress: show a progress bar (True: on a terminal only).
+        timing: measure the time spent inside FMU calls (Result.fmu_time, s).
         """
         if algorithm not in ALGORITHMS:
             raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
@@ -486,12 +495,14 @@ class System:
                 instances[n].setup(start, stop, self.parameters[n])
             extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
             engine = Engine(instances, self.order, plan, links, self.feedthrough, algorithm, start,
-                            n_ticks, every, columns, stimuli, on_record, real_time, extra_out)
+                            n_ticks, every, columns, stimuli, on_record, real_time, extra_out,
+                            timing)
             engine.initialize()
             if check_step:
                 result.step_check = self._check_step(engine, plan, links, algorithm, start, every,
                                                      columns, inputs, float(check_step), extra_out)
                 engine.reset_monitor()
+            engine.fmu_time[0] = 0.0
             wall0 = time.perf_counter()
             engine.run()
             result.complete = True
@@ -514,6 +525,7 @@ class System:
                 inst.close()
             if engine is not None:
                 result.overruns, result.max_lateness = engine.overruns, engine.max_lateness
+                result.fmu_time = engine.fmu_time[0] if timing else None
                 result.coupling = self._coupling(engine, links)
             for n, msgs in result.messages.items():
                 for status, m in msgs:

@@ -1,0 +1,258 @@
+"""Command line: `python -m orchestrator {run,plan,check} SSP ...`.
+
+A thin layer over the Python API (system.py).  Errors print one line
+`error: ...` on stderr and exit with the error's code (errors.py); --debug
+shows the traceback instead.  A run that fails mid-way keeps its CSV.
+"""
+import argparse
+import math
+import sys
+import traceback
+
+from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError
+
+EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
+5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
+8 step refused, 9 algebraic loop, 10 FMU error, 11 non-finite value, 12 bad stimulus,
+13 unsupported SSP feature, 130 interrupted"""
+
+STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
+ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], const:VALUE, csv:FILE[:COLUMN].
+Values may carry units (rad, deg, mdeg, arcsec, counts = encoder counts, ft.lbf, N.m, ...),
+e.g. position_command=step:3counts@0"""
+
+
+def _key_value(text, what):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"{what} '{text}': expected NAME=VALUE")
+    k, v = text.split("=", 1)
+    return k.strip(), v.strip()
+
+
+def _param_value(text):
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _add_system_args(p):
+    p.add_argument("ssp", help="system: .ssp package, unpacked folder, or .ssd file "
+                               "(pkg.ssp#Other.ssd selects another SSD)")
+    p.add_argument("--parameter-set", metavar="NAME",
+                   help="parameter set (.ssv stem or ParameterSet name in the package, or a path) "
+                        "replacing the system-level .ssv bindings")
+    p.add_argument("--parameter", action="append", default=[], metavar="COMP.VAR=VALUE",
+                   help="override one parameter after all bindings (repeatable)")
+    p.add_argument("--swap", action="append", default=[], metavar="COMP=FMU",
+                   help="replace a component's FMU for this run; its interface must match the "
+                        "SSD connectors (repeatable)")
+    p.add_argument("--step", type=float, metavar="S",
+                   help="force the base step in s (refused if it breaks a block's constraint)")
+    p.add_argument("--uniform", action="store_true",
+                   help="step every block at the base step (no multi-rate)")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="python -m orchestrator",
+        description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
+                    "multi-rate, fixed-step master.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check}")
+    sub.required = True
+
+    p = sub.add_parser("plan", help="print the negotiated schedule (each block, its constraint, its step)",
+                       description="Print the negotiated schedule: each block, its declared step "
+                                   "constraint (after parameters) and the step it will take.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_system_args(p)
+
+    p = sub.add_parser("check", help="read and check a system without running it",
+                       description="Validate the SSP (schema, components, connectors, units, "
+                                   "parameters, swaps) and print what was found.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_system_args(p)
+
+    p = sub.add_parser("run", help="simulate the system",
+                       description="Simulate the system and write the results.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_system_args(p)
+    p.add_argument("--stop-time", type=float, metavar="S", help="stop time in s (default: the SSD's)")
+    p.add_argument("--start-time", type=float, metavar="S", help="start time in s (default: the SSD's or 0)")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="coupling scheme (default gauss-seidel: feedthrough evaluated in dependency order)")
+    p.add_argument("--input", action="append", default=[], metavar="NAME=KIND:ARGS", help=STIMULUS_HELP)
+    p.add_argument("--input-file", metavar="CSV",
+                   help="CSV with a time column (s) and columns named after system inputs "
+                        "(optionally 'name [unit]'); linear interpolation")
+    p.add_argument("--output-interval", type=float, default=0.01, metavar="S",
+                   help="time between recorded rows in s (default 0.01)")
+    p.add_argument("--csv", metavar="FILE", help="stream results to this CSV (time,<comp>.<var>,...)")
+    p.add_argument("--record", action="append", default=[], metavar="PATTERN",
+                   help="record these 'comp.var' (glob) or system outputs (default: all outputs)")
+    p.add_argument("--plot", metavar="PNG", help="write a Fig. 9-style plot of the system outputs")
+    p.add_argument("--summary", action="store_true",
+                   help="print step, wall time, real-time factor and limit-cycle amplitude/period")
+    p.add_argument("--coupling-tolerance", type=float, default=0.2, metavar="REL",
+                   help="warn when a connection's largest per-step defect exceeds this fraction of "
+                        "its peak value (default 0.2)")
+    p.add_argument("--check-step", type=float, nargs="?", const=1.0, metavar="WINDOW_S",
+                   help="step-doubling check over the first WINDOW_S s (default 1) using FMU state "
+                        "save/restore; reports the estimated error of the chosen step")
+    p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
+                   help="pace the run at FACTOR x wall clock (default 1); reports overruns")
+    p.add_argument("--profile", action="store_true",
+                   help="measure time inside FMU calls and report the master's overhead")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
+    return parser
+
+
+def _load(args):
+    from .system import load
+    swaps = dict(_key_value(s, "--swap") for s in args.swap)
+    params = {k: _param_value(v) for k, v in (_key_value(s, "--parameter") for s in args.parameter)}
+    return load(args.ssp, parameter_set=args.parameter_set, swaps=swaps, parameters=params)
+
+
+def cmd_plan(args, out):
+    system = _load(args)
+    plan = system.plan(step=args.step, uniform=args.uniform)
+    print(f"system '{system.name}': {system.spec.ssd_file}", file=out)
+    print(plan.describe(), file=out)
+    return 0
+
+
+def cmd_check(args, out):
+    system = _load(args)
+    print(system.describe(), file=out)
+    print(f"  connections: {len(system.links)} into components, {len(system.system_outputs)} to "
+          f"system outputs", file=out)
+    print(f"  system inputs: {', '.join(system.system_inputs) or 'none'}; outputs: "
+          f"{', '.join(system.system_outputs) or 'none'}", file=out)
+    n = sum(len(p) for p in system.parameters.values())
+    print(f"  parameters applied: {n}", file=out)
+    if system.algebraic_loop:
+        print("  algebraic loop: " + " -> ".join(system.algebraic_loop) + " (Jacobi only)", file=out)
+    print(f"  Gauss-Seidel order: {', '.join(system.order)}", file=out)
+    print(system.plan(step=args.step, uniform=args.uniform).describe(), file=out)
+    return 0
+
+
+def _summary(system, result, args, out):
+    from .observers import limit_cycle_summary
+    from .plot import DISPLAY
+    plan = result.plan
+    print(f"{system.name}: {result.simulated_time:g} s simulated in {result.wall_time:.3f} s wall "
+          f"({result.realtime_factor:.1f}x real time), {result.algorithm}", file=out)
+    print(f"  step chosen: base {plan.base_step * 1e3:g} ms; " + ", ".join(
+        f"{b.name} {plan.step_of(b.name) * 1e3:g} ms" for b in plan.blocks.values()), file=out)
+    if result.fmu_time is not None:
+        print(f"  time inside FMU calls {result.fmu_time:.3f} s, master overhead "
+              f"{100 * result.master_overhead:.1f}%", file=out)
+    signals = []
+    for label, name in (("pressure", "pressure"), ("axis rate", "axis_rate"),
+                        ("valve current", "valve_current"), ("encoder counts", "encoder_counts")):
+        col = name if name in result.aliases else next(
+            (c for c in result.columns if c.endswith("." + name)), None)
+        if col is None:
+            continue
+        unit = result.units.get(col) or ""
+        signals.append((label, col, unit))
+    if signals:
+        # show angles and rates in deg (the paper's units)
+        class Shown:
+            def __init__(self, r):
+                self.r, self.time = r, r.time
+
+            def __getitem__(self, name):
+                u = result.units.get(name)
+                return self.r[name] * (DISPLAY[u][1] if u in DISPLAY else 1.0)
+        shown = [(l, c, DISPLAY[u][0] if u in DISPLAY else u) for l, c, u in signals]
+        t0, t1 = result.start_time, result.time[-1] if len(result.time) else result.stop_time
+        print(f"  limit cycle over the last half ({(t0 + t1) / 2:g}-{t1:g} s):", file=out)
+        lines, _, _ = limit_cycle_summary(Shown(result), shown)
+        for line in lines:
+            print("  " + line, file=out)
+    checked = [c for c in result.coupling if c.checked]
+    if checked:
+        worst = max(checked, key=lambda c: c.relative)
+        print(f"  largest coupling defect (continuous-to-continuous): {worst.label} "
+              f"{worst.max_defect:.3g} {worst.unit} ({100 * worst.relative:.2g}% of its peak; "
+              f"tolerance {100 * result.coupling_tolerance:.2g}%)", file=out)
+    if result.step_check:
+        sc = result.step_check
+        items = [(n, e, sc["range"].get(n, 0.0)) for n, e in sc["error"].items()]
+        rel = [(n, e / r if r > 0 else 0.0, e) for n, e, r in items]
+        n, r, e = max(rel, key=lambda x: x[1])
+        print(f"  step-doubling check over {sc['window']:g} s (step {sc['step'] * 1e3:g} ms vs "
+              f"{sc['half_step'] * 1e3:g} ms): largest estimated error {e:.3g} "
+              f"{result.units.get(n) or ''} in {n} ({100 * r:.2g}% of its range)", file=out)
+    if args.real_time:
+        print(f"  real-time pacing x{args.real_time:g}: {result.overruns} overruns"
+              + (f", worst {result.max_lateness * 1e3:.3g} ms late" if result.overruns else ""), file=out)
+    files = [f for f in (args.csv, args.plot) if f]
+    if files:
+        print("  wrote " + ", ".join(files), file=out)
+
+
+def cmd_run(args, out):
+    system = _load(args)
+    inputs = {}
+    for spec in args.input:
+        name, value = _key_value(spec, "--input")
+        inputs.setdefault(name, []).append(value)
+    progress = False if args.quiet else True
+    try:
+        result = system.run(stop_time=args.stop_time, start_time=args.start_time, inputs=inputs,
+                             input_file=args.input_file, step=args.step, uniform=args.uniform,
+                             algorithm=args.algorithm, output_interval=args.output_interval,
+                             csv=args.csv, record=args.record or None,
+                             coupling_tolerance=args.coupling_tolerance, check_step=args.check_step,
+                             real_time=args.real_time, progress=progress, timing=args.profile)
+    except OrchestratorError as exc:
+        if exc.result is not None and args.csv:
+            exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "
+                        f"kept in {args.csv})",)
+        raise
+    if not args.quiet:
+        for w in result.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+    if args.plot:
+        from .plot import figure_9
+        figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
+                 f"({result.algorithm}, base step {result.plan.base_step * 1e3:g} ms)")
+    if args.summary:
+        _summary(system, result, args, out)
+    return 0
+
+
+def main(argv=None, out=None):
+    out = out or sys.stdout
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check}[args.command](args, out)
+    except OrchestratorError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return INTERRUPTED_EXIT_CODE
+    except Exception as exc:   # a bug, not bad input: say so briefly
+        if args.debug:
+            traceback.print_exc()
+        else:
+            print(f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
+                  "traceback)", file=sys.stderr)
+        return 1
