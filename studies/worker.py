@@ -1,0 +1,83 @@
+"""The per-run task: simulate one run of a study in the worker process that executes it.
+
+A task receives the system package itself (the .ssp file's bytes, scattered once
+to every worker) rather than a path, so it runs on any machine of a cluster.
+Each worker process writes the package once into a temporary folder, named by
+the bytes' SHA-256, and reuses it for all its runs (the orchestrator also
+extracts the FMUs once per process); every run instantiates fresh FMUs.
+"""
+import atexit
+import hashlib
+import math
+import os
+import shutil
+import socket
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+_PACKAGES = {}          # sha256 -> path of the package file in this process
+_ROOT = None
+
+
+def package_path(data, digest=None):
+    """Path of a file holding the package bytes `data` (written once per process)."""
+    global _ROOT
+    digest = digest or hashlib.sha256(data).hexdigest()
+    path = _PACKAGES.get(digest)
+    if path is not None and path.is_file():
+        return path
+    if _ROOT is None:
+        _ROOT = Path(tempfile.mkdtemp(prefix="studies_"))
+        atexit.register(shutil.rmtree, _ROOT, True)
+    path = _ROOT / f"{digest}.ssp"
+    tmp = path.with_suffix(".part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+    _PACKAGES[digest] = path
+    return path
+
+
+def one_line(exc):
+    """A one-line description of an exception: its type and first message line."""
+    text = str(exc).strip().splitlines()
+    text = text[0] if text else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def simulate(package, experiment, values, figures, digest=None):
+    """Run one simulation; returns a dict with status, message, figures, wall_time.
+
+    package: the .ssp bytes; experiment: Study.experiment(); values: the run's
+    varied parameters {"comp.var": value}; figures: list of spec.Figure.
+    wall_time is the run's wall-clock time in s in the worker (load, simulate,
+    extract).  A run that fails (an FMU error at initialization, a non-finite
+    output, anything raised) is returned with status "failed" and the message,
+    never raised, so one bad run does not stop a study.
+    """
+    import orchestrator
+    from . import figures as figs
+    t0 = time.perf_counter()
+    out = {"status": "ok", "message": "", "figures": {}, "wall_time": math.nan,
+           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    try:
+        path = package_path(package, digest)
+        params = dict(experiment.get("fixed") or {})
+        params.update(values)
+        system = orchestrator.load(path, parameter_set=experiment.get("parameter_set"),
+                                   parameters=params)
+        result = system.run(stop_time=experiment["stop_time"],
+                            start_time=experiment.get("start_time"),
+                            inputs=dict(experiment.get("stimulus") or {}),
+                            step=experiment.get("step"), algorithm=experiment["algorithm"],
+                            output_interval=experiment["output_interval"])
+        out["figures"] = figs.extract(result, figures)
+    except orchestrator.OrchestratorError as exc:
+        out.update(status="failed", message=one_line(exc))
+    except Exception as exc:     # a bug or an unexpected library error: still one row
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+        out.update(status="failed", message=one_line(exc) + where)
+    out["wall_time"] = time.perf_counter() - t0
+    return out
