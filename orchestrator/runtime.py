@@ -164,10 +164,22 @@ class Raw:
             f.restype = ctypes.c_int
 
 
+# Messages are routed by instance name: pythonfmu's binaries deliver every instance's
+# messages through the logger of whichever instance they hold, not always its own.
+_LIVE = {}
+
+
+def _route(env, instance, status, category, message):
+    name = instance.decode("utf-8", "replace") if instance else ""
+    target = _LIVE.get(name)
+    if target is not None:
+        target._log(status, message)
+
+
 class Instance:
     """One instantiated co-simulation FMU (fmpy FMU2Slave) of a component."""
 
-    def __init__(self, info, name, logging_on=False):
+    def __init__(self, info, name, logging_on=True):
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
                                fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
         from fmpy import calloc, free
@@ -176,7 +188,7 @@ class Instance:
         self.name = name
         self.messages = []           # (status name, message) as logged by the FMU
         self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._cb.logger = fmi2CallbackLoggerTYPE(_route)
         self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(self._cb))
@@ -186,6 +198,7 @@ class Instance:
         except Exception as exc:
             raise FmuError(f"{info.path}: cannot load the FMU's binary ({exc})") from None
         self._freed = False
+        _LIVE[name] = self
         try:
             self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
         except Exception:
@@ -194,13 +207,17 @@ class Instance:
             raise FmuError(self._reason(f"{name} ({info.path}): fmi2Instantiate failed")) from None
         self.raw = Raw(self.fmu)
 
-    def _log(self, env, instance, status, category, message):
+    def _log(self, status, message):
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status), text))
 
     def _reason(self, prefix):
-        bad = [m for s, m in self.messages if s in ("discard", "error", "fatal")]
-        return f"{prefix}: {bad[-1]}" if bad else prefix
+        """`prefix` plus the FMU's own reason: its last logged error that is not a generic
+        wrapper message (pythonfmu adds 'Fatal py exception ...' after the block's own line)."""
+        bad = [" ".join(m.split()) for s, m in self.messages if s in ("discard", "error", "fatal")]
+        specific = [m for m in bad if not m.startswith("Fatal py exception")]
+        reason = (specific or bad or [None])[-1]
+        return f"{prefix}: {reason}" if reason else prefix
 
     def call(self, what, fn, *args):
         """Call an fmpy FMU2Slave method; FmuError with the FMU's logged reason on failure."""
@@ -255,6 +272,8 @@ class Instance:
         if self._freed:
             return
         self._freed = True
+        if _LIVE.get(self.name) is self:
+            del _LIVE[self.name]
         try:
             self.fmu.terminate()
         except Exception:

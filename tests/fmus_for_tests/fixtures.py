@@ -39,9 +39,16 @@ def system(ssp_file):
 
 
 def build_test_fmu(script, out_file, prefix, modules=()):
-    sys.path.insert(0, str(ROOT))
-    from fmus.build import build_fmu
-    return build_fmu(script, list(modules), out_file, prefix)
+    """Build with fmus/build.py in a separate process: pythonfmu's builder imports the
+    script, which must not leave a module of that name in the test process."""
+    code = ("import sys, json; from fmus.build import build_fmu; a = json.loads(sys.argv[1]); "
+            "build_fmu(a['script'], a['modules'], a['out'], a['prefix'])")
+    import json
+    import subprocess
+    args = json.dumps({"script": str(script), "modules": [str(m) for m in modules],
+                       "out": str(out_file), "prefix": prefix})
+    subprocess.run([sys.executable, "-c", code, args], cwd=ROOT, check=True, capture_output=True)
+    return Path(out_file)
 
 
 @pytest.fixture(scope="session")

@@ -108,9 +108,11 @@ def ssd_text(blocks=BLOCKS, connectors=None, connections=None, system_connectors
     component_bindings = component_bindings or {}
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<ssd:SystemStructureDescription version="1.0" name="antenna_servo" {NS}>',
-           '  <ssd:System name="antenna_servo">', '    <ssd:Connectors>']
-    out += ["    " + _connector(*c).strip() for c in system_connectors]
-    out.append('    </ssd:Connectors>')
+           '  <ssd:System name="antenna_servo">']
+    if system_connectors:
+        out.append('    <ssd:Connectors>')
+        out += ["    " + _connector(*c).strip() for c in system_connectors]
+        out.append('    </ssd:Connectors>')
     if binding or inline_parameters:
         out.append('    <ssd:ParameterBindings>')
         if binding:
@@ -124,9 +126,10 @@ def ssd_text(blocks=BLOCKS, connectors=None, connections=None, system_connectors
     for b in blocks:
         src = sources.get(b, f"resources/{b}.fmu")
         out.append(f'      <ssd:Component name="{b}" source={quoteattr(src)}>')
-        out.append('        <ssd:Connectors>')
-        out += [_connector(*c) for c in connectors.get(b, [])]
-        out.append('        </ssd:Connectors>')
+        if connectors.get(b):
+            out.append('        <ssd:Connectors>')
+            out += [_connector(*c) for c in connectors.get(b, [])]
+            out.append('        </ssd:Connectors>')
         if b in component_bindings:
             body = ssv_text(b, component_bindings[b]).split("\n", 1)[1]
             out.append('        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'

@@ -1,0 +1,183 @@
+"""Running systems: schedules, coupling schemes, stimuli, monitor, recorder, state restore."""
+import math
+
+import numpy as np
+import pytest
+
+import orchestrator
+from orchestrator import errors
+from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu, package, ssp_file, system  # noqa: F401
+from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
+
+STEP = {"position_command": "step:3counts@0"}
+COUNT = 2 * math.pi / 2**20
+
+
+def test_multi_rate_equals_single_rate_under_gauss_seidel(system):
+    # The controller holds its output between samples and the DAC is memoryless, so stepping
+    # them every 50 ms must give exactly what stepping them every 1 ms gives.
+    a = system.run(stop_time=1.0, inputs=STEP)
+    b = system.run(stop_time=1.0, inputs=STEP, uniform=True)
+    assert a.plan.blocks["controller"].factor == 50 and b.plan.blocks["controller"].factor == 1
+    assert a.columns == b.columns
+    np.testing.assert_array_equal(a.data, b.data)
+    assert np.ptp(a["pressure"]) > 10      # the step did drive the loop
+
+
+def _dac(u):
+    """The DAC as its docstring specifies: 19.48 V per deg/s, 12 bits over +-10 V, round half up."""
+    lsb = 20.0 / 4096
+    return np.clip(np.floor(np.asarray(u) * 19.48 / lsb + 0.5), -2048, 2047) * lsb
+
+
+def test_gauss_seidel_has_no_feedthrough_delay_and_jacobi_one_step(system):
+    rec = ["controller.rate_command", "dac.voltage", "amplifier.rate_command_voltage"]
+    gs = system.run(stop_time=2.0, inputs=STEP, output_interval=0.05, record=rec)
+    ja = system.run(stop_time=2.0, inputs=STEP, output_interval=0.05, record=rec, algorithm="jacobi")
+    # GS: the DAC converts the controller's output of the same instant (rows are 50 ms apart)
+    np.testing.assert_array_equal(gs["dac.voltage"], _dac(gs["controller.rate_command"]))
+    np.testing.assert_array_equal(gs["amplifier.rate_command_voltage"], gs["dac.voltage"])
+    # Jacobi: the DAC's output lags the controller's by one controller period
+    u, v = ja["controller.rate_command"], ja["dac.voltage"]
+    np.testing.assert_array_equal(v[1:], _dac(u[:-1]))
+    assert np.any(v != _dac(u))
+    assert np.ptp(u) > 0
+
+
+def test_coupling_defect_equals_the_largest_change_over_one_step(system):
+    # Recording every base step, the defect of valve.flow -> motor.flow (motor stepped every
+    # 1 ms with the flow of the step's start) is the largest change of the flow over a step.
+    r = system.run(stop_time=1.0, inputs=STEP, output_interval=0.001, record=["valve.flow", "motor.flow"])
+    (c,) = [c for c in r.coupling if c.label == "valve.flow -> motor.flow"]
+    expected = np.max(np.abs(np.diff(r["valve.flow"])))
+    assert c.max_defect == pytest.approx(expected, rel=1e-12)
+    assert c.peak == pytest.approx(np.max(np.abs(r["valve.flow"])), rel=1e-12)
+    assert c.checked and c.unit == "in3/s"
+    # a sampled source is exact by construction: not checked against the tolerance
+    (s,) = [c for c in r.coupling if c.label.startswith("dac.voltage")]
+    assert not s.checked
+
+
+def test_coupling_tolerance_warns(system):
+    r = system.run(stop_time=0.5, inputs=STEP, coupling_tolerance=1e-6)
+    assert any("coupling defect of valve.flow -> motor.flow" in w for w in r.warnings)
+    r = system.run(stop_time=0.5, inputs=STEP, coupling_tolerance=10.0)
+    assert not any("coupling defect" in w for w in r.warnings)
+
+
+def test_stimuli_with_units(system):
+    rec = ["controller.position_command", "structure.disturbance_torque"]
+    r = system.run(stop_time=0.6, output_interval=0.05, record=rec,
+                   inputs={"position_command": ["step:3counts@0.2", "ramp:0.001deg/s@0.1~0.4"],
+                           "disturbance_torque": "sine:100N.m,2,90"})
+    t = r.time
+    # the controller samples its input every 50 ms, recorded rows are on those instants
+    expected = np.where(t >= 0.2 - 1e-12, 3 * COUNT, 0) + math.radians(0.001) * (np.clip(t, 0.1, 0.4) - 0.1)
+    np.testing.assert_allclose(r["controller.position_command"], expected, rtol=1e-12, atol=1e-18)
+    ftlbf = 1.3558179483314004
+    np.testing.assert_allclose(r["structure.disturbance_torque"],
+                               100 / ftlbf * np.sin(2 * math.pi * 2 * t + math.pi / 2), rtol=1e-9, atol=1e-9)
+
+
+def test_csv_input_file(system, tmp_path):
+    f = tmp_path / "in.csv"
+    f.write_text("time,position_command [deg]\n0,0\n1,0.001\n")
+    r = system.run(stop_time=1.0, output_interval=0.05, input_file=f, record=["controller.position_command"])
+    np.testing.assert_allclose(r["controller.position_command"], np.radians(0.001 * r.time), rtol=1e-9)
+
+
+def test_bad_stimuli(system):
+    with pytest.raises(errors.UnknownReferenceError, match=r"no system input 'speed'"):
+        system.run(stop_time=0.1, inputs={"speed": "step:1@0"})
+    with pytest.raises(errors.StimulusError, match=r"unit 'psi' cannot be converted to 'rad'"):
+        system.run(stop_time=0.1, inputs={"position_command": "step:1psi@0"})
+    with pytest.raises(errors.StimulusError, match=r"unknown stimulus kind 'square'"):
+        system.run(stop_time=0.1, inputs={"position_command": "square:1@0"})
+
+
+def test_csv_streams_what_the_api_returns(system, tmp_path):
+    out = tmp_path / "r.csv"
+    r = system.run(stop_time=1.0, inputs=STEP, csv=out)
+    from fmpy.util import read_csv
+    table = read_csv(str(out))
+    assert list(table.dtype.names) == ["time", *r.columns]
+    np.testing.assert_array_equal(table["time"], r.time)
+    for name in r.columns:
+        np.testing.assert_array_equal(table[name], r[name])
+    assert r.time[-1] == 1.0 and len(r.time) == 101
+
+
+def test_system_outputs_are_aliases_with_their_transformation(system):
+    r = system.run(stop_time=0.2, inputs=STEP)
+    np.testing.assert_array_equal(r["axis_rate"], r["structure.encoder_rate"])
+    assert r.units["pressure"] == "psi"
+
+
+def test_step_doubling_check_restores_the_state_exactly(system):
+    plain = system.run(stop_time=1.0, inputs=STEP)
+    checked = system.run(stop_time=1.0, inputs=STEP, check_step=0.5)
+    np.testing.assert_array_equal(plain.data, checked.data)
+    sc = checked.step_check
+    assert sc["window"] == 0.5 and sc["half_step"] == sc["step"] / 2
+    err = sc["error"]["motor.pressure"]
+    assert 0 < err < 0.5 * sc["range"]["motor.pressure"]
+
+
+def test_runs_repeat_in_one_process(system):
+    a = system.run(stop_time=0.3, inputs=STEP)
+    b = system.run(stop_time=0.3, inputs=STEP)
+    np.testing.assert_array_equal(a.data, b.data)
+
+
+def test_forced_step_and_refusal(system):
+    r = system.run(stop_time=0.2, inputs=STEP, step=0.0005)
+    assert r.plan.base_step == 0.0005 and r.complete
+    with pytest.raises(errors.StepError, match=r"exceeds amplifier's largest accurate step"):
+        system.run(stop_time=0.2, step=0.002)
+
+
+def test_real_time_pacing_reports_overruns(system):
+    r = system.run(stop_time=0.1, inputs=STEP, real_time=1.0)
+    assert r.complete and isinstance(r.overruns, int) and r.overruns >= 0
+
+
+def test_bad_parameter_fails_initialization_with_the_fmus_reason(ssp_file):
+    sysm = orchestrator.load(ssp_file, parameters={"valve.rolloff_time_constant": -1.0})
+    with pytest.raises(errors.FmuError, match=r"valve \(valve.fmu\): fmi2ExitInitializationMode returned "
+                                              r"\w+: .*rolloff_time_constant"):
+        sysm.run(stop_time=0.1)
+
+
+def _nan_package(tmp_path, nan_fmu, mode):
+    pkg = write_package(tmp_path / "p", FMU_DIR)
+    (pkg / "resources" / "nan_source.fmu").write_bytes(nan_fmu.read_bytes())
+    text = ssd_text(blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
+                                                            "valve": CONNECTORS["valve"]},
+                    connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
+                    sources={"source": "resources/nan_source.fmu"}, binding=None,
+                    transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
+                    inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5})
+    (pkg / "SystemStructure.ssd").write_text(text)
+    return pkg
+
+
+@pytest.mark.parametrize("mode,error,code", [(0, errors.NonFiniteError, 11), (1, errors.FmuError, 10)])
+def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode, error, code):
+    pkg = _nan_package(tmp_path, nan_source_fmu, mode)
+    sysm = orchestrator.load(pkg)
+    out = tmp_path / "partial.csv"
+    with pytest.raises(error) as info:
+        sysm.run(stop_time=1.0, csv=out)
+    assert info.value.exit_code == code
+    msg = str(info.value)
+    assert "source (nan_source.fmu)" in msg and "t=0.5" in msg
+    if mode == 0:
+        assert "output 'current' became nan" in msg
+    else:
+        assert "fmi2DoStep" in msg and "refusing the step" in msg
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("time,")
+    last = float(lines[-1].split(",")[0])
+    assert 0.45 <= last <= 0.5 and len(lines) > 40
+    partial = info.value.result
+    assert len(partial.time) == len(lines) - 1 and not partial.complete
