@@ -1,0 +1,112 @@
+"""The command line (exit codes, one-line errors, help) and block swaps."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import orchestrator
+from orchestrator import errors
+from orchestrator.cli import main
+from fmus_for_tests.fixtures import ROOT, package, ssp_file, system, valve_variant  # noqa: F401
+
+
+def run_cli(*args):
+    p = subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=ROOT,
+                       capture_output=True, text=True)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.fixture(scope="module")
+def variants(tmp_path_factory):
+    d = tmp_path_factory.mktemp("variants")
+    return {"gain": valve_variant(d / "a", "valve_gain", flow_gain=30.0),
+            "renamed": valve_variant(d / "b", "valve_renamed", rename_output=("flow", "flow_rate")),
+            "unit": valve_variant(d / "c", "valve_unit", unit="V")}
+
+
+def test_help_for_the_program_and_each_subcommand():
+    code, out, _ = run_cli("--help")
+    assert code == 0 and "{run,plan,check}" in out and "exit codes" in out
+    for sub in ("run", "plan", "check"):
+        code, out, _ = run_cli(sub, "--help")
+        assert code == 0 and "--parameter-set" in out
+    code, out, _ = run_cli("run", "--help")
+    assert "--real-time" in out and "--check-step" in out and "step:VALUE[@T0]" in out
+
+
+def test_plan_prints_each_block_constraint_and_step(ssp_file):
+    code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az")
+    assert code == 0, err
+    assert "base step 1 ms" in out
+    assert "controller  sampled, period 50 ms (sample_period)" in out and "50 ms  50" in out
+    assert "amplifier   continuous, step <= 1 ms (max_step)" in out
+
+
+def test_forced_step_refused_with_reason_and_exit_code(ssp_file):
+    code, out, err = run_cli("plan", ssp_file, "--step", "0.002")
+    assert code == errors.StepError.exit_code
+    assert err.strip().count("\n") == 0 and "exceeds amplifier's largest accurate step" in err
+    assert "Traceback" not in err
+
+
+def test_run_writes_csv_plot_and_summary(ssp_file, tmp_path):
+    csv, png = tmp_path / "r.csv", tmp_path / "r.png"
+    code, out, err = run_cli("run", ssp_file, "--parameter-set", "az", "--stop-time", "4",
+                             "--input", "position_command=step:3counts@0", "--csv", csv, "--plot", png,
+                             "--summary", "--quiet")
+    assert code == 0, err
+    assert "step chosen: base 1 ms; controller 50 ms" in out and "real time" in out
+    assert "pressure" in out and "peak-to-peak" in out and "encoder counts" in out
+    assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "motor.pressure" in header
+
+
+@pytest.mark.parametrize("args,code,text", [
+    (["run", "missing.ssp"], 3, "missing.ssp: file not found"),
+    (["run", "{ssp}", "--parameter", "motor.nope=1"], 6, "has no variable 'nope'"),
+    (["run", "{ssp}", "--stop-time", "0.1", "--input", "position_command=step:1psi"], 12, "cannot be converted"),
+    (["run", "{ssp}", "--swap", "pump={ssp}"], 6, "no component 'pump'"),
+    (["run", "{ssp}", "--stop-time", "0.1", "--parameter", "valve.rolloff_time_constant=-1"], 10,
+     "rolloff_time_constant"),
+])
+def test_bad_input_gives_one_line_and_a_distinct_exit_code(ssp_file, args, code, text):
+    rc, out, err = run_cli(*[a.replace("{ssp}", str(ssp_file)) for a in args])
+    assert rc == code, err
+    assert err.startswith("error: ") and text in err and err.strip().count("\n") == 0
+
+
+def test_debug_shows_the_traceback(ssp_file):
+    rc, _, err = run_cli("run", ssp_file, "--parameter", "motor.nope=1", "--debug")
+    assert rc == 6 and "Traceback" in err
+
+
+def test_swap_runs_the_variant(ssp_file, variants):
+    base = orchestrator.load(ssp_file, parameter_set="az")
+    swapped = orchestrator.load(ssp_file, parameter_set="az", swaps={"valve": variants["gain"]})
+    assert swapped.infos["valve"].path.name == "valve_gain.fmu"
+    a = base.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, record=["valve.*"])
+    b = swapped.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, record=["valve.*"])
+    # the variant's flow gain is 30 instead of 38.3 in3/s per mA: flow/spool ratio shows it
+    i = np.nonzero(np.abs(b["valve.spool_current"]) > 1e-6)[0]
+    np.testing.assert_allclose(b["valve.flow"][i] / b["valve.spool_current"][i], 30.0, rtol=1e-9)
+    j = np.nonzero(np.abs(a["valve.spool_current"]) > 1e-6)[0]
+    np.testing.assert_allclose(a["valve.flow"][j] / a["valve.spool_current"][j], 38.3, rtol=1e-9)
+
+
+def test_swap_with_a_different_interface_is_refused_with_what_differs(ssp_file, variants):
+    with pytest.raises(errors.MismatchError) as info:
+        orchestrator.load(ssp_file, swaps={"valve": variants["renamed"]})
+    msg = str(info.value)
+    assert "valve: swapped FMU" in msg and "connector 'flow': no such variable in the FMU" in msg
+    with pytest.raises(errors.MismatchError, match=r"connector 'valve_current': unit mA but the FMU's is V"):
+        orchestrator.load(ssp_file, swaps={"valve": variants["unit"]})
+    rc, _, err = run_cli("check", ssp_file, "--swap", f"valve={variants['renamed']}")
+    assert rc == errors.MismatchError.exit_code and "flow" in err
+
+
+def test_main_returns_exit_codes_in_process(ssp_file, capsys):
+    assert main(["plan", str(ssp_file)]) == 0
+    assert "base step" in capsys.readouterr().out
+    assert main(["plan", str(ssp_file), "--step", "0.0003"]) == errors.StepError.exit_code
