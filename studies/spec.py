@@ -251,6 +251,8 @@ def _grid_values(path, key, spec, unique=True):
         if n > 1 and a == b:
             raise StudyError(f"{path}: {key}: start equals stop with num > 1")
         vals = np.geomspace(a, b, n) if log else np.linspace(a, b, n)
+        if not log and all(isinstance(x, int) for x in (a, b)) and all(float(v).is_integer() for v in vals):
+            return [int(round(v)) for v in vals]      # whole-number ends and steps: integers
         return [float(v) for v in vals]
     raise StudyError(f"{path}: {key}: expected a list of values or a table {{start, stop, num}}, "
                      f"got {spec!r}")
