@@ -1,0 +1,18 @@
+"""python -m validation [--out results/validation]: run the validation and write the report."""
+import argparse
+import sys
+
+from . import report
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m validation", description=__doc__)
+    ap.add_argument("--out", default="results/validation", help="output folder")
+    args = ap.parse_args(argv)
+    path = report.write(args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,256 @@
+"""Run every validation and write results/validation/report.md with its PNG figures."""
+import json
+import math
+import time
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import (controller_design, controller_performance, convergence, limit_cycle,  # noqa: E402
+               linear_model, linearize_fmus)
+
+
+def _c(z):
+    return f"{z.real:.6f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.6f}j"
+
+
+def eigen_section(out):
+    ref = linear_model.eigenvalues()
+    lam, raw = linearize_fmus.eigenvalues()
+    lam = linearize_fmus._match(ref, lam)
+    ok = linearize_fmus.agree(ref, lam)
+    h0 = max(raw)
+    raw0 = linearize_fmus._match(ref, raw[h0])
+    lines = ["## 1. Linear cross-check: rate-loop eigenvalues", "",
+             "Rate-loop portion (amplifier, valve, motor, structure; friction and limiters "
+             "linearized away), AZ. *Analytic*: assembled from the spec's transfer functions and "
+             "Table 1 (validation/linear_model.py, no FMU code). *FMUs*: one-step map of the "
+             "coupled FMUs by FMU state save/restore (validation/linearize_fmus.py), "
+             f"eigenvalues log(mu)/h at h = {', '.join(f'{h * 1e6:g}' for h in sorted(raw, reverse=True))} us, "
+             "Richardson-extrapolated in h.", "",
+             "Agreement criterion (\"three decimal places\"): for every eigenvalue, real and "
+             "imaginary parts each within 1e-3 1/s where |lambda| < 100 1/s, within "
+             "1e-3 |lambda| above.", "",
+             "| # | analytic [1/s] | coupled FMUs, extrapolated [1/s] | abs. difference | "
+             f"FMUs at h = {h0 * 1e6:g} us, not extrapolated: difference | agree |",
+             "|---|---|---|---|---|---|"]
+    for k, (a, b, r0, g) in enumerate(zip(ref, lam, raw0, ok), start=1):
+        lines.append(f"| {k} | {_c(a)} | {_c(b)} | {abs(a - b):.1e} | {abs(a - r0):.1e} | "
+                     f"{'yes' if g else 'NO'} |")
+    lines += ["", f"All {len(ref)} agree: **{bool(ok.all())}**; largest absolute difference "
+              f"{np.max(np.abs(ref - lam)):.1e} 1/s (the stricter 1e-3 absolute bound holds "
+              f"for every eigenvalue: {bool(np.all(np.abs(ref - lam) <= 1e-3))}).", ""]
+    m = linear_model.margins()
+    lines += ["### Rate-loop margins and bandwidth (analytic model)", "",
+              f"- DC loop gain |L(0)| = {m['dc_loop_gain']:.2f} (paper: K_DC = 40; the spec's "
+              f"reconstruction 42.4); hydraulic resonance with J_M alone "
+              f"{linear_model.hydraulic_resonance():.2f} rad/s.",
+              "- Loop broken at the tachometer feedback (L = V_AT / e). The lightly damped "
+              "structural modes make |L| dip through 1 at their antiresonances; every "
+              "crossover where |L| falls through 1:", "",
+              "| crossover [rad/s] | phase margin [deg] |", "|---|---|"]
+    lines += [f"| {w:.3f} | {p:.1f} |" for w, p in zip(m["crossovers"], m["phase_margins"])]
+    lines += ["", f"- Phase margin (smallest) **{m['phase_margin']:.1f} deg** at "
+              f"{m['crossovers'][int(np.argmin(m['phase_margins']))]:.2f} rad/s; "
+              f"last crossover {m['crossover']:.1f} rad/s.",
+              f"- Gain margin **{m['gain_margin_db']:.1f} dB** at the phase crossover "
+              f"{m['phase_crossover']:.1f} rad/s.",
+              f"- Closed-loop rate bandwidth (V_RC -> axis rate, -3 dB of DC, last crossing) "
+              f"**{m['bandwidth']:.1f} rad/s**; a narrow dip below -3 dB first at "
+              f"{m['bandwidth_first']:.2f} rad/s (hydraulic/structural antiresonance); "
+              f"closed-loop DC {m['closed_loop_dc']:.4f} (deg/s)/(deg/s), peak "
+              f"{m['closed_loop_peak']:.2f} x DC.", ""]
+    out["eigen"] = {"all_agree": bool(ok.all()), "max_abs_diff": float(np.max(np.abs(ref - lam)))}
+    out["margins"] = m
+    return lines
+
+
+def controller_section(out, fig_dir):
+    gains = controller_design.write_gains()
+    ss = gains["state_space"]
+    designs = controller_performance.designs(gains)
+    lines = ["## 2. Controller designs (validation/controller_design.py -> "
+             "validation/controller_gains.json)", "",
+             f"(a) PID equivalent: kp = {gains['pid']['kp']:g} 1/s, ki = {gains['pid']['ki']:g} "
+             f"1/s^2, kd = {gains['pid']['kd']:g} (poles of s^2 + kp s + ki at wn = "
+             f"{gains['pid']['wn']:g} rad/s, zeta = {gains['pid']['zeta']:g}, ideal-integrator plant).", "",
+             f"(b) LQG, reduced model k/(tau s + 1) then 1/s with k = {ss['reduced_model']['k']:.4f}, "
+             f"tau = {ss['reduced_model']['tau']:.4f} s; weights Q = diag{tuple(ss['weights']['Q'])}, "
+             f"R = {ss['weights']['R']:g}, process noise {ss['weights']['W_rate']:.1e} (deg/s)^2, "
+             f"encoder noise 1 count^2/12.",
+             f"K = {np.round(ss['K'][0], 5).tolist()}, N = {ss['N']:.5f}, "
+             f"L = {np.round(np.ravel(ss['L']), 5).tolist()}.",
+             "Regulator poles (s-plane, log z / T): " + ", ".join(
+                 _c(np.log(complex(*p)) / 0.05) for p in ss["regulator_poles"]) + ".",
+             "Estimator poles (s-plane): " + ", ".join(
+                 _c(np.log(complex(*p)) / 0.05) for p in ss["estimator_poles"]) + ".", ""]
+    rows = []
+    res = {}
+    for name, ctrl in designs.items():
+        ev = controller_performance.evaluate(ctrl)
+        cs = controller_performance.cosim_step(ctrl, duration=controller_performance.DURATION)
+        from . import metrics as mt
+        ev["cosim_step"] = mt.step(cs, controller_performance.STEP_DEG, 0.05)
+        res[name] = (ev, cs)
+        lin, full = ev["linear"], ev["full"]
+        rows.append(f"| {name.upper()} | {lin['bandwidth']:.2f} | {lin['overshoot_pct']:.1f} / "
+                    f"{full['step_2pct']['overshoot_pct']:.1f} / {ev['cosim_step']['overshoot_pct']:.1f} | "
+                    f"{lin['settling_time']:.2f} / {full['step_5pct']['settling_time']:.2f} / "
+                    f"{ev['cosim_step']['settling_time']:.2f} | "
+                    f"{lin['ramp_0.004']['max_abs_error_deg']:.1e} / {full['ramp_0.004']['max_abs_error_deg']:.1e} | "
+                    f"{lin['ramp_0.25']['max_abs_error_deg']:.1e} / {full['ramp_0.25']['max_abs_error_deg']:.3f} |")
+    lines += ["| law | bandwidth [rad/s] (linear) | 0.01 deg step overshoot [%] linear / reference / co-sim |"
+              " settling [s] linear (2 %) / reference (5 %) / co-sim (5 %) | tracking error at 0.004 deg/s"
+              " [deg] linear / reference | at 0.25 deg/s [deg] linear / reference |",
+              "|---|---|---|---|---|---|"] + rows
+    lines += ["", "Linear: analytic rate loop under the sampled law (no friction, no quantizers, no "
+              "limits). Reference / co-sim: full nonlinear model (friction, 20-bit encoder, 12-bit "
+              "DAC, limiters), co-sim at 1 ms with the law loaded into the controller FMU "
+              "(PID: mode 0; LQG: mode 1, A[i,j], B, C, D). Settling in the nonlinear model uses "
+              "+-5 % (1.5 counts): the +-2 % band (0.6 count) is never held against the friction "
+              "limit cycle. Tracking error: max |R - theta_E| over 10-20 s of a ramp from 0.",
+              "At 0.25 deg/s the command equals the rate limit (0.25 deg/s at V_RL = 4.87 V gives "
+              "0.2503 deg/s at the axis), so the lag built up while accelerating at 0.2 deg/s^2 "
+              "(about 0.25^2 / (2 x 0.2) = 0.16 deg plus the loop's own lag) is never recovered.",
+              "The LQG design's overshoot exceeds what the reduced model predicts (its own "
+              "closed loop is well damped): the rate loop's slow real mode at -2.46 1/s and its "
+              "low-frequency gain droop (0.89 at 3 rad/s) are not in the first-order reduction; a "
+              "second-order reduced rate loop is the next refinement.", ""]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, (ev, cs) in res.items():
+        ax.plot(cs["time"], np.degrees(cs["encoder_angle"]) * 1e3, label=f"{name.upper()} co-sim")
+    ax.axhline(10, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("encoder angle [mdeg]")
+    ax.legend()
+    ax.set_title("0.01 deg step, full model")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "controller_step.png", dpi=110)
+    plt.close(fig)
+    lines += ["![step responses](controller_step.png)", ""]
+    out["controllers"] = {k: v[0] for k, v in res.items()}
+    return lines
+
+
+def limit_cycle_section(out, fig_dir):
+    case, cs, ref, mc, mr = limit_cycle.run()
+    p = limit_cycle.PAPER
+    dev = {k: abs(mc[k] - mr[k]) / abs(mr[k]) * 100 for k in
+           ("period", "pressure_amplitude", "axis_rate_amplitude", "valve_current_amplitude")}
+    lines = ["## 3. Limit cycle: AZ, 3-encoder-count step (paper Figs. 9 and 10)", "",
+             "PID equivalent (kp = 1, ki = 1), friction 350/420 psi, linear valve; 40 s; "
+             "metrics over 15-40 s. Co-simulation at 1 ms (plain Gauss-Seidel loop of the FMUs); "
+             "reference: monolithic model at 0.1 ms.", "",
+             "| quantity | co-simulation | reference | difference | paper (what the OCR'd figures show) |",
+             "|---|---|---|---|---|",
+             f"| period [s] | {mc['period']:.3f} | {mr['period']:.3f} | {dev['period']:.2f} % | not legible (0-40 s axis) |",
+             f"| pressure max / min [psi] | {mc['pressure_max']:.0f} / {mc['pressure_min']:.0f} | "
+             f"{mr['pressure_max']:.0f} / {mr['pressure_min']:.0f} | {dev['pressure_amplitude']:.2f} % (amplitude) | Fig. 9a axis {p['fig9_pressure_axis_psi']}; static friction 420 |",
+             f"| axis rate max / min [deg/s] | {mc['axis_rate_max']:.5f} / {mc['axis_rate_min']:.5f} | "
+             f"{mr['axis_rate_max']:.5f} / {mr['axis_rate_min']:.5f} | {dev['axis_rate_amplitude']:.2f} % | Fig. 9b {p['fig9_axis_rate_axis_deg_s']}; Fig. 10b ticks {p['fig10_axis_rate_ticks_deg_s']} |",
+             f"| valve current max / min [mA] | {mc['valve_current_max']:.3f} / {mc['valve_current_min']:.3f} | "
+             f"{mr['valve_current_max']:.3f} / {mr['valve_current_min']:.3f} | {dev['valve_current_amplitude']:.2f} % | Fig. 10c axis {p['fig10_valve_current_axis_mA']} |",
+             f"| encoder, counts about the target | {mc['counts_min']:+.0f} .. {mc['counts_max']:+.0f} | "
+             f"{mr['counts_min']:+.0f} .. {mr['counts_max']:+.0f} | | Fig. 9e axis {p['fig9_encoder_axis_deg']} |",
+             "",
+             f"Sustained: {mc['cycles']} full cycles in 15-40 s (period spread {mc['period_spread']:.3f} s); "
+             f"pressure passes the static-friction level (420 psi) in both directions: "
+             f"**{limit_cycle.passes_static_friction(mc)}**.",
+             "Differences from the paper: its curves are not in the OCR source, only axis scales, so "
+             "the comparison is of magnitudes. The amplitudes sit inside the paper's axis ranges. "
+             "Likely causes of differences the paper itself names: friction values, and a 150 psi "
+             "bias torque present in the real antenna (absent here, so our cycle is symmetric); "
+             "also the DAC resolution (assumed 12 bits) and the PID gains (the paper's are in "
+             "TDA 42-91, not available).", ""]
+    fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
+    panels = (("pressure", 1.0, "pressure [psi]"), ("axis_rate", 1.0, "axis rate [deg/s]"),
+              ("valve_current", 1.0, "valve current [mA]"), ("rate_command", 1.0, "rate command [deg/s]"),
+              ("encoder_angle", math.degrees(1.0), "encoder angle [deg]"))
+    for ax, (key, sc, lab) in zip(axes, panels):
+        ax.plot(cs["time"], cs[key] * sc, lw=0.8, label="co-simulation 1 ms")
+        ax.plot(ref["time"], ref[key] * sc, lw=0.8, ls="--", label="reference")
+        ax.set_ylabel(lab, fontsize=8)
+    axes[0].axhline(420, color="r", lw=0.5)
+    axes[0].axhline(-420, color="r", lw=0.5)
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("AZ limit cycle after a 3-count step (cf. Hill 1988 Fig. 9)")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "limit_cycle.png", dpi=110)
+    plt.close(fig)
+    lines += ["![limit cycle](limit_cycle.png)", ""]
+    out["limit_cycle"] = {"cosim": mc, "reference": mr, "deviation_pct": dev}
+    return lines
+
+
+def convergence_section(out, fig_dir):
+    lines = ["## 4. Co-simulation against the reference: convergence in the step", "",
+             "Max |co-sim - reference| over the run on a 5 ms grid; observed order "
+             "log(e1/e2)/log(h1/h2) between successive steps. Reference: monolithic model at "
+             "0.1 ms (its own difference to 0.05 ms shown).", ""]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    out["convergence"] = {}
+    for case in convergence.default_cases():
+        rows, _ = convergence.study(case)
+        self_err = convergence.reference_self_check(case)
+        lines += [f"**{case.name}** ({case.stop_time:g} s)", "",
+                  "| h [ms] | pressure [psi] | order | axis rate [deg/s] | order | encoder angle [deg] | order |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in rows:
+            o = r.get("order", {})
+            f = lambda k: f"{o[k]:.2f}" if k in o else ""  # noqa: E731
+            lines.append(f"| {r['h'] * 1e3:g} | {r['pressure']:.3g} | {f('pressure')} | "
+                         f"{r['axis_rate']:.3g} | {f('axis_rate')} | {r['encoder_angle']:.3g} | "
+                         f"{f('encoder_angle')} |")
+        lines += [f"| ref 0.1 vs 0.05 ms | {self_err['pressure']:.1e} | | {self_err['axis_rate']:.1e} | | "
+                  f"{self_err['encoder_angle']:.1e} | |", ""]
+        ax.loglog([r["h"] * 1e3 for r in rows], [r["pressure"] for r in rows], "o-", label=case.name)
+        out["convergence"][case.name] = rows
+    lines += ["The limit-cycle and fine-quantizer slew cases converge at first order (zero-order-hold "
+              "coupling). In the slew with the real 20-bit encoder and 12-bit DAC the pressure and "
+              "rate errors stall near 60 psi: at 0.25 deg/s a count is crossed every 1.4 ms, and a "
+              "crossing shifted by the O(h) coupling lag across a 50 ms sample instant flips the "
+              "rate command by one count (one DAC step, ~50 psi of pressure transient); the "
+              "encoder angle still converges at first order. The same run with a 2^40-count "
+              "encoder and a 32-bit DAC isolates the coupling error.", ""]
+    ax.set_xlabel("communication step h [ms]")
+    ax.set_ylabel("max pressure error [psi]")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "convergence.png", dpi=110)
+    plt.close(fig)
+    lines += ["![convergence](convergence.png)", ""]
+    return lines
+
+
+def write(out_dir):
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    data = {}
+    lines = ["# Validation report: 70-m antenna axis servo co-simulation (Hill 1988)", ""]
+    for section in (eigen_section, controller_section, limit_cycle_section, convergence_section):
+        args = (data,) if section is eigen_section else (data, out_dir)
+        lines += section(*args)
+    lines += ["## 5. Sensitivity study", "",
+              "Not run here: validation/sensitivity.py provides `points()`, `run_point(point)` "
+              "and `sweep(map_fn)` for the parallel sweep tool (friction levels, DAC bits, valve "
+              "hysteresis and deadband).", "",
+              f"_Generated by `python -m validation` in {time.time() - t0:.0f} s._", ""]
+    (out_dir / "report.md").write_text("\n".join(lines))
+    (out_dir / "results.json").write_text(json.dumps(data, indent=1, default=_json))
+    return out_dir / "report.md"
+
+
+def _json(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, complex):
+        return [x.real, x.imag]
+    return str(x)
