@@ -198,12 +198,13 @@ class Instance:
         except Exception as exc:
             raise FmuError(f"{info.path}: cannot load the FMU's binary ({exc})") from None
         self._freed = False
+        self.fatal = False           # after fmi2Fatal the FMU must not be called again
         _LIVE[name] = self
         try:
             self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
         except Exception:
-            self.fmu.freeLibrary()
             self._freed = True
+            _LIVE.pop(name, None)
             raise FmuError(self._reason(f"{name} ({info.path}): fmi2Instantiate failed")) from None
         self.raw = Raw(self.fmu)
 
@@ -225,6 +226,8 @@ class Instance:
             return fn(*args)
         except Exception as exc:
             status = getattr(exc, "status", None)
+            if status == 4:
+                self.fatal = True
             label = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else "failed"
             raise FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what} returned "
                                         f"{label}")) from None
@@ -232,6 +235,8 @@ class Instance:
     def status_error(self, what, status, time=None):
         """FmuError for a raw call that returned `status`."""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        if status == 4:
+            self.fatal = True
         at = "" if time is None else f" at t={time:.6g} s"
         return FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what}{at} returned {label}"))
 
@@ -274,12 +279,19 @@ class Instance:
         self._freed = True
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
+        if self.fatal:
+            # FMI 2.0: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
+            # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
+            return
         try:
             self.fmu.terminate()
         except Exception:
             pass
         try:
-            self.fmu.freeInstance()
+            # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
+            # dlclose) can leave Python objects pointing into unmapped code of a Python-based
+            # FMU and crash the interpreter later; the mapped library is reused by the next load.
+            self.fmu.fmi2FreeInstance(self.fmu.component)
         except Exception:
             pass
 
