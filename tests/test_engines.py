@@ -40,14 +40,14 @@ SCHEME = {"libcosim": ("own-step", "ns"), "ecos": ("every-step", "float")}
 
 
 def _cli(engine, package, csv, *extra):
-    return [sys.executable, "-m", "ssp.engines", engine, str(package), "--csv", str(csv), *extra]
+    return [sys.executable, "-X", "faulthandler", "-m", "ssp.engines", engine, str(package), "--csv", str(csv), *extra]
 
 
 def _probe_default_ssd(engine, root):
     """Load the default SystemStructure.ssd itself (expected to be refused)."""
     code = (f"from ssp import engines; engines.run_{engine}({str(root)!r}, 1, {{}}, "
             "('motor.pressure',))")
-    return [sys.executable, "-c", code]
+    return [sys.executable, "-X", "faulthandler", "-c", code]
 
 
 def _make_probe(root, dest):
@@ -115,7 +115,7 @@ def runs(fmu_paths, tmp_path_factory):
 def _ok(runs, engine, kind):
     rc, out, err = runs["results"][engine, kind]
     if rc != 0:
-        tail = (err.strip().splitlines() or ["(no output)"])[-1]
+        tail = " | ".join(err.strip().splitlines()[-12:]) or "(no output)"
         pytest.fail(f"{engine} could not run the package ({kind}): exit {rc}: {tail}")
     return _read_csv(runs["tmp"] / f"{engine}_{kind}.csv")
 
