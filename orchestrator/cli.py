@@ -126,7 +126,7 @@ def _load(args):
 def cmd_plan(args, out):
     system = _load(args)
     plan = system.plan(step=args.step, uniform=args.uniform)
-    print(f"system '{system.name}': {system.spec.ssd_file}", file=out)
+    print(f"system '{system.name}': {args.ssp}", file=out)
     print(plan.describe(), file=out)
     return 0
 
