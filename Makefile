@@ -49,3 +49,7 @@ run: $(SSP)
 
 bench: $(SSP)
 	$(PY) -m bench
+
+# ---- validation (validation/): cross-checks, controller design, report -------
+validate: fmus
+	$(PY) -m validation --out results/validation

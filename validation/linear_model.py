@@ -35,6 +35,7 @@ SPEC_AZ = {
     "K_i": [2.238e9, 4.516e9, 3.651e9, 1.233e9, 0.564e9],
     "w2_i": [63.47, 69.09, 97.81, 189.0, 285.68],
     "J_P": [2.105e8, 1.74e8], "w2_P": [3.0936e4, 4.063e4],
+    "zeta_P": 0.0,                        # pedestal damping ratio [assumed 0, as the paper]
     "dac_scale": 19.48,                   # V per deg/s at the rate-command input
 }
 
@@ -61,6 +62,7 @@ def structure_matrices(p=SPEC_AZ):
     for j, (jp, w2) in enumerate(zip(p["J_P"], p["w2_P"]), start=1 + nm):
         m[j, j] = jp
         k[j, j] += jp * w2
+        dmp[j, j] = 2.0 * p.get("zeta_P", 0.0) * math.sqrt(w2) * jp
     g = np.zeros(n)                       # encoder angle theta_E = theta_B - sum theta_P = g.q
     g[0] = 1.0
     g[1 + nm:] = -1.0

@@ -28,6 +28,19 @@ def plant(p=linear_model.SPEC_AZ):
 
 def closed_loop(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ):
     """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg)."""
+    return _closed_loop(a_c, b_c, c_c, d_c, p)
+
+
+def growth_rates(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ):
+    """Continuous-equivalent growth rates log|z| / T [1/s] of the closed loop's modes."""
+    az = closed_loop(a_c, b_c, c_c, d_c, p)[0]
+    z = np.linalg.eigvals(az)
+    z = z[np.abs(z) > 1e-12]
+    return np.log(np.abs(z)) / T
+
+
+def _closed_loop(a_c, b_c, c_c, d_c, p):
+    """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg)."""
     phi, gam, cy = plant(p)
     a_c, b_c, c_c, d_c = (np.asarray(m, dtype=float) for m in (a_c, b_c, c_c, d_c))
     npl, nc = phi.shape[0], a_c.shape[0]

@@ -118,7 +118,12 @@ def controller_section(out, fig_dir):
               "The LQG design's overshoot exceeds what the reduced model predicts (its own "
               "closed loop is well damped): the rate loop's slow real mode at -2.46 1/s and its "
               "low-frequency gain droop (0.89 at 3 rad/s) are not in the first-order reduction; a "
-              "second-order reduced rate loop is the next refinement.", ""]
+              "second-order reduced rate loop is the next refinement.",
+              "Linear stability of the sampled loop (position_loop.growth_rates): PID, every mode "
+              "decays; LQG, every mode decays except the undamped 178.6 rad/s pedestal mode, "
+              "which the sampled loop leaves marginally unstable (growth about 7e-6 1/s, a "
+              "doubling time of about a day: invisible in any run here); with 0.1 % pedestal "
+              "damping (the paper has none) both loops are strictly stable.", ""]
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for name, (ev, cs) in res.items():
         ax.plot(cs["time"], np.degrees(cs["encoder_angle"]) * 1e3, label=f"{name.upper()} co-sim")
