@@ -80,3 +80,4 @@ class SystemSpec:
     start_time: Optional[float] = None
     stop_time: Optional[float] = None
     parameter_sets: dict = field(default_factory=dict)  # name -> .ssv path found in the package
+    source: Optional[Path] = None  # what the user gave: .ssp, folder or .ssd

@@ -234,7 +234,7 @@ def read_system(path):
     ssd_file, root_dir = locate(path)
     root = parse_xml(ssd_file, "ssd")
     system = root.find(_q("ssd", "System"))
-    spec = SystemSpec(name=system.get("name"), ssd_file=ssd_file)
+    spec = SystemSpec(name=system.get("name"), ssd_file=ssd_file, source=Path(str(path)))
     _read_units(root.find(_q("ssd", "Units")), spec.units, ssd_file)
     exp = root.find(_q("ssd", "DefaultExperiment"))
     if exp is not None:

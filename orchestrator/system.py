@@ -310,7 +310,7 @@ class System:
         return steps.negotiate(self.constraints, sources, step, uniform, fallback)
 
     def describe(self):
-        lines = [f"system '{self.name}' ({self.spec.ssd_file})"]
+        lines = [f"system '{self.name}' ({self.spec.source or self.spec.ssd_file})"]
         for n in self.components:
             swapped = " [swapped]" if n in self.swaps else ""
             lines.append(f"  {n}: {self.spec.components[n].source.name}{swapped}")
