@@ -51,5 +51,5 @@ bench: $(SSP)
 	$(PY) -m bench
 
 # ---- validation (validation/): cross-checks, controller design, report -------
-validate: fmus
+validate: $(SSP)
 	$(PY) -m validation --out results/validation

@@ -27,3 +27,28 @@ def run(stop_time=40.0, h=1e-3, h_ref=1e-4, start=15.0, controller=None, overrid
 def passes_static_friction(m, static_psi=PAPER["static_friction_psi"]):
     """The pressure swings past the static-friction level in both directions."""
     return m["pressure_max"] > static_psi and m["pressure_min"] < -static_psi
+
+
+def run_orchestrator(ssp="build/antenna_servo.ssp", stop_time=40.0, start=15.0):
+    """Limit-cycle metrics of the same case run by the project's master (orchestrator API),
+    or None when the orchestrator or the SSP package is not available."""
+    import math
+    from pathlib import Path
+
+    import numpy as np
+    try:
+        import orchestrator
+    except ImportError:
+        return None
+    if not Path(ssp).exists():
+        return None
+    system = orchestrator.load(ssp, parameter_set="az")
+    res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
+                     output_interval=0.001)
+    t = np.asarray(res.time)
+    r = {"time": t, "pressure": np.asarray(res["motor.pressure"]),
+         "axis_rate": np.degrees(np.asarray(res["motor.bullgear_rate"])),
+         "valve_current": np.asarray(res["amplifier.valve_current"]),
+         "encoder_counts": np.asarray(res["structure.encoder_counts"]),
+         "position_command": np.full(len(t), math.radians(3 * cases.COUNT_DEG))}
+    return metrics.limit_cycle(r, start)

@@ -161,6 +161,7 @@ def limit_cycle_section(out, fig_dir):
              f"| encoder, counts about the target | {mc['counts_min']:+.0f} .. {mc['counts_max']:+.0f} | "
              f"{mr['counts_min']:+.0f} .. {mr['counts_max']:+.0f} | | Fig. 9e axis {p['fig9_encoder_axis_deg']} |",
              "",
+             *_orchestrator_row(mr),
              f"Sustained: {mc['cycles']} full cycles in 15-40 s (period spread {mc['period_spread']:.3f} s); "
              f"pressure passes the static-friction level (420 psi) in both directions: "
              f"**{limit_cycle.passes_static_friction(mc)}**.",
@@ -189,6 +190,23 @@ def limit_cycle_section(out, fig_dir):
     lines += ["![limit cycle](limit_cycle.png)", ""]
     out["limit_cycle"] = {"cosim": mc, "reference": mr, "deviation_pct": dev}
     return lines
+
+
+def _orchestrator_row(mr):
+    try:
+        mo = limit_cycle.run_orchestrator()
+    except Exception as exc:          # the master is developed alongside: report, do not fail
+        return [f"Orchestrator cross-check not run: {type(exc).__name__}: {exc}", ""]
+    if mo is None:
+        return ["Orchestrator cross-check not run (no orchestrator or build/antenna_servo.ssp).", ""]
+    dev = {k: abs(mo[k] - mr[k]) / abs(mr[k]) * 100 for k in
+           ("period", "pressure_amplitude", "axis_rate_amplitude", "valve_current_amplitude")}
+    return ["Same case through the project's master (orchestrator API, az parameter set, its "
+            f"negotiated step): period {mo['period']:.3f} s ({dev['period']:.2f} % from the "
+            f"reference), pressure amplitude {mo['pressure_amplitude']:.0f} psi "
+            f"({dev['pressure_amplitude']:.2f} %), axis rate {mo['axis_rate_amplitude']:.5f} deg/s "
+            f"({dev['axis_rate_amplitude']:.2f} %), valve current "
+            f"{mo['valve_current_amplitude']:.3f} mA ({dev['valve_current_amplitude']:.2f} %).", ""]
 
 
 def convergence_section(out, fig_dir):
