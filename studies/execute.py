@@ -137,7 +137,22 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
     from distributed.scheduler import KilledWorker
     data = Path(package).read_bytes()
     digest = hashlib.sha256(data).hexdigest()
-    missing = [m for ms in client.run(_check_worker_environment).values() for m in ms]
+    try:
+        client.wait_for_workers(1, timeout=60)
+    except Exception:
+        raise StudyError(f"the Dask scheduler {client.scheduler.address} has no workers "
+                         "(waited 60 s)") from None
+    try:
+        missing = [m for ms in client.run(_check_worker_environment).values() for m in ms]
+    except Exception as exc:      # the check itself could not be unpickled: no `studies` there
+        raise StudyError(f"the Dask workers cannot run the study's tasks ({one_line(exc)}): start "
+                         "them in the project's environment (see docs/studies.md)") from None
+    try:     # the scheduler unpickles task graphs too: it needs the same modules
+        client.submit(_check_worker_environment, pure=False).result(timeout=60)
+    except Exception as exc:
+        raise StudyError(f"the Dask scheduler cannot accept the study's tasks ({one_line(exc)}): "
+                         "start it in the project's environment, with the repository on "
+                         "PYTHONPATH (see docs/studies.md)") from None
     if missing:
         raise StudyError(f"the Dask workers cannot import {missing[0]}: start them in the "
                          "project's environment (see docs/studies.md)")

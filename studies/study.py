@@ -181,5 +181,9 @@ def _plot(study, store, units, out):
             float(rows[0][y])
     except (TypeError, ValueError):
         return None
+    others = [n for n in study.varied if n not in (x, y)]
+    axis_of_x = next((a for a in study.axes if x in a[0]), [{}])
+    others = [n for n in others if n not in axis_of_x[0]]
+    note = f" (mean over {', '.join(others)})" if others and study.grid else ""
     return summary_plot(rows, figure, x, y, out / "summary.png", units,
-                        title=f"{study.name}: {figure}")
+                        title=f"{study.name}: {figure}{note}")

@@ -184,7 +184,8 @@ def test_killed_study_resumes_without_rerunning_finished_runs(tmp_path, cluster)
     assert sorted(report.executed) == sorted(missing)
     # what the scheduler handed to workers during the resume: the missing runs, and no
     # finished one (a key may be handed out twice when a worker steals a queued task)
-    started = {k.rsplit("-", 1)[1] for k in cluster.started.keys if isinstance(k, str) and "-" in k}
+    started = {k.rsplit("-", 1)[1] for k in cluster.started.keys
+               if isinstance(k, str) and k.startswith("study-")}            # the runs' tasks
     assert started == set(missing)
     assert not started & done
 
@@ -197,7 +198,8 @@ def test_killed_study_resumes_without_rerunning_finished_runs(tmp_path, cluster)
     # a third time: nothing left to do, nothing submitted
     cluster.started.keys.clear()
     report = run_study(study, SSP, out=out, scheduler=address, progress=False)
-    assert report.skipped == 6 and report.executed == [] and cluster.started.keys == []
+    assert report.skipped == 6 and report.executed == []
+    assert not [k for k in cluster.started.keys if isinstance(k, str) and k.startswith("study-")]
 
 
 def test_a_run_whose_worker_dies_is_recorded_failed(tmp_path):
