@@ -18,6 +18,7 @@ run this as a subprocess where that matters; the tests do.
 """
 import argparse
 import csv
+import os
 import sys
 import tempfile
 import time
@@ -31,6 +32,12 @@ from .topology import NS, OSP_ANNOTATION, SYSTEM_OUTPUTS, engine_ssd_path
 DEFAULT_RECORD = tuple(dict.fromkeys(
     [f"{c}.{v}" for c, v, _ in SYSTEM_OUTPUTS.values()]
     + ["structure.encoder_counts", "motor.motor_rate", "dac.voltage"]))
+
+
+# Engines are never torn down in this process: they dlclose pythonfmu FMU libraries
+# whose code the live interpreter still refers to, which can corrupt the heap at
+# exit.  The CLI writes its results, then leaves with os._exit.
+_KEEP = []
 
 
 class EngineError(RuntimeError):
@@ -103,6 +110,7 @@ def run_libcosim(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD):
             raise EngineError(f"libcosim: cannot set '{name}': {get_last_error_message()}")
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
+    _KEEP.extend([ex, obs])
     where = [ref(n) for n in record]
     times, rows = [], []
     for _ in range(n_steps):
@@ -127,20 +135,21 @@ def run_ecos(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD, set_name=None):
         sim = EcosSimulation(ssp_path=str(ssd_dir), step_size=h)
     except Exception as exc:          # ecospy raises bare Exception with the engine's text
         raise EngineError(f"ecos refused {ssd_dir}: {exc}") from None
-    with sim:
-        ids = {n: "::".join(_split(n)) for n in [*inputs, *record]}
-        for name, value in inputs.items():
-            try:
-                sim.set_real(ids[name], float(value))
-            except Exception as exc:
-                raise EngineError(f"ecos: cannot set '{name}': {exc}") from None
-        sim.init(parameter_set=set_name)
-        times, rows = [], []
-        for _ in range(n_steps):
-            sim.step(1)
-            times.append(sim.get_time())
-            rows.append([sim.get_real(ids[n]) for n in record])
-        sim.terminate()
+    _KEEP.append(sim)
+    # no `with sim:`: its exit frees the FMUs (see _KEEP)
+    ids = {n: "::".join(_split(n)) for n in [*inputs, *record]}
+    for name, value in inputs.items():
+        try:
+            sim.set_real(ids[name], float(value))
+        except Exception as exc:
+            raise EngineError(f"ecos: cannot set '{name}': {exc}") from None
+    sim.init(parameter_set=set_name)
+    times, rows = [], []
+    for _ in range(n_steps):
+        sim.step(1)
+        times.append(sim.get_time())
+        rows.append([sim.get_real(ids[n]) for n in record])
+    sim.terminate()
     return times, dict(zip(record, map(list, zip(*rows))))
 
 
@@ -194,4 +203,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

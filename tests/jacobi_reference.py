@@ -96,7 +96,9 @@ def run(package, set_name, n_steps, h, inputs, multiples, exchange, clock, recor
         finally:
             for f in fmus.values():
                 f.fmu.terminate()
-                f.fmu.freeInstance()
+                # fmpy's freeInstance also unloads the library, which a live
+                # interpreter still refers to (pythonfmu): free the instance only
+                f.fmu.fmi2FreeInstance(f.fmu.component)
 
 
 def _loop(fmus, params, connections, n_steps, h, inputs, multiples, exchange, clock, record):
