@@ -101,3 +101,48 @@ def test_do_step_from_a_wrong_time_is_refused(load):
     with pytest.raises(FMICallException):
         ctl.fmu.doStep(currentCommunicationPoint=0.5, communicationStepSize=1e-3)
     assert any("not the block's current time" in m for _, m in ctl.log)
+
+
+def _lqg_params():
+    """The designed LQG law as FMU parameters, and its Phi, Gamma, H, K, L, N."""
+    import json
+    from pathlib import Path
+    gains = json.loads((Path(__file__).resolve().parents[1] / "validation" /
+                        "controller_gains.json").read_text())["state_space"]
+    params = {"mode": 1}
+    for name in ("A", "B", "C", "D", "G", "F"):
+        for i, row in enumerate(gains[name], start=1):
+            for j, v in enumerate(row, start=1):
+                params[f"{name}[{i},{j}]"] = v
+    return params, {k: np.array(gains[k], dtype=float) for k in ("Phi", "Gamma", "H", "K", "L")}, \
+        float(gains["N"])
+
+
+def test_state_space_form_with_rate_limit_feedback_equals_the_papers_estimator(load):
+    """Eqs. (1)-(2) run directly -- E(n+1) = [I-LH](Phi E + Gamma U_applied) + L Y(n+1) + M R(n),
+    U = clamp(-K E + N R) -- against the FMU's A, B, C, D, G, F form, through a large command
+    step that holds U at the rate limit for seconds."""
+    params, m, n_gain = _lqg_params()
+    ctl = load("controller", **params)
+    phi, gam, h, k, l = m["Phi"], m["Gamma"], m["H"], m["K"], m["L"]
+    e = np.zeros((3, 1))
+    i_lh = np.eye(3) - l @ h
+    em = np.array([[-1.0], [0.0], [0.0]])          # eq. (1b)'s -R(n), the design's convention
+    r_prev, u_prev = 0.0, 0.0
+    y_deg = 0.0
+    saturated = 0
+    for n in range(200):                            # 10 s of samples
+        r = 2.0 if n >= 1 else 0.0                  # deg: far beyond what 0.25 deg/s covers in a sample
+        y_deg += 0.05 * u_prev                      # an ideal rate loop moves the axis
+        counts = round(y_deg / DEG_PER_COUNT)
+        y = counts * DEG_PER_COUNT
+        e = i_lh @ (phi @ e + gam * u_prev) + l * y + em * r_prev     # E(-1) = 0, U(-1) = 0
+        u = float(np.clip(-k @ e + n_gain * r, -0.25, 0.25)[0, 0])
+        ctl.set("encoder_counts", counts)
+        ctl.set("position_command", math.radians(r))
+        assert ctl.get("rate_command") == pytest.approx(u, abs=1e-12), n
+        assert ctl.get("position_estimate") == pytest.approx(math.radians((h @ e).item()), abs=1e-14)
+        saturated += abs(u) == 0.25
+        ctl.run(1e-3, 50)
+        r_prev, u_prev = r, u
+    assert saturated > 40                          # the clamp was active for > 2 s

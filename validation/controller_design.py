@@ -27,6 +27,8 @@ integrator to the axis angle [deg]; zero-order hold at T (the DAC holds U).
       A = [I - L H][Phi - Gamma K]
       B = [L, [I - L H] Gamma N + M, 0],  M = [-1 0 0 0 0 0]^T (eq. 1b's -R(n))
       C = [-K A; H A],  D = [-K B + [0 0 N]; H B]
+    and the rate-limit feedback that keeps the estimator consistent with the
+    clamped command: G = [I - L H] Gamma, F = [-K G; H G].
 
 Writes validation/controller_gains.json (see write_gains for the format).
 """
@@ -96,11 +98,13 @@ def lqg(k=None, tau=None, q=(Q_INT, Q_POS, Q_RATE), r=R_U, w_rate=W_RATE, v=V_EN
     b3 = np.hstack([ll, i_lh @ gam * n + m, np.zeros((3, 1))])
     c3 = np.vstack([-kk @ a3, h @ a3])
     d3 = np.vstack([-kk @ b3 + np.array([[0.0, 0.0, n]]), h @ b3])
+    g3 = i_lh @ gam
+    f = np.vstack([-kk @ g3, h @ g3])
     a6, b6 = np.zeros((STATES, STATES)), np.zeros((STATES, 3))
-    c6 = np.zeros((2, STATES))
-    a6[:3, :3], b6[:3], c6[:, :3] = a3, b3, c3
+    c6, g6 = np.zeros((2, STATES)), np.zeros((STATES, 1))
+    a6[:3, :3], b6[:3], c6[:, :3], g6[:3] = a3, b3, c3, g3
     return {"Phi": phi, "Gamma": gam, "H": h, "K": kk, "L": ll, "N": n, "k": k, "tau": tau,
-            "A": a6, "B": b6, "C": c6, "D": d3,
+            "A": a6, "B": b6, "C": c6, "D": d3, "G": g6, "F": f,
             "regulator_poles": np.linalg.eigvals(phi - gam @ kk),
             "estimator_poles": np.linalg.eigvals(phi_p - lp @ hp @ phi_p)}
 
@@ -124,10 +128,12 @@ def write_gains(path=GAINS_FILE):
        "units": {...},
        "pid": {"kp": .., "ki": .., "kd": .., "wn": .., "zeta": ..},
        "state_space": {"mode": 1, "A": 6x6, "B": 6x3, "C": 2x6, "D": 2x3,   (row-major lists)
+                       "G": 6x1, "F": 2x1 (rate-limit feedback),
                        "K": .., "L": .., "N": .., "Phi": .., "Gamma": .., "H": ..,
                        "weights": {...}, "reduced_model": {"k": .., "tau": ..},
                        "regulator_poles": [[re, im], ..], "estimator_poles": [[re, im], ..]}}
-    The controller FMU parameter A[i,j] (1-based) is state_space["A"][i-1][j-1]; likewise B, C, D.
+    The controller FMU parameter A[i,j] (1-based) is state_space["A"][i-1][j-1]; likewise B, C,
+    D, G, F.
     """
     kp, ki, kd = pid_gains()
     d = lqg()
@@ -140,8 +146,8 @@ def write_gains(path=GAINS_FILE):
         "pid": {"kp": kp, "ki": ki, "kd": kd, "wn": PID_WN, "zeta": PID_ZETA},
         "state_space": {
             "mode": 1,
-            **{name: d[name].tolist() for name in ("A", "B", "C", "D", "K", "L", "Phi",
-                                                    "Gamma", "H")},
+            **{name: d[name].tolist() for name in ("A", "B", "C", "D", "G", "F", "K", "L",
+                                                    "Phi", "Gamma", "H")},
             "N": d["N"],
             "weights": {"Q": [Q_INT, Q_POS, Q_RATE], "R": R_U, "W_rate": W_RATE, "V_enc": V_ENC},
             "reduced_model": {"k": d["k"], "tau": d["tau"]},

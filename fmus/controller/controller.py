@@ -40,10 +40,12 @@ class Controller(ServoSlave):
         self.parameter("ki", KI, "1/s2", "PID integral gain (deg/s per deg.s)", "nonnegative")
         self.parameter("kd", KD, "1", "PID derivative gain on the measurement (deg/s per deg/s)", "nonnegative")
         a, b, c, d = pid_state_space(KP, KI, KD, PERIOD)
-        for name, m in (("A", a), ("B", b), ("C", c), ("D", d)):
+        g, f = np.zeros((STATES, 1)), np.zeros((2, 1))
+        for name, m in (("A", a), ("B", b), ("C", c), ("D", d), ("G", g), ("F", f)):
+            text = (f"State-space matrix {name} (deg-based units)" if name in "ABCD" else
+                    f"Rate-limit feedback {name} (G = [I-LH]Gamma, F = [-KG; HG]; 0 = none)")
             for (i, j), v in np.ndenumerate(m):
-                self.parameter(f"{name}[{i + 1},{j + 1}]", float(v), "1",
-                               f"State-space matrix {name} (deg-based units)")
+                self.parameter(f"{name}[{i + 1},{j + 1}]", float(v), "1", text)
         self._period_ns = round(PERIOD * 1e9)
         self._tick = 0
         self._held = (0.0, 0.0)
@@ -56,7 +58,8 @@ class Controller(ServoSlave):
         law = PositionController(p["mode"], p["sample_period"], p["kp"], p["ki"], p["kd"],
                                  p["rate_limit"], self.matrix("A", STATES, STATES),
                                  self.matrix("B", STATES, 3), self.matrix("C", 2, STATES),
-                                 self.matrix("D", 2, 3), p["counts_per_rev"])
+                                 self.matrix("D", 2, 3), p["counts_per_rev"],
+                                 self.matrix("G", STATES, 1), self.matrix("F", 2, 1))
         self._period_ns = round(p["sample_period"] * 1e9)
         if self._period_ns <= 0:
             raise ValueError(f"parameter 'sample_period' = {p['sample_period']!r} is below 1 ns")
