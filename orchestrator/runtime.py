@@ -164,9 +164,28 @@ class Raw:
             f.restype = ctypes.c_int
 
 
-# Messages are routed by instance name: pythonfmu's binaries deliver every instance's
-# messages through the logger of whichever instance they hold, not always its own.
+# Messages are routed by instance name: fmpy's native logger proxy (needed to format the
+# variadic message) keeps one logger for the whole process, so every instance's messages
+# arrive through the most recently registered one.  One callback structure for the process,
+# never freed, is therefore given to every instance: a per-instance structure that is freed
+# while the proxy still points at it is a use-after-free that corrupts the heap.
 _LIVE = {}
+_CALLBACKS = []
+
+
+def _callbacks():
+    if not _CALLBACKS:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_route)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(cb))
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
 
 
 def _route(env, instance, status, category, message):
@@ -180,18 +199,11 @@ class Instance:
     """One instantiated co-simulation FMU (fmpy FMU2Slave) of a component."""
 
     def __init__(self, info, name, logging_on=True):
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                               fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
+        from fmpy.fmi2 import FMU2Slave
         self.info = info
         self.name = name
         self.messages = []           # (status name, message) as logged by the FMU
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(_route)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(self._cb))
+        self._cb = _callbacks()
         try:
             self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(info.folder),
                                  modelIdentifier=info.model_identifier, instanceName=name)

@@ -115,8 +115,9 @@ class System:
                 raise FileMissingError(f"{spec.ssd_file}: component '{name}' source "
                                        f"{comp.source}: file not found")
             self.infos[name] = read_fmu(comp.source)
+        self.load_notes = []
         for name, comp in spec.components.items():
-            problems = self._interface_problems(comp, self.infos[name])
+            problems = self._interface_problems(comp, self.infos[name], name in self.swaps)
             if problems:
                 what = (f"{name}: swapped FMU {comp.source} does not match the SSD connectors"
                         if name in self.swaps else f"{spec.ssd_file}: component '{name}' ({comp.source.name}) "
@@ -142,10 +143,18 @@ class System:
                 return u
         return self.spec.units.get(name)
 
-    def _interface_problems(self, comp, info):
+    def _interface_problems(self, comp, info, swapped=False):
+        """What differs between the SSD's connectors and the FMU.
+
+        A swapped-in variant must match every input and output; it may have parameters of its
+        own instead of the original's (a different structure), so a parameter connector it lacks
+        is not a mismatch: values bound to it are skipped, with a note.
+        """
         problems = []
         for c in comp.connectors.values():
             v = info.variables.get(c.name)
+            if v is None and swapped and c.kind == "parameter":
+                continue
             if v is None:
                 problems.append(f"connector '{c.name}': no such variable in the FMU")
                 continue
@@ -265,6 +274,10 @@ class System:
                                             f"'{comp}' in system '{self.name}'")
             info = self.infos[comp]
             fv = info.variables.get(var)
+            if fv is None and comp in self.swaps and v.origin != "parameter override":
+                self.load_notes.append(f"{comp}: swapped FMU {info.path.name} has no parameter "
+                                       f"'{var}'; the value from {v.origin} is not applied")
+                continue
             if fv is None:
                 raise UnknownReferenceError(f"{v.origin}: parameter '{full}': component '{comp}' "
                                             f"({info.path.name}) has no variable '{var}'")
@@ -485,7 +498,7 @@ class System:
         result.units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
         for name, (comp, var, f, o, unit) in self.system_outputs.items():
             result.units[name] = unit
-        result.warnings += notes
+        result.warnings += self.load_notes + notes
         instances = {}
         wall0 = time.perf_counter()
         engine = None

@@ -5,6 +5,26 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi2 import calloc, free
 
 _EXTRACTED = {}
+_LIVE = {}          # instance name -> runner, for routing log messages
+_CALLBACKS = []     # one callback structure for the process, never freed
+
+
+def _route(env, instance, status, category, message):
+    runner = _LIVE.get(instance.decode() if instance else "")
+    if runner is not None:
+        runner.log.append((status, message.decode()))
+
+
+def _callbacks():
+    # fmpy's native logger proxy keeps one logger per process: a per-instance structure
+    # freed while it is still referenced would be a use-after-free.
+    if not _CALLBACKS:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_route)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
 
 
 class FmuRunner:
@@ -18,15 +38,8 @@ class FmuRunner:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_EXTRACTED[path],
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        def logger(env, instance, status, category, message):
-            self.log.append((status, message.decode()))
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = callbacks     # keep alive while the FMU may call back
-        self.fmu.instantiate(loggingOn=True, callbacks=callbacks)
+        _LIVE[instance_name] = self
+        self.fmu.instantiate(loggingOn=True, callbacks=_callbacks())
         self.time = 0.0
 
     def initialize(self, start_time=0.0, params=None):
