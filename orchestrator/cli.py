@@ -67,8 +67,11 @@ def build_parser():
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,sweep}")
     sub.required = True
+    # Listed for --help; `sweep` arguments are parsed by the studies tool (see main()).
+    sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask "
+                                 "(python -m orchestrator sweep --help)", add_help=False)
 
     p = sub.add_parser("plan", help="print the negotiated schedule (each block, its constraint, its step)",
                        description="Print the negotiated schedule: each block, its declared step "
@@ -237,6 +240,11 @@ def cmd_run(args, out):
 
 def main(argv=None, out=None):
     out = out or sys.stdout
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["sweep"]:
+        # Studies are a client of the orchestrator; imported only when asked for.
+        from studies.cli import main as sweep_main
+        return sweep_main(argv[1:], prog="python -m orchestrator sweep")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
