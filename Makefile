@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py)
+FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py) validation/controller_gains.json
 BLOCKS := controller dac amplifier valve motor structure
 FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
 
@@ -34,7 +34,7 @@ clean:
 
 # ---- system package (ssp/) -------------------------------------------------
 SSP := build/antenna_servo.ssp
-SSP_SOURCES := $(wildcard ssp/*.py ssp/*.xml ssp/*.ssv ssp/*.ssd)
+SSP_SOURCES := $(wildcard ssp/*.py ssp/*.xml ssp/*.ssv ssp/*.ssd) validation/controller_gains.json
 
 ssp: $(SSP)
 

@@ -23,7 +23,8 @@ COMMON = ("fmu_glue", "lti")
 
 # block -> (script, physics modules), paths relative to fmus/
 BLOCKS = {
-    "controller": ("controller/controller.py", ["controller/controller_law.py"]),
+    "controller": ("controller/controller.py", ["controller/controller_law.py",
+                                                "../validation/controller_gains.json"]),
     "dac": ("controller/dac.py", ["controller/dac_quantizer.py"]),
     "amplifier": ("amplifier/amplifier.py", ["amplifier/amplifier_circuit.py"]),
     "valve": ("hydraulics/valve.py", ["hydraulics/valve_flow.py"]),

@@ -1,13 +1,18 @@
 """The az and el parameter sets: every parameter of every block, per axis.
 
-Values come from two places, so neither is copied by hand:
+Values come from three places, so none is copied by hand:
 * the axis-specific values (Hill 1988, Table 1) from the physics modules'
   AZIMUTH / ELEVATION dicts, imported from fmus/ (single source of truth);
+* the controller's designed gains (the PID equivalent, and the estimator/state-
+  feedback law as A, B, C, D with its rate-limit feedback G, F) from
+  validation/controller_gains.json, written by `python -m validation.controller_design`;
+  the sets keep mode 0 (PID, the paper's limit-cycle run), mode 1 selects the other;
 * every other parameter from the FMU itself, read back from an instantiated
   FMU (the value it runs with when nothing is set; the XML start attribute is
   rounded to 16 digits by pythonfmu and would differ by an ulp).
 """
 import importlib.util
+import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +32,7 @@ PHYSICS = {
     "structure": "structure/structure_dynamics.py",
 }
 AXES = {"az": "AZIMUTH", "el": "ELEVATION"}
+CONTROLLER_GAINS = REPO / "validation" / "controller_gains.json"
 
 
 @dataclass(frozen=True)
@@ -50,8 +56,22 @@ def load_physics(component):
     return module
 
 
+def controller_values(path=CONTROLLER_GAINS):
+    """{controller parameter: value} from the design file (both axes use one design)."""
+    gains = json.loads(Path(path).read_text())
+    out = {"sample_period": gains["sample_period"],
+           **{k: gains["pid"][k] for k in ("kp", "ki", "kd")}}
+    for name in ("A", "B", "C", "D", "G", "F"):
+        for i, row in enumerate(gains["state_space"][name], start=1):
+            for j, v in enumerate(row, start=1):
+                out[f"{name}[{i},{j}]"] = float(v)
+    return out
+
+
 def axis_values(component, axis):
     """{variable name: value} of one block's axis dict, arrays flattened to name[i]."""
+    if component == "controller":
+        return controller_values()
     if component not in PHYSICS:
         return {}
     table = getattr(load_physics(component), AXES[axis])
@@ -84,7 +104,7 @@ def fmu_defaults(fmu_path, instance="ssp_build"):
             out[v.name] = (v.type, get([v.valueReference])[0])
         return out
     finally:
-        fmu.freeInstance()
+        fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see ssp/engines.py)
 
 
 def parameter_set(axis, infos, defaults):
@@ -98,7 +118,7 @@ def parameter_set(axis, infos, defaults):
         declared = {v.name: v for v in info.variables if v.causality == "parameter"}
         unknown = sorted(set(overrides) - set(declared))
         if unknown:
-            raise ValueError(f"{PHYSICS[component]}: {AXES[axis]} has {unknown}, "
+            raise ValueError(f"{PHYSICS.get(component, CONTROLLER_GAINS.name)}: {AXES[axis]} has {unknown}, "
                              f"which {info.path.name} does not declare as parameters")
         for name, var in declared.items():
             type_, value = defaults[component][name]

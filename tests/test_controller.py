@@ -69,17 +69,38 @@ def test_pid_integral_and_rate_limit_anti_windup(load):
     assert ctl2.get("rate_command") < 0
 
 
-def test_state_space_mode_with_default_matrices_reproduces_pid(load):
-    """The shipped A, B, C, D realize the default PID; both modes give the same sequence."""
+def test_state_space_mode_with_pid_matrices_reproduces_pid(load):
+    """pid_state_space(kp, ki, kd) realizes the PID law: both modes give the same sequence."""
+    from controller_law import pid_state_space
+    kp, ki, kd = 1.0, 1.0, 0.1
+    a, b, c, d = pid_state_space(kp, ki, kd, 0.05)
+    matrices = {f"{n}[{i + 1},{j + 1}]": float(v) for n, m in zip("ABCD", (a, b, c, d))
+                for (i, j), v in np.ndenumerate(m)}
+    matrices.update({f"G[{i},1]": 0.0 for i in range(1, 7)}, **{"F[1,1]": 0.0, "F[2,1]": 0.0})
     seqs = []
     for mode in (0, 1):
-        ctl = load("controller", instance=f"m{mode}", mode=mode)
+        ctl = load("controller", instance=f"m{mode}", mode=mode, kp=kp, ki=ki, kd=kd, **matrices)
         rows = ctl.run(1e-3, 2000, {"encoder_counts": lambda t: round(30 * math.sin(3 * t)),
                                     "position_command": lambda t: 25 * COUNT * (t > 0.3)},
                        ["rate_command", "position_estimate"])
         seqs.append(np.array(rows))
     assert np.any(seqs[0][:, 0] != 0)
     assert np.allclose(seqs[0], seqs[1], rtol=1e-12, atol=1e-15)
+
+
+def test_default_gains_are_the_bundled_design(fmu_paths):
+    """The FMU's start values are validation/controller_gains.json (PID and LQG matrices)."""
+    import json
+    from pathlib import Path
+    from fmpy import read_model_description
+    gains = json.loads((Path(__file__).resolve().parents[1] / "validation" /
+                        "controller_gains.json").read_text())
+    start = {v.name: v.start for v in read_model_description(str(fmu_paths["controller"])).modelVariables}
+    assert float(start["kp"]) == gains["pid"]["kp"] and float(start["ki"]) == gains["pid"]["ki"]
+    for name in "ABCDGF":
+        for i, row in enumerate(gains["state_space"][name], start=1):
+            for j, v in enumerate(row, start=1):
+                assert float(start[f"{name}[{i},{j}]"]) == pytest.approx(v, rel=1e-15, abs=1e-300)
 
 
 def test_state_space_matrices_are_parameters(load):

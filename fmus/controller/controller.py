@@ -1,16 +1,37 @@
-"""FMU: the 50 ms digital position controller (PID or estimator/state feedback)."""
+"""FMU: the 50 ms digital position controller (PID or estimator/state feedback).
+
+Its default gains are the project's design, validation/controller_gains.json (written by
+`python -m validation.controller_design`), which the build bundles into the FMU's resources:
+the PID equivalent (mode 0, the default) and the LQG estimator/state-feedback law as
+A, B, C, D, G, F (mode 1).
+"""
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
 from fmu_glue import ServoSlave
 from controller_law import PID, STATES, COUNTS_PER_REV, PositionController, pid_state_space
 
-# Default PID gains of the linear-feedback equivalent (deg/s per deg, per deg.s, s).
-# With them the AZ servo, linearly stable without friction, limit-cycles with it (+-440 psi,
-# +-1 count, ~4.5 s) after a 3-count step; the controller design script refines them.
+# Fallback PID gains (deg/s per deg, per deg.s, s) if the design file is missing: the design's
+# values.  With them the AZ servo, linearly stable without friction, limit-cycles with it
+# (+-440 psi, +-1 count, ~4.5 s) after a 3-count step.
 KP, KI, KD = 1.0, 1.0, 0.0
 PERIOD = 0.05
+GAINS_FILE = "controller_gains.json"
+
+
+def design_defaults(resources):
+    """(kp, ki, kd, {"A": .., "B": .., "C": .., "D": .., "G": .., "F": ..}) of the bundled design."""
+    path = Path(resources or ".") / GAINS_FILE
+    if not path.is_file():
+        a, b, c, d = pid_state_space(KP, KI, KD, PERIOD)
+        return KP, KI, KD, {"A": a, "B": b, "C": c, "D": d,
+                            "G": np.zeros((STATES, 1)), "F": np.zeros((2, 1))}
+    gains = json.loads(path.read_text())
+    pid, ss = gains["pid"], gains["state_space"]
+    return pid["kp"], pid["ki"], pid["kd"], {k: np.array(ss[k], dtype=float) for k in "ABCDGF"}
 
 
 class Controller(ServoSlave):
@@ -36,13 +57,13 @@ class Controller(ServoSlave):
         self.parameter("counts_per_rev", float(COUNTS_PER_REV), "count",
                        "Encoder counts per revolution [paper: 2^20]", "positive")
         self.parameter("rate_limit", 0.25, "deg/s", "Rate command limit [paper: 0.25 deg/s]", "positive")
-        self.parameter("kp", KP, "1/s", "PID proportional gain (deg/s per deg)", "nonnegative")
-        self.parameter("ki", KI, "1/s2", "PID integral gain (deg/s per deg.s)", "nonnegative")
-        self.parameter("kd", KD, "1", "PID derivative gain on the measurement (deg/s per deg/s)", "nonnegative")
-        a, b, c, d = pid_state_space(KP, KI, KD, PERIOD)
-        g, f = np.zeros((STATES, 1)), np.zeros((2, 1))
-        for name, m in (("A", a), ("B", b), ("C", c), ("D", d), ("G", g), ("F", f)):
-            text = (f"State-space matrix {name} (deg-based units)" if name in "ABCD" else
+        kp, ki, kd, matrices = design_defaults(kwargs.get("resources"))
+        self.parameter("kp", kp, "1/s", "PID proportional gain (deg/s per deg) [design]", "nonnegative")
+        self.parameter("ki", ki, "1/s2", "PID integral gain (deg/s per deg.s) [design]", "nonnegative")
+        self.parameter("kd", kd, "1", "PID derivative gain on the measurement (deg/s per deg/s) [design]",
+                       "nonnegative")
+        for name, m in matrices.items():
+            text = (f"State-space matrix {name} (deg-based units) [design: LQG]" if name in "ABCD" else
                     f"Rate-limit feedback {name} (G = [I-LH]Gamma, F = [-KG; HG]; 0 = none)")
             for (i, j), v in np.ndenumerate(m):
                 self.parameter(f"{name}[{i + 1},{j + 1}]", float(v), "1", text)
