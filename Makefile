@@ -8,6 +8,7 @@ STAMP := $(VENV)/.installed
 FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py) validation/controller_gains.json
 BLOCKS := controller dac amplifier valve motor structure
 FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
+SSP := build/antenna_servo.ssp
 
 .PHONY: all venv fmus ssp run test bench validate clean
 
@@ -33,7 +34,6 @@ clean:
 	rm -rf build results
 
 # ---- system package (ssp/) -------------------------------------------------
-SSP := build/antenna_servo.ssp
 SSP_SOURCES := $(wildcard ssp/*.py ssp/*.xml ssp/*.ssv ssp/*.ssd) validation/controller_gains.json
 
 ssp: $(SSP)
