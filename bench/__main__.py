@@ -9,4 +9,5 @@ def main():
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from orchestrator.process import exit_now
+    exit_now(main())

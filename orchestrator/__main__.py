@@ -1,6 +1,5 @@
 """python -m orchestrator: see cli.py."""
-import sys
-
 from .cli import main
+from .process import exit_now
 
-sys.exit(main())
+exit_now(main())

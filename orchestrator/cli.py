@@ -113,6 +113,9 @@ def build_parser():
                         "save/restore; reports the estimated error of the chosen step")
     p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
                    help="pace the run at FACTOR x wall clock (default 1); reports overruns")
+    p.add_argument("--keep", type=float, metavar="S",
+                   help="keep only the last S seconds of rows in memory (the CSV gets them all; "
+                        "the summary and plot use what is kept), so long runs use bounded memory")
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
@@ -220,7 +223,8 @@ def cmd_run(args, out):
                              algorithm=args.algorithm, output_interval=args.output_interval,
                              csv=args.csv, record=args.record or None,
                              coupling_tolerance=args.coupling_tolerance, check_step=args.check_step,
-                             real_time=args.real_time, progress=progress, timing=args.profile)
+                             real_time=args.real_time, progress=progress, timing=args.profile,
+                             keep=args.keep)
     except OrchestratorError as exc:
         if exc.result is not None and args.csv:
             exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "

@@ -412,7 +412,7 @@ class System:
     def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
-            input_file=None, timing=False):
+            input_file=None, timing=False, keep=None):
         """Simulate and return a Result.
 
         stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
@@ -430,6 +430,8 @@ class System:
         real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
         progress: show a progress bar (True: on a terminal only).
         timing: measure the time spent inside FMU calls (Result.fmu_time, s).
+        keep: s of the most recent rows to keep in the Result (None: all).  With a bound, memory
+            does not grow with the run's length; the CSV, if any, still gets every row.
         """
         if algorithm not in ALGORITHMS:
             raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
@@ -475,6 +477,8 @@ class System:
                  for i, l in enumerate(links)]
 
         n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
+        if keep is not None:      # a ring buffer of the last `keep` seconds
+            n_rows = min(n_rows, int(np.ceil(keep / (every * float(plan.base)))) + 2)
         data = np.full((n_rows, len(columns)), np.nan)
         times = np.full(n_rows, np.nan)
         state = {"row": 0}
@@ -484,8 +488,8 @@ class System:
 
         def on_record(k, t, row):
             i = state["row"]
-            data[i] = row
-            times[i] = t
+            data[i % n_rows] = row
+            times[i % n_rows] = t
             state["row"] = i + 1
             if recorder is not None:
                 recorder.write(t, row)
@@ -528,7 +532,11 @@ class System:
         finally:
             result.wall_time = time.perf_counter() - wall0
             rows = state["row"]
-            result.time, result.data = times[:rows], data[:rows]
+            if rows <= n_rows:
+                result.time, result.data = times[:rows], data[:rows]
+            else:                 # unroll the ring buffer, oldest first
+                order = np.arange(rows - n_rows, rows) % n_rows
+                result.time, result.data = times[order], data[order]
             if recorder is not None:
                 recorder.close()
             if bar is not None:

@@ -3,4 +3,5 @@ import sys
 from studies.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from orchestrator.process import exit_now
+    exit_now(main())

@@ -181,3 +181,18 @@ def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode,
     assert 0.45 <= last <= 0.5 and len(lines) > 40
     partial = info.value.result
     assert len(partial.time) == len(lines) - 1 and not partial.complete
+
+
+def test_keep_bounds_the_rows_in_memory_and_they_equal_the_full_run():
+    """keep=S holds only the last S seconds (a ring buffer), equal to the tail of a full run."""
+    import orchestrator
+    from conftest import ROOT
+    ssp = ROOT / "build" / "antenna_servo.ssp"
+    system = orchestrator.load(ssp)
+    full = system.run(stop_time=3.0, inputs={"position_command": "step:3counts@0"})
+    tail = system.run(stop_time=3.0, inputs={"position_command": "step:3counts@0"}, keep=0.5)
+    n = len(tail.time)
+    assert n < len(full.time) // 4
+    assert np.array_equal(tail.time, full.time[-n:])
+    assert np.array_equal(tail.data, full.data[-n:])
+    assert tail.time[0] <= 3.0 - 0.5

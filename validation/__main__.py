@@ -15,4 +15,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from orchestrator.process import exit_now
+    exit_now(main())
