@@ -1,11 +1,16 @@
-"""`make bench`: every benchmark of the project, one after another."""
+"""`make bench`: every benchmark of the project, one after another (figures, not assertions)."""
 import sys
 
-from bench import fmu_step_cost
+from bench import engines, fmu_step_cost, sweep
 
 
 def main():
-    return fmu_step_cost.main([])
+    for title, run in (("Per-block FMU step cost", lambda: fmu_step_cost.main([])),
+                       ("Orchestrator against libcosim, ecos and fmpy", lambda: engines.main([])),
+                       ("Studies on Dask", lambda: sweep.main([]))):
+        print(f"\n== {title}", flush=True)
+        run()
+    return 0
 
 
 if __name__ == "__main__":

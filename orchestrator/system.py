@@ -101,6 +101,40 @@ class Result:
         return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
 
 
+class TickStimulus:
+    """A system input's values on the tick grid, computed a chunk of ticks at a time.
+
+    The generated loop reads `S[k]`; only the current chunk is held, so memory does not grow
+    with the length of the run.  The grid is start + k * base (base a Fraction, in s).
+    """
+
+    CHUNK = 1 << 15
+
+    def __init__(self, name, stimuli, start, base):
+        self.name, self.stimuli = name, list(stimuli)
+        self.start, self.num, self.den = start, base.numerator, base.denominator
+        self.lo, self.values = 0, []
+
+    def times(self, k0, k1):
+        return self.start + (np.arange(k0, k1) * self.num) / self.den
+
+    def __getitem__(self, k):
+        i = k - self.lo
+        if 0 <= i < len(self.values):
+            return self.values[i]
+        self.lo = k
+        t = self.times(k, k + self.CHUNK)
+        total = np.zeros_like(t)
+        for stim, spec in self.stimuli:
+            values = np.broadcast_to(np.asarray(stim(t), dtype=float), t.shape)
+            if not np.all(np.isfinite(values)):
+                bad = t[~np.isfinite(values)][0]
+                raise StimulusError(f"--input {self.name}={spec}: non-finite value at t={bad:.6g} s")
+            total = total + values
+        self.values = total.tolist()
+        return self.values[0]
+
+
 class System:
     """A loaded, checked system (see module docstring)."""
 
@@ -356,8 +390,9 @@ class System:
                 cols.append(col)
         return cols
 
-    def _stimuli(self, inputs, ticks_time):
-        """{system input: list of values on the tick grid}, and extra links for component inputs."""
+    def _stimuli(self, inputs, start, base):
+        """{system input: TickStimulus on the grid start + k base}, and extra links for
+        component inputs."""
         counts = 2**20
         for n in self.components:
             if "counts_per_rev" in self.parameters[n]:
@@ -394,19 +429,16 @@ class System:
                                             f"(system inputs: {known})")
             stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
                 parse_stimulus(name, str(spec), unit, conv)
-            values = np.asarray(stim(ticks_time), dtype=float)
-            if values.shape != ticks_time.shape:
-                values = np.broadcast_to(values, ticks_time.shape)
-            if not np.all(np.isfinite(values)):
-                raise StimulusError(f"--input {name}={spec}: produces non-finite values")
             key = name.replace(".", "__")
-            out[key] = (out[key] + values) if key in out else values
+            out.setdefault(key, TickStimulus(name, [], start, base)).stimuli.append((stim, spec))
             if name not in self.system_inputs and not any(l.dst == name.split(".")[0] and
                                                           l.dst_var == name.split(".", 1)[1] and
                                                           l.src_var == key for l in extra_links):
                 comp, var = name.split(".", 1)
                 extra_links.append((key, comp, var))
-        return {k: v.tolist() for k, v in out.items()}, extra_links
+        for series in out.values():
+            series[0]          # evaluate the first chunk now: a bad stimulus fails before the run
+        return out, extra_links
 
     # ------------------------------------------------------------------ running
     def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
@@ -459,7 +491,6 @@ class System:
             notes.append(f"output interval {output_interval} s rounded to {every * float(plan.base):g} s "
                          "(a whole number of base steps)")
         columns = self._columns(record)
-        grid = start + (np.arange(n_ticks + 1) * plan.base.numerator) / plan.base.denominator
         inputs = dict(inputs or {})
         if input_file:
             names, units, _ = read_csv_columns(input_file)
@@ -467,7 +498,7 @@ class System:
                 if col in inputs:
                     continue
                 inputs[col] = f"csv:{input_file}:{col}"
-        stimuli, extra = self._stimuli(inputs, grid)
+        stimuli, extra = self._stimuli(inputs, start, plan.base)
         links = list(self.links)
         for key, comp, var in extra:
             links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
@@ -585,8 +616,7 @@ class System:
         n_w = max(L, int(round(window / float(plan.base))) // L * L)
         n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
         half = steps.halve(plan)
-        grid2 = start + (np.arange(2 * n_w + 1) * half.base.numerator) / half.base.denominator
-        stim2, _ = self._stimuli(inputs, grid2)
+        stim2, _ = self._stimuli(inputs, start, half.base)
         rows = {"a": [], "b": []}
         saved_cb = engine.on_record
         snap = engine.snapshot()
