@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from . import linear_model
+from . import linear_model, physics
 
 T = 0.05                    # s, controller sample period [paper]
 STATES = 6                  # the paper's estimator dimension
@@ -110,16 +110,8 @@ def lqg(k=None, tau=None, q=(Q_INT, Q_POS, Q_RATE), r=R_U, w_rate=W_RATE, v=V_EN
 
 
 def pid_matrices(kp, ki, kd):
-    """The PID law in the same (A, B, C, D) form (states: integral [deg/s], previous angle)."""
-    a, b = np.zeros((STATES, STATES)), np.zeros((STATES, 3))
-    c, d = np.zeros((2, STATES)), np.zeros((2, 3))
-    a[0, 0] = 1.0
-    b[0, :] = [-ki * T, 0.0, ki * T]
-    b[1, :] = [1.0, 0.0, 0.0]
-    c[0, :2] = [1.0, kd / T]
-    d[0, :] = [-kp - kd / T, 0.0, kp]
-    d[1, :] = [1.0, 0.0, 0.0]
-    return a, b, c, d
+    """The PID law in the same (A, B, C, D) form: the controller block's own realization."""
+    return physics.module("controller_law").pid_state_space(kp, ki, kd, T)
 
 
 def write_gains(path=GAINS_FILE):
