@@ -40,7 +40,7 @@ class AmplifierFMU(ServoSlave):
             unit, text = DESCRIPTIONS[name]
             check = "nonnegative" if name.startswith("comp_") else "positive"
             self.parameter(name, value, unit, text, check)
-        self.parameter("max_step", 1e-3, "s", "Largest accurate communication step", "positive")
+        self.max_step_parameter()
 
     def build_model(self):
         return Amplifier(**{name: self.params[name] for name in AZIMUTH})

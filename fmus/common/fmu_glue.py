@@ -141,6 +141,16 @@ class ServoSlave(Fmi2Slave):
         if not integer:
             self._units[name] = unit
 
+    def max_step_parameter(self, value=1e-3):
+        """The continuous block's largest accurate communication step (its STEP_PARAMETER).
+
+        1 ms [assumed]: the zero-order hold of the coupled signals lags by w h / 2, 1.1 deg at
+        the 38 rad/s gearbox mode, the fastest the loop couples through (Jacobs' first criterion);
+        the validation's convergence study measures what it costs.
+        """
+        self.parameter("max_step", value, "s", "Largest accurate communication step [assumed: "
+                       "ZOH lag w h/2 = 1.1 deg at the 38 rad/s gearbox mode]", "positive")
+
     def parameter_array(self, name, values, unit, description, check="finite"):
         for i, v in enumerate(values, start=1):
             self.parameter(f"{name}[{i}]", v, unit, f"{description} ({i})", check)

@@ -33,7 +33,7 @@ class MotorFMU(ServoSlave):
         for name, value in AZIMUTH.items():
             unit, text, check = DESCRIPTIONS[name]
             self.parameter(name, value, unit, text, check)
-        self.parameter("max_step", 1e-3, "s", "Largest accurate communication step", "positive")
+        self.max_step_parameter()
 
     def build_model(self):
         motor = Motor(**{name: self.params[name] for name in AZIMUTH})

@@ -21,7 +21,7 @@ class ValveFMU(ServoSlave):
                        "Hysteresis full width [assumed; 0 = the paper's linear valve]", "nonnegative")
         self.parameter("deadband", AZIMUTH["deadband"], "mA",
                        "Deadband full width [assumed; 0 = the paper's linear valve]", "nonnegative")
-        self.parameter("max_step", 1e-3, "s", "Largest accurate communication step", "positive")
+        self.max_step_parameter()
 
     def build_model(self):
         return Valve(**{name: self.params[name] for name in AZIMUTH})

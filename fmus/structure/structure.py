@@ -43,7 +43,7 @@ class StructureFMU(ServoSlave):
             self.parameter(name, AZIMUTH[name], unit, text, check)
         for name, (unit, text, check) in ARRAYS.items():
             self.parameter_array(name, AZIMUTH[name], unit, text, check)
-        self.parameter("max_step", 1e-3, "s", "Largest accurate communication step", "positive")
+        self.max_step_parameter()
 
     def build_model(self):
         p = {name: self.params[name] for name in SCALARS}

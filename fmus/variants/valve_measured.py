@@ -27,7 +27,7 @@ class MeasuredValveFMU(ServoSlave):
                              "Flow table: coil current breakpoint")
         self.parameter_array("table_flow", DEFAULTS["table_flow"], "in3/s",
                              "Flow table: no-load flow at the breakpoint")
-        self.parameter("max_step", 1e-3, "s", "Largest accurate communication step", "positive")
+        self.max_step_parameter()
 
     def build_model(self):
         p = self.params
