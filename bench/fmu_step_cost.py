@@ -78,4 +78,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from orchestrator.process import exit_now   # see there: pythonfmu at interpreter exit
+    exit_now(main())

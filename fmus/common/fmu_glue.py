@@ -117,6 +117,9 @@ class ServoSlave(Fmi2Slave):
         self._dependencies = {}
         self._inputs = []
         self._outputs = []
+        self._output_attributes = []    # outputs held as attributes (summed in one C-level pass)
+        self._output_getters = []       # outputs computed on demand
+        self._bad_input = None          # value reference of a non-finite input, set by set_real
         self.time = 0.0
         self.model = None
         self._step_limit = math.inf
@@ -171,6 +174,9 @@ class ServoSlave(Fmi2Slave):
             setattr(self, name, False if boolean else 0.0)
         if getter is None:
             getter = partial(getattr, self, name)
+            self._output_attributes.append(name)
+        else:
+            self._output_getters.append(getter)
         self._outputs.append((name, getter))
         self._dependencies[name] = tuple(depends_on)
         if boolean:
@@ -225,23 +231,25 @@ class ServoSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
                      Fmi2Status.error)
             return False
-        # One sum tells whether any input is NaN or infinite (x - x is then NaN).
-        total = sum(map(getattr, repeat(self, len(self._inputs)), self._inputs))
-        if total - total != 0.0:
+        if self._bad_input is not None:
             return self._refuse_input(current_time)
         if step_size > self._step_limit:
             self._warn_step(step_size)
         self.advance(current_time, step_size)
         self.time = current_time + step_size
         self.update_outputs()
-        total = sum(getter() for _, getter in self._outputs)
+        # One sum tells whether any output is NaN or infinite (x - x is then NaN).
+        names = self._output_attributes
+        total = sum(map(getattr, repeat(self, len(names)), names))
+        for getter in self._output_getters:
+            total += getter()
         if total - total != 0.0:
             return self._refuse_output()
         return True
 
     def _refuse_input(self, t):
-        bad = next(n for n in self._inputs if not math.isfinite(getattr(self, n)))
-        self.log(f"{self.instance_name}: input '{bad}' is {getattr(self, bad)} at t={t!r}",
+        bad = self.vars[self._bad_input].name
+        self.log(f"{self.instance_name}: input '{bad}' is {getattr(self, bad, None)} at t={t!r}",
                  Fmi2Status.error)
         return False
 
@@ -266,6 +274,8 @@ class ServoSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         setters = self._real_setters
         for vr, value in zip(vrs, values):
+            if value - value != 0.0:       # NaN or infinite: refused at the next doStep
+                self._bad_input = vr
             setters[vr](value)
 
     # ------------------------------------------------------------ hooks
