@@ -10,7 +10,8 @@ process's peak RSS.  Cases:
 * ours, Jacobi, every block at 1 ms;
 * libcosim (libcosimpy) and ecos (ecospy): the package's engine variant SSD (they cannot read
   system-level connections), stepped 40 000 times in one call;
-* fmpy's simulate_ssp, if it can run the case;
+* fmpy's simulate_ssp (Jacobi, every block at 1 ms, no parameter bindings: the FMUs' defaults
+  are the AZ values), with the position step on its system input;
 * memory: ours over 40 s and over 1 h simulated, recording to CSV with a bounded in-memory
   window (`keep`), peak RSS of each.
 
@@ -89,8 +90,11 @@ report(time.perf_counter() - t)
     "fmpy simulate_ssp (0.3.32)": """
 from fmpy.ssp.simulation import simulate_ssp
 t = time.perf_counter()
-simulate_ssp(SSP, stop_time=STOP, step_size=1e-3)
-report(time.perf_counter() - t)
+rows = simulate_ssp(SSP, stop_time=STOP, step_size=1e-3,
+                    input={"position_command": lambda t: STEP_RAD})
+wall = time.perf_counter() - t
+p = rows["motor.pressure"][len(rows) // 2:]
+report(wall, pressure_p2p=float(p.max() - p.min()))
 """,
 }
 
@@ -144,6 +148,8 @@ def main(argv=None):
         ours = results[next(iter(CASES))]
         ratio = best["wall"] / ours["wall"] if ours else float("nan")
         extra = f"  (master overhead {best['overhead']:.0%})" if best.get("overhead") else ""
+        if "pressure_p2p" in best:
+            extra += f"  (limit cycle: pressure {best['pressure_p2p']:.0f} psi p-p)"
         print(f"  {name:<46} {best['wall']:8.3f} {STOP / best['wall']:12.1f} {ratio:8.2f} "
               f"{best['rss_mb']:8.0f}{extra}")
     with tempfile.TemporaryDirectory() as tmp:
