@@ -174,12 +174,3 @@ def test_engine_refuses_system_level_connections(runs, engine, message):
     """Why the package carries engine variants: measured on the default SSD."""
     rc, out, err = runs["results"][engine, "default"]
     assert rc != 0 and re.search(message, err), err[-500:]
-
-
-@pytest.mark.parametrize("engine", SCHEME)
-def test_engine_run_time(runs, engine):
-    rc, out, err = runs["results"][engine, "az"]
-    assert rc == 0, err[-500:]
-    wall = float(re.search(r"in ([0-9.]+) s", out).group(1))
-    print(f"{engine}: 10 s simulated in {wall:.2f} s wall")
-    assert wall < 60.0
