@@ -1,5 +1,4 @@
 """`make bench`: every benchmark of the project, one after another (figures, not assertions)."""
-import sys
 
 from bench import engines, fmu_step_cost, sweep
 

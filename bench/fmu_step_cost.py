@@ -9,7 +9,6 @@ Usage: python -m bench.fmu_step_cost [--steps N] [--repeats R]
 import argparse
 import ctypes
 import math
-import sys
 import time
 from pathlib import Path
 

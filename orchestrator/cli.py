@@ -5,7 +5,6 @@ A thin layer over the Python API (system.py).  Errors print one line
 shows the traceback instead.  A run that fails mid-way keeps its CSV.
 """
 import argparse
-import math
 import sys
 import traceback
 

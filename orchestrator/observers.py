@@ -4,8 +4,6 @@ The CSV has a header `time,<component>.<variable>,...` (values in each
 variable's FMU unit, time in s) and is flushed after every row, so a run
 that dies leaves a readable file with everything recorded up to then.
 """
-import io
-import math
 import os
 import sys
 import time

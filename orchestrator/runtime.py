@@ -12,7 +12,7 @@ be reported with the FMU's own reason.
 import ctypes
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 

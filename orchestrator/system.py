@@ -12,10 +12,8 @@ A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
 import fnmatch
-import math
 import time
 from dataclasses import dataclass, field
-from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +25,7 @@ from .errors import (AlgebraicLoopError, FileMissingError, MismatchError, Orches
 from .graph import component_order, find_cycle, variable_graph
 from .observers import CsvRecorder, ProgressBar
 from .runtime import Instance, read_fmu
-from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns, from_csv
+from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
@@ -557,7 +555,7 @@ class System:
         except OrchestratorError as exc:
             exc.result = result
             raise
-        except KeyboardInterrupt as exc:
+        except KeyboardInterrupt:
             result.warnings.append("interrupted")
             raise
         finally:

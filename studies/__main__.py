@@ -1,4 +1,3 @@
-import sys
 
 from studies.cli import main
 

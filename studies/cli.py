@@ -37,7 +37,7 @@ def main(argv=None, prog="python -m studies"):
     args = parser(prog).parse_args(argv)
     from .spec import StudyError, load_study
     from .store import StoreError
-    from .study import check_against_system, default_out, run_study
+    from .study import check_against_system, run_study
     import orchestrator
     try:
         if args.workers is not None and args.workers < 1:

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .spec import StudyError
-from .store import ResultStore
 from .worker import one_line, simulate
 
 

@@ -17,7 +17,6 @@ worker (host:pid).
 """
 import csv
 import json
-import math
 import os
 import time
 from pathlib import Path

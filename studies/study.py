@@ -1,6 +1,5 @@
 """run_study: check a study against its system, then run what is not yet done."""
 import hashlib
-import math
 from pathlib import Path
 
 from .execute import Progress, Report, execute, start_client
@@ -16,7 +15,6 @@ def check_against_system(study, package):
     StudyError naming the study file and key at fault.
     """
     import orchestrator
-    from .figures import units as figure_units
     where = study.path
     try:
         base = orchestrator.load(package, parameter_set=study.parameter_set)

@@ -1,5 +1,4 @@
 """Co-simulation of the FMUs against the monolithic reference: limit cycle and convergence."""
-import math
 
 import numpy as np
 import pytest

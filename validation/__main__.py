@@ -1,6 +1,5 @@
 """python -m validation [--out results/validation]: run the validation and write the report."""
 import argparse
-import sys
 
 from . import report
 

@@ -33,7 +33,6 @@ integrator to the axis angle [deg]; zero-order hold at T (the DAC holds U).
 Writes validation/controller_gains.json (see write_gains for the format).
 """
 import json
-import math
 from pathlib import Path
 
 import numpy as np

@@ -134,7 +134,6 @@ def open_loop(p=SPEC_AZ):
     output V_AT; L(s) = V_AT/e is the rate loop's loop gain (negative feedback)."""
     a, b, c, _ = rate_loop(p)
     n = a.shape[0]
-    C0 = 2
     ac, bc, cc, dc = _tf_ss(p["comp"][0] * np.poly([-z for z in p["comp"][1]]),
                             np.poly([-q for q in p["comp"][2]]))
     a_ol = a.copy()
