@@ -53,9 +53,3 @@ class AmplifierFMU(ServoSlave):
         self.valve_current = m.valve_current
         self.tach_voltage = m.tach_voltage
         self.limiter_voltage = m.limiter_voltage
-
-    def get_model_state(self):
-        return self.model.get_state()
-
-    def set_model_state(self, s):
-        self.model.set_state(s)

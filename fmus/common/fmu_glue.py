@@ -100,8 +100,9 @@ class ServoSlave(Fmi2Slave):
 
     Subclasses set STEP_KIND ("sampled", "continuous" or "memoryless") and
     STEP_PARAMETER (the parameter holding the period or largest accurate
-    step), declare variables in __init__, and implement build_model(),
-    advance(t, h), get_model_state() and set_model_state(state).
+    step), declare variables in __init__, and implement build_model() and
+    advance(t, h); a model with get_state()/set_state() needs nothing more for
+    FMU state save/restore (override get/set_model_state for extra block state).
     """
 
     author = "antenna-servo project"
@@ -289,10 +290,11 @@ class ServoSlave(Fmi2Slave):
         """Copy the model's outputs to the output attributes (after each step)."""
 
     def get_model_state(self):
-        raise NotImplementedError
+        """The model's complete state as fresh JSON-friendly values (default: the model's own)."""
+        return self.model.get_state()
 
     def set_model_state(self, state):
-        raise NotImplementedError
+        self.model.set_state(state)
 
     # ------------------------------------------------------------ FMU state
     def _get_fmu_state(self):

@@ -29,9 +29,3 @@ class DAC(ServoSlave):
 
     def advance(self, t, h):
         pass
-
-    def get_model_state(self):
-        return {}
-
-    def set_model_state(self, s):
-        pass

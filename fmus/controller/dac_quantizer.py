@@ -25,3 +25,9 @@ class Dac:
         elif code < self.code_min:
             code = self.code_min
         return code * self.lsb
+
+    def get_state(self):
+        return {}      # memoryless
+
+    def set_state(self, s):
+        pass

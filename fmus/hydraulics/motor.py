@@ -50,9 +50,3 @@ class MotorFMU(ServoSlave):
         self.pressure = m.pressure
         self.friction_torque = m.friction_torque(self.load_torque)
         self.stuck = m.stuck
-
-    def get_model_state(self):
-        return self.model.get_state()
-
-    def set_model_state(self, s):
-        self.model.set_state(s)

@@ -61,9 +61,3 @@ class StructureFMU(ServoSlave):
         self.reaction_torque = y[REACTION]
         self.encoder_rate = y[ENCODER_RATE]
         self.encoder_counts = self.model.encoder_counts()
-
-    def get_model_state(self):
-        return self.model.get_state()
-
-    def set_model_state(self, s):
-        self.model.set_state(s)

@@ -41,9 +41,3 @@ class MeasuredValveFMU(ServoSlave):
     def update_outputs(self):
         self.flow = self.model.flow
         self.spool_current = self.model.spool
-
-    def get_model_state(self):
-        return self.model.get_state()
-
-    def set_model_state(self, s):
-        self.model.set_state(s)
