@@ -51,6 +51,10 @@ class Link:
 class Engine:
     """One run's compiled schedule over instantiated components."""
 
+    #: ticks between calls of `poll(t)` (a stop-request check), rounded to whole hyperperiods
+    POLL_TICKS = 2048
+    poll = None
+
     def __init__(self, instances, order, plan, links, feedthrough, algorithm, start_time,
                  n_ticks, record_every, columns, stimuli, on_record, realtime=None,
                  extra_outputs=(), timing=False):
@@ -375,7 +379,13 @@ class Engine:
         full = min(k1, (self.n_ticks // L) * L)
         self._ns["W"][0] = time.perf_counter() - float(k0 * self.plan.base) / (self.realtime or 1.0)
         if k0 < full:
-            self._loop(k0, full)
+            if self.poll is None:
+                self._loop(k0, full)
+            else:             # whole hyperperiods at a time, looking for a stop request between
+                chunk = L * max(1, self.POLL_TICKS // L)
+                for a in range(k0, full, chunk):
+                    self.poll(self.start + float(a * self.plan.base))
+                    self._loop(a, min(a + chunk, full))
         if max(k0, full) < k1:
             self._tail(max(k0, full), k1)
         if k1 == self.n_ticks:

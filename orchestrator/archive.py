@@ -1,30 +1,74 @@
-"""Safe extraction of .ssp and .fmu archives, each extracted once per process.
+"""Safe extraction of .ssp and .fmu archives into one bounded, shared cache.
 
-An entry is refused (UnsafeArchiveError) if its name is absolute, has a
-drive letter, contains a '..' component, or is a symbolic link, since any of
-these could write outside the extraction folder.  Extraction folders live in
-one temporary directory that is removed when the process exits.
+An entry is refused (UnsafeArchiveError) if its name is absolute, has a drive
+letter, contains a '..' component, is a symbolic link, is not valid UTF-8 or
+uses a compression method zipfile cannot read; an archive whose entries would
+unpack to more than MAX_TOTAL_BYTES, or any entry to more than MAX_RATIO times
+its compressed size (a zip bomb), is refused before anything is written.
+
+Extracted archives live in a cache folder named by the archive's SHA-256, so
+they survive the process and nothing is left in the temporary directory by a
+run that succeeds, fails, is interrupted or is killed (`kill -9`).  The cache
+is `$ANTENNA_SERVO_CACHE`, else `$XDG_CACHE_HOME/antenna-servo/archives`, else
+`~/.cache/antenna-servo/archives`.  Each process that extracts trims it to at
+most CACHE_MAX_BYTES (`$ANTENNA_SERVO_CACHE_MAX_MB`, default 2048) by removing
+the least recently used entries that no process has used for CACHE_GRACE_S.
+An entry is made in a folder of its own and renamed into place when complete,
+so concurrent processes never see half an archive.  If no cache folder can be
+written, a per-process temporary folder is used and removed at exit.
 """
 import atexit
+import hashlib
 import os
 import shutil
 import stat
 import tempfile
+import time
 import zipfile
 from pathlib import Path, PurePosixPath
 
 from .errors import CorruptFileError, FileMissingError, UnsafeArchiveError
 
+#: an archive may unpack to at most this many bytes in all
+MAX_TOTAL_BYTES = 4 << 30
+#: and no entry to more than this many times its compressed size
+MAX_RATIO = 200
+#: entries smaller than this are not checked for their ratio (tiny files compress well)
+RATIO_FLOOR = 1 << 20
+CACHE_GRACE_S = 600.0
+_STALE_PARTIAL_S = 3600.0
+
+_CACHE = {}     # (resolved path, size, mtime_ns) -> extraction folder, in this process
 _ROOT = None
-_CACHE = {}   # (resolved path, size, mtime_ns) -> extraction folder
 
 
-def _root():
+def cache_root():
+    """The extraction cache folder (created on first use)."""
     global _ROOT
-    if _ROOT is None:
-        _ROOT = Path(tempfile.mkdtemp(prefix="orchestrator_"))
-        atexit.register(shutil.rmtree, _ROOT, True)
-    return _ROOT
+    if _ROOT is not None:
+        return _ROOT
+    env = os.environ.get("ANTENNA_SERVO_CACHE")
+    if env:
+        root = Path(env)
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        root = Path(base) / "antenna-servo" / "archives"
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = Path(tempfile.mkdtemp(prefix=".probe-", dir=root))
+        probe.rmdir()
+    except OSError:
+        root = Path(tempfile.mkdtemp(prefix="antenna_servo_"))
+        atexit.register(shutil.rmtree, root, True)
+    _ROOT = root
+    return root
+
+
+def cache_max_bytes():
+    try:
+        return int(float(os.environ.get("ANTENNA_SERVO_CACHE_MAX_MB", "2048")) * (1 << 20))
+    except ValueError:
+        return 2048 << 20
 
 
 def check_entry(name, archive):
@@ -33,6 +77,39 @@ def check_entry(name, archive):
     parts = PurePosixPath(normalized).parts
     if normalized.startswith("/") or (parts and ":" in parts[0]) or ".." in parts:
         raise UnsafeArchiveError(f"{archive}: zip entry '{name}' would escape the extraction folder")
+    if "\x00" in name:
+        raise UnsafeArchiveError(f"{archive}: zip entry {name!r} has a NUL character in its name")
+
+
+def _check_infos(zf, archive):
+    total = 0
+    for info in zf.infolist():
+        if not info.flag_bits & 0x800:          # not flagged UTF-8: zipfile read it as cp437
+            try:
+                info.filename.encode("cp437").decode("utf-8")
+            except UnicodeDecodeError:
+                pass      # a legal cp437 name: fine
+            except UnicodeEncodeError:
+                raise UnsafeArchiveError(f"{archive}: zip entry {info.filename!r} has a name "
+                                         "that is not valid UTF-8 or cp437") from None
+        check_entry(info.filename, archive)
+        if stat.S_ISLNK(info.external_attr >> 16):
+            raise UnsafeArchiveError(f"{archive}: zip entry '{info.filename}' is a symbolic link")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2,
+                                      zipfile.ZIP_LZMA):
+            raise CorruptFileError(f"{archive}: zip entry '{info.filename}' uses compression method "
+                                   f"{info.compress_type}, which cannot be read (use deflate)")
+        if info.flag_bits & 0x1:
+            raise CorruptFileError(f"{archive}: zip entry '{info.filename}' is encrypted")
+        if info.file_size > RATIO_FLOOR and info.file_size > MAX_RATIO * max(info.compress_size, 1):
+            raise UnsafeArchiveError(f"{archive}: zip entry '{info.filename}' would expand "
+                                     f"{info.file_size / max(info.compress_size, 1):.0f}-fold "
+                                     f"(limit {MAX_RATIO}): refused as a zip bomb")
+        total += info.file_size
+        if total > MAX_TOTAL_BYTES:
+            raise UnsafeArchiveError(f"{archive}: entries would unpack to more than "
+                                     f"{MAX_TOTAL_BYTES >> 20} MiB: refused")
+    return zf.infolist()
 
 
 def safe_extract(archive, target):
@@ -42,14 +119,7 @@ def safe_extract(archive, target):
         raise FileMissingError(f"{archive}: file not found")
     try:
         with zipfile.ZipFile(archive) as zf:
-            infos = zf.infolist()
-            for info in infos:
-                check_entry(info.filename, archive)
-                if stat.S_ISLNK(info.external_attr >> 16):
-                    raise UnsafeArchiveError(f"{archive}: zip entry '{info.filename}' is a symbolic link")
-            bad = zf.testzip()
-            if bad is not None:
-                raise CorruptFileError(f"{archive}: zip entry '{bad}' is corrupt (CRC mismatch)")
+            infos = _check_infos(zf, archive)
             target = Path(target)
             target.mkdir(parents=True, exist_ok=True)
             root = target.resolve()
@@ -63,40 +133,132 @@ def safe_extract(archive, target):
                     continue
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 with zf.open(info) as src, open(dest, "wb") as out:
-                    shutil.copyfileobj(src, out)
+                    shutil.copyfileobj(src, out)     # zipfile checks each entry's size and CRC
     except zipfile.BadZipFile as exc:
         raise CorruptFileError(f"{archive}: not a valid zip archive ({exc})") from None
-    except (OSError, EOFError, zipfile.LargeZipFile) as exc:
+    except NotImplementedError as exc:
+        raise CorruptFileError(f"{archive}: cannot be extracted ({exc})") from None
+    except (OSError, EOFError, zipfile.LargeZipFile, ValueError, RuntimeError) as exc:
         if isinstance(exc, FileNotFoundError) and not archive.exists():
             raise FileMissingError(f"{archive}: file not found") from None
         raise CorruptFileError(f"{archive}: cannot be extracted ({exc})") from None
     return target
 
 
+def _digest(archive):
+    h = hashlib.sha256()
+    with open(archive, "rb") as f:
+        while True:
+            chunk = f.read(1 << 20)
+            if not chunk:
+                break
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def extract_once(archive):
-    """Extract `archive` (once per process and file version); return the folder."""
+    """Extract `archive` into the cache (once per content); return the folder."""
     archive = Path(archive)
     if not archive.is_file():
         raise FileMissingError(f"{archive}: file not found")
     st = archive.stat()
     key = (str(archive.resolve()), st.st_size, st.st_mtime_ns)
     folder = _CACHE.get(key)
-    if folder is None or not folder.is_dir():
-        folder = Path(tempfile.mkdtemp(prefix=archive.stem + "_", dir=_root()))
+    if folder is not None and folder.is_dir():
+        return folder
+    try:
+        digest = _digest(archive)
+    except OSError as exc:
+        raise FileMissingError(f"{archive}: cannot be read ({exc.strerror or exc})") from None
+    root = cache_root()
+    folder = root / digest
+    if folder.is_dir():
+        _touch(folder)
+    else:
+        partial = Path(tempfile.mkdtemp(prefix=f".{digest[:16]}-", suffix=".partial", dir=root))
         try:
-            safe_extract(archive, folder)
-        except Exception:
-            shutil.rmtree(folder, ignore_errors=True)
+            safe_extract(archive, partial)
+            try:
+                os.rename(partial, folder)
+            except OSError:          # another process finished the same archive first
+                if not folder.is_dir():
+                    raise
+                shutil.rmtree(partial, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(partial, ignore_errors=True)
             raise
-        _CACHE[key] = folder
+        _trim(root, keep=folder)
+    _CACHE[key] = folder
     return folder
 
 
-def clear_cache():
-    """Forget (and delete) all extraction folders; FMUs must not be loaded from them."""
-    for folder in _CACHE.values():
-        shutil.rmtree(folder, ignore_errors=True)
-    _CACHE.clear()
+def extract_bytes(data, digest=None):
+    """Extract an archive given as bytes (e.g. a package sent to a worker) into the cache;
+    return the folder.  The bytes pass through one partial file in the cache folder."""
+    digest = digest or hashlib.sha256(data).hexdigest()
+    folder = cache_root() / digest
+    if folder.is_dir():
+        _touch(folder)
+        return folder
+    fd, tmp = tempfile.mkstemp(prefix=f".{digest[:16]}-", suffix=".partial", dir=cache_root())
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        return extract_once(tmp)
+    finally:
+        os.unlink(tmp)
+
+
+def _touch(folder):
+    try:
+        os.utime(folder)
+    except OSError:
+        pass
+
+
+def _size(folder):
+    total = 0
+    for dirpath, _, files in os.walk(folder):
+        for f in files:
+            try:
+                total += os.lstat(os.path.join(dirpath, f)).st_size
+            except OSError:
+                pass
+    return total
+
+
+def _trim(root, keep):
+    """Remove stale partial extractions and the least recently used entries over the bound."""
+    now = time.time()
+    entries = []
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return
+    for name in names:
+        path = root / name
+        try:
+            mtime = path.stat().st_mtime
+        except OSError:
+            continue
+        if name.endswith(".partial"):
+            if now - mtime > _STALE_PARTIAL_S:     # left by a process killed mid-extraction
+                if path.is_dir():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
+            continue
+        if path.is_dir() and len(name) == 64:
+            entries.append((mtime, path, _size(path)))
+    total = sum(s for _, _, s in entries)
+    limit = cache_max_bytes()
+    for mtime, path, size in sorted(entries):
+        if total <= limit:
+            break
+        if path == keep or now - mtime < CACHE_GRACE_S:
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        total -= size
 
 
 def is_zip(path):

@@ -5,15 +5,21 @@ A thin layer over the Python API (system.py).  Errors print one line
 shows the traceback instead.  A run that fails mid-way keeps its CSV.
 """
 import argparse
+import os
 import sys
 import traceback
+from pathlib import Path
 
-from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError
+from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, RunTimeoutError
+from .guard import HANG_GRACE_S
+from .outputs import PARTIAL_SUFFIX, check_path
+from .process import exit_now
 
 EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
 5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
 8 step refused, 9 algebraic loop, 10 FMU error, 11 non-finite value, 12 bad stimulus,
-13 unsupported SSP feature, 130 interrupted"""
+13 unsupported SSP feature, 14 output file cannot be written or is in use, 15 beyond a limit
+(memory, schedule length), 16 wall-clock timeout, 130 interrupted (Ctrl-C, SIGTERM)"""
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
 ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], const:VALUE, csv:FILE[:COLUMN].
@@ -115,6 +121,12 @@ def build_parser():
     p.add_argument("--keep", type=float, metavar="S",
                    help="keep only the last S seconds of rows in memory (the CSV gets them all; "
                         "the summary and plot use what is kept), so long runs use bounded memory")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="wall-clock limit in s: the run stops there, keeps its rows and exits 16")
+    p.add_argument("--max-memory", type=float, metavar="MIB",
+                   help="memory the rows kept for the summary and plot may take (default 1024 "
+                        "MiB); a longer run keeps the last rows that fit if it writes --csv, "
+                        "else it is refused before it starts")
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
@@ -216,6 +228,21 @@ def cmd_run(args, out):
         name, value = _key_value(spec, "--input")
         inputs.setdefault(name, []).append(value)
     progress = False if args.quiet else True
+    check_path(args.plot, "--plot", (".png",))
+    check_path(args.csv, "--csv")
+
+    def on_hang(guard):     # an FMU call that never returns: report, keep the rows, leave
+        kept = ""
+        if args.csv:
+            partial = Path(args.csv + PARTIAL_SUFFIX)
+            if partial.exists():
+                os.replace(partial, args.csv)
+                kept = f" (rows so far kept in {args.csv})"
+        print(f"error: wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
+              f"returned for {HANG_GRACE_S:g} s more{kept}", file=sys.stderr)
+        exit_now(RunTimeoutError.exit_code)
+
+    max_memory = None if args.max_memory is None else args.max_memory * (1 << 20)
     try:
         result = system.run(stop_time=args.stop_time, start_time=args.start_time, inputs=inputs,
                              input_file=args.input_file, step=args.step, uniform=args.uniform,
@@ -223,7 +250,8 @@ def cmd_run(args, out):
                              csv=args.csv, record=args.record or None,
                              coupling_tolerance=args.coupling_tolerance, check_step=args.check_step,
                              real_time=args.real_time, progress=progress, timing=args.profile,
-                             keep=args.keep)
+                             keep=args.keep, timeout=args.timeout, max_memory=max_memory,
+                             on_hang=on_hang)
     except OrchestratorError as exc:
         if exc.result is not None and args.csv:
             exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "

@@ -71,5 +71,32 @@ class UnsupportedError(OrchestratorError):
     exit_code = 13
 
 
+class OptionError(OrchestratorError):
+    """A run option with a value that cannot be used (not finite, out of range); the same
+    code as a command-line usage error."""
+    exit_code = 2
+
+
+class OutputError(OrchestratorError):
+    """An output file that cannot be written, or that another run is writing."""
+    exit_code = 14
+
+
+class LimitError(OrchestratorError):
+    """A request beyond a documented bound (memory for the kept rows, run length, schedule
+    length); the message gives the estimate and the bound."""
+    exit_code = 15
+
+
+class RunTimeoutError(OrchestratorError):
+    """The run's wall-clock limit (--timeout) was reached."""
+    exit_code = 16
+
+
+class InterruptedRun(OrchestratorError):
+    """The run was interrupted (Ctrl-C, SIGTERM); what was recorded is kept."""
+    exit_code = 130
+
+
 #: exit code for an interrupted run (Ctrl-C), as shells use for SIGINT
 INTERRUPTED_EXIT_CODE = 130

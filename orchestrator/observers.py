@@ -2,24 +2,24 @@
 
 The CSV has a header `time,<component>.<variable>,...` (values in each
 variable's FMU unit, time in s) and is flushed after every row, so a run
-that dies leaves a readable file with everything recorded up to then.
+that dies leaves a readable file with everything recorded up to then (as
+`<file>.partial` if the process was killed; see outputs.py).
 """
-import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
+
+from .outputs import PartialFile, check_path
 
 
 class CsvRecorder:
     """Streams rows to a CSV file as they are recorded."""
 
     def __init__(self, path, columns):
-        self.path = Path(path)
-        if self.path.parent and not self.path.parent.exists():
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "w", newline="")
+        self.path = check_path(path, "--csv")
+        self._out = PartialFile(self.path, "--csv")
+        self._f = self._out.file
         self._f.write(",".join(["time", *columns]) + "\n")
         self._f.flush()
         self.rows = 0
@@ -30,10 +30,42 @@ class CsvRecorder:
         self.rows += 1
 
     def close(self):
-        if not self._f.closed:
-            self._f.flush()
-            os.fsync(self._f.fileno())
-            self._f.close()
+        self._out.close()
+
+
+class RowBuffer:
+    """The recorded rows a Result keeps in memory: all of them, or the last `capacity` (a
+    ring).  Storage grows a block of rows at a time, so memory follows what was recorded,
+    not what the run might record."""
+
+    BLOCK = 4096
+
+    def __init__(self, n_columns, capacity=None):
+        self.n_columns, self.capacity = n_columns, capacity
+        self.blocks, self.times = [], []
+        self.count = 0
+
+    def append(self, t, row):
+        i = self.count if self.capacity is None else self.count % self.capacity
+        b, j = divmod(i, self.BLOCK)
+        if b == len(self.blocks):
+            size = self.BLOCK if self.capacity is None else min(self.BLOCK, self.capacity - b * self.BLOCK)
+            self.blocks.append(np.empty((size, self.n_columns)))
+            self.times.append(np.empty(size))
+        self.blocks[b][j] = row
+        self.times[b][j] = t
+        self.count += 1
+
+    def arrays(self):
+        """(time, data) of the kept rows, oldest first."""
+        if not self.blocks:
+            return np.empty(0), np.empty((0, self.n_columns))
+        times, data = np.concatenate(self.times), np.concatenate(self.blocks)
+        n = min(self.count, len(times))
+        if self.capacity is not None and self.count > self.capacity:
+            order = np.arange(self.count - self.capacity, self.count) % self.capacity
+            return times[order], data[order]
+        return times[:n], data[:n]
 
 
 class ProgressBar:

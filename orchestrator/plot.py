@@ -7,6 +7,8 @@ other units as recorded.
 """
 import math
 
+from .outputs import replace_with
+
 DISPLAY = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi)}
 
 
@@ -40,6 +42,6 @@ def figure_9(result, path, signals=None, title=None):
     fig.suptitle(title or "Co-simulated response", fontsize=10)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
     plt.close(fig)
     return path

@@ -21,13 +21,43 @@ import math
 from dataclasses import dataclass, field
 from fractions import Fraction
 
-from .errors import StepError
+from .errors import LimitError, StepError
 
 RESOLUTION = 10**9   # denominators are limited to 1 ns
+#: times and steps are at most this many seconds (about 31.7 years)
+MAX_SECONDS = 10**9
+#: a schedule must repeat within this many base steps (it is compiled one pattern per phase)
+MAX_HYPERPERIOD = 10**6
 
 
-def to_fraction(seconds):
-    return Fraction(seconds).limit_denominator(RESOLUTION)
+def to_fraction(seconds, what="time"):
+    """`seconds` as an exact Fraction (1 ns resolution); StepError naming `what` if it is not
+    a finite number within +-MAX_SECONDS."""
+    try:
+        x = float(seconds)
+    except (TypeError, ValueError):
+        raise StepError(f"{what} = {seconds!r}: not a number") from None
+    if not math.isfinite(x) or abs(x) > MAX_SECONDS:
+        raise StepError(f"{what} = {seconds!r}: must be a finite number of seconds within "
+                        f"+-{MAX_SECONDS:.0e} s")
+    return Fraction(x).limit_denominator(RESOLUTION)
+
+
+def _largest_divisor_at_most(n, m):
+    """The largest divisor of the positive integer n that is <= m (m >= 1)."""
+    if m >= n:
+        return n
+    best = 1
+    d = 1
+    while d * d <= n:
+        if n % d == 0:
+            if d <= m and d > best:
+                best = d
+            q = n // d
+            if q <= m and q > best:
+                best = q
+        d += 1
+    return best
 
 
 def fmt_time(x):
@@ -104,7 +134,10 @@ def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
     fallback: base step (s) when no block declares a limit or period.
     """
     sources = sources or {}
-    plans = {n: BlockPlan(n, k, None if v is None else to_fraction(v), p) for n, (k, v, p) in blocks.items()}
+    plans = {}
+    for n, (k, v, p) in blocks.items():
+        what = f"{n}: {k} step constraint {p or 'annotation'}"
+        plans[n] = BlockPlan(n, k, None if v is None else to_fraction(v, what), p)
     for b in plans.values():
         if b.kind in ("sampled", "continuous") and (b.value is None or b.value <= 0):
             raise StepError(f"{b.name}: {b.kind} step constraint has no positive value "
@@ -114,7 +147,7 @@ def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
     G = _gcd(list(periods.values())) if periods else None
     forced = step is not None
     if forced:
-        base = to_fraction(step)
+        base = to_fraction(step, "--step")
         if base <= 0:
             raise StepError(f"--step {step!r}: the step must be > 0")
         for n, lim in limits.items():
@@ -152,10 +185,16 @@ def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
             b.factor = int(b.value / base)
         elif b.kind == "continuous":
             m = max(1, int(b.value / base))
-            if ticks_G is not None:
-                while ticks_G % m:
-                    m -= 1
+            if ticks_G is not None:      # every sample instant must be one of its points
+                m = _largest_divisor_at_most(ticks_G, m)
             b.factor = m
+    if ticks_G is None and not uniform:
+        # Without sample periods, nest the continuous factors (powers of two times the
+        # smallest) when their lcm would make the schedule too long to compile.
+        cont = [b for b in plans.values() if b.kind == "continuous"]
+        if cont and math.lcm(*(b.factor for b in cont)) > MAX_HYPERPERIOD:
+            for b in cont:
+                b.factor = 1 << min(b.factor.bit_length() - 1, 19)
     # memoryless blocks follow their sources (sources resolved first where possible)
     pending = [b for b in plans.values() if b.kind == "memoryless" and not uniform]
     for _ in range(len(pending) + 1):
@@ -170,6 +209,11 @@ def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
         if b.kind == "memoryless" and uniform:
             b.note = "uniform schedule"
     hyper = math.lcm(*(b.factor for b in plans.values())) if plans else 1
+    if hyper > MAX_HYPERPERIOD:
+        per = ", ".join(f"{n} {fmt_time(b.value)}" for n, b in plans.items() if b.kind == "sampled")
+        raise LimitError(f"the schedule would repeat only every {hyper} base steps of "
+                         f"{fmt_time(base)} (sample periods {per}); at most {MAX_HYPERPERIOD} "
+                         "are supported: use sample periods with a larger common divisor")
     return Plan(base, plans, reason, forced, uniform, hyper, sources)
 
 

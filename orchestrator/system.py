@@ -12,6 +12,7 @@ A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
 import fnmatch
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,10 +21,12 @@ import numpy as np
 
 from . import ssp, steps
 from .algorithm import Engine, Link
-from .errors import (AlgebraicLoopError, FileMissingError, MismatchError, OrchestratorError,
-                     StepError, StimulusError, UnknownReferenceError, UnsupportedError)
+from .errors import (AlgebraicLoopError, FileMissingError, LimitError, MismatchError,
+                     OptionError, OrchestratorError, StepError, StimulusError,
+                     UnknownReferenceError, UnsupportedError)
 from .graph import component_order, find_cycle, variable_graph
-from .observers import CsvRecorder, ProgressBar
+from .guard import RunGuard
+from .observers import CsvRecorder, ProgressBar, RowBuffer
 from .runtime import Instance, read_fmu
 from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
 
@@ -442,7 +445,8 @@ class System:
     def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
-            input_file=None, timing=False, keep=None):
+            input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
+            on_hang=None):
         """Simulate and return a Result.
 
         stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
@@ -462,6 +466,12 @@ class System:
         timing: measure the time spent inside FMU calls (Result.fmu_time, s).
         keep: s of the most recent rows to keep in the Result (None: all).  With a bound, memory
             does not grow with the run's length; the CSV, if any, still gets every row.
+        timeout: wall-clock limit in s (RunTimeoutError when reached; None: none).
+        max_memory: bytes the kept rows may take (default MAX_MEMORY).  A run whose rows would
+            not fit keeps the last rows that fit if it writes a CSV, else is refused before it
+            starts (LimitError, with the estimate).
+        on_hang: called from a timer thread if the run is stuck in one FMU call well past
+            `timeout` (see guard.py).
         """
         if algorithm not in ALGORITHMS:
             raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
@@ -469,13 +479,18 @@ class System:
             raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
                                      + " -> ".join(self.algebraic_loop)
                                      + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
+        _check_options(output_interval=output_interval, keep=keep, check_step=check_step,
+                       real_time=real_time, coupling_tolerance=coupling_tolerance,
+                       timeout=timeout, max_memory=max_memory)
         plan = self.plan(step, uniform)
-        start = float(start_time if start_time is not None else (self.spec.start_time or 0.0))
+        start = start_time if start_time is not None else (self.spec.start_time or 0.0)
+        start_f = steps.to_fraction(start, "start time")
+        start = float(start_f)
         stop = stop_time if stop_time is not None else self.spec.stop_time
         if stop is None:
             raise StepError("no stop time: give --stop-time (the SSD has no DefaultExperiment stopTime)")
+        span = steps.to_fraction(stop, "stop time") - start_f
         stop = float(stop)
-        span = steps.to_fraction(stop) - steps.to_fraction(start)
         if span <= 0:
             raise StepError(f"stop time {stop} s is not after the start time {start} s")
         n_float = span / plan.base
@@ -483,7 +498,8 @@ class System:
             raise StepError(f"the run length {float(span)} s is not a whole number of base steps "
                             f"({steps.fmt_time(plan.base)})")
         n_ticks = int(n_float)
-        every = max(1, round(output_interval / float(plan.base))) if output_interval else 1
+        every = max(1, min(n_ticks, round(output_interval / float(plan.base)))) \
+            if output_interval else 1
         notes = []
         if output_interval and abs(every * float(plan.base) - output_interval) > 1e-12:
             notes.append(f"output interval {output_interval} s rounded to {every * float(plan.base):g} s "
@@ -506,26 +522,36 @@ class System:
                  for i, l in enumerate(links)]
 
         n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
-        if keep is not None:      # a ring buffer of the last `keep` seconds
-            n_rows = min(n_rows, int(np.ceil(keep / (every * float(plan.base)))) + 2)
-        data = np.full((n_rows, len(columns)), np.nan)
-        times = np.full(n_rows, np.nan)
-        state = {"row": 0}
+        row_dt = every * float(plan.base)
+        capacity = None
+        if keep is not None and keep / row_dt + 2 < n_rows:     # a ring of the last `keep` s
+            capacity = int(math.ceil(keep / row_dt)) + 2
+        budget = MAX_MEMORY if max_memory is None else max_memory
+        row_bytes = 8 * (len(columns) + 1)
+        if (capacity or n_rows) * row_bytes > budget:
+            fits = max(2, int(budget // row_bytes))
+            if not csv:
+                raise LimitError(
+                    f"the run would keep {n_rows} rows x {len(columns) + 1} columns "
+                    f"({_bytes(n_rows * row_bytes)}) in memory, above the limit of "
+                    f"{_bytes(budget)}: write the rows to a file (--csv; memory then keeps the "
+                    f"last {fits * row_dt:g} s), give --keep S, or a longer --output-interval")
+            capacity = fits
+            notes.append(f"only the last {fits * row_dt:g} s of rows are kept in memory (the "
+                         f"memory limit is {_bytes(budget)}); {csv} has every row")
+        rows_kept = RowBuffer(len(columns), capacity)
         recorder = CsvRecorder(csv, columns) if csv else None
         bar = ProgressBar(start, stop, enabled=None if progress is True else bool(progress)) \
             if progress else None
 
         def on_record(k, t, row):
-            i = state["row"]
-            data[i % n_rows] = row
-            times[i % n_rows] = t
-            state["row"] = i + 1
+            rows_kept.append(t, row)
             if recorder is not None:
                 recorder.write(t, row)
             if bar is not None:
                 bar.update(t)
 
-        result = Result(times, columns, data, plan, algorithm, start, stop,
+        result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, algorithm, start, stop,
                         aliases=dict(self.output_aliases), csv_path=csv,
                         coupling_tolerance=coupling_tolerance)
         result.units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
@@ -535,8 +561,11 @@ class System:
         instances = {}
         wall0 = time.perf_counter()
         engine = None
+        guard = RunGuard(timeout, on_hang)
         try:
+            guard.__enter__()
             for n in self.components:
+                guard.check(start)
                 instances[n] = Instance(self.infos[n], n)
                 instances[n].setup(start, stop, self.parameters[n])
             extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
@@ -549,6 +578,8 @@ class System:
                                                      columns, inputs, float(check_step), extra_out)
                 engine.reset_monitor()
             engine.fmu_time[0] = 0.0
+            engine.poll = guard.check
+            guard.check(start)
             wall0 = time.perf_counter()
             engine.run()
             result.complete = True
@@ -559,13 +590,9 @@ class System:
             result.warnings.append("interrupted")
             raise
         finally:
+            guard.__exit__(None, None, None)
             result.wall_time = time.perf_counter() - wall0
-            rows = state["row"]
-            if rows <= n_rows:
-                result.time, result.data = times[:rows], data[:rows]
-            else:                 # unroll the ring buffer, oldest first
-                order = np.arange(rows - n_rows, rows) % n_rows
-                result.time, result.data = times[order], data[order]
+            result.time, result.data = rows_kept.arrays()
             if recorder is not None:
                 recorder.close()
             if bar is not None:
@@ -639,6 +666,37 @@ class System:
                 "half_step": float(half.base),
                 "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
                 "range": {c: float(s) for c, s in zip(columns, span)}}
+
+
+#: bytes the rows a Result keeps in memory may take, unless a run says otherwise
+MAX_MEMORY = 1 << 30
+
+
+def _bytes(n):
+    return f"{n / (1 << 30):.3g} GiB" if n >= 1 << 30 else f"{n / (1 << 20):.3g} MiB"
+
+
+def _check_options(**options):
+    """OptionError naming the first run option whose value cannot be used."""
+    rules = {"output_interval": (0.0, True, False), "keep": (0.0, False, False),
+             "check_step": (0.0, False, False), "real_time": (0.0, False, False),
+             "coupling_tolerance": (0.0, True, True), "timeout": (0.0, False, True),
+             "max_memory": (0.0, False, True)}
+    for name, value in options.items():
+        if value is None:
+            continue
+        low, low_ok, inf_ok = rules[name]
+        flag = "--" + name.replace("_", "-")
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise OptionError(f"{flag} {value!r}: not a number") from None
+        if x != x or (x == math.inf and not inf_ok) or x == -math.inf:
+            raise OptionError(f"{flag} {value!r}: must be a finite number")
+        if x < low or (x == low and not low_ok):
+            raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}")
+        if name in ("output_interval", "keep", "check_step") and x > steps.MAX_SECONDS:
+            raise OptionError(f"{flag} {value!r}: must be at most {steps.MAX_SECONDS:.0e} s")
 
 
 def load(path, parameter_set=None, swaps=None, parameters=None):

@@ -2,39 +2,30 @@
 
 A task receives the system package itself (the .ssp file's bytes, scattered once
 to every worker) rather than a path, so it runs on any machine of a cluster.
-Each worker process writes the package once into a temporary folder, named by
-the bytes' SHA-256, and reuses it for all its runs (the orchestrator also
-extracts the FMUs once per process); every run instantiates fresh FMUs.
+Each worker unpacks the package once into the archive cache (orchestrator/archive.py),
+in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
+killed worker leaves nothing behind in the temporary directory; every run instantiates
+fresh FMUs.
 """
-import atexit
 import hashlib
 import math
 import os
-import shutil
 import socket
-import tempfile
 import time
 import traceback
 from pathlib import Path
 
-_PACKAGES = {}          # sha256 -> path of the package file in this process
-_ROOT = None
+_PACKAGES = {}          # sha256 -> unpacked package folder in this process
 
 
 def package_path(data, digest=None):
-    """Path of a file holding the package bytes `data` (written once per process)."""
-    global _ROOT
+    """Folder holding the unpacked package `data` (the archive cache's, shared by processes)."""
+    from orchestrator.archive import extract_bytes
     digest = digest or hashlib.sha256(data).hexdigest()
     path = _PACKAGES.get(digest)
-    if path is not None and path.is_file():
+    if path is not None and path.is_dir():
         return path
-    if _ROOT is None:
-        _ROOT = Path(tempfile.mkdtemp(prefix="studies_"))
-        atexit.register(shutil.rmtree, _ROOT, True)
-    path = _ROOT / f"{digest}.ssp"
-    tmp = path.with_suffix(".part")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    path = extract_bytes(data, digest)
     _PACKAGES[digest] = path
     return path
 
