@@ -1,7 +1,7 @@
 """Safe extraction of .ssp and .fmu archives into one bounded, shared cache.
 
 An entry is refused (UnsafeArchiveError) if its name is absolute, has a drive
-letter, contains a '..' component, is a symbolic link, is not valid UTF-8 or
+letter, contains a '..' component, is a symbolic link, is flagged UTF-8 but is not, or
 uses a compression method zipfile cannot read; an archive whose entries would
 unpack to more than MAX_TOTAL_BYTES, or any entry to more than MAX_RATIO times
 its compressed size (a zip bomb), is refused before anything is written.
@@ -84,14 +84,6 @@ def check_entry(name, archive):
 def _check_infos(zf, archive):
     total = 0
     for info in zf.infolist():
-        if not info.flag_bits & 0x800:          # not flagged UTF-8: zipfile read it as cp437
-            try:
-                info.filename.encode("cp437").decode("utf-8")
-            except UnicodeDecodeError:
-                pass      # a legal cp437 name: fine
-            except UnicodeEncodeError:
-                raise UnsafeArchiveError(f"{archive}: zip entry {info.filename!r} has a name "
-                                         "that is not valid UTF-8 or cp437") from None
         check_entry(info.filename, archive)
         if stat.S_ISLNK(info.external_attr >> 16):
             raise UnsafeArchiveError(f"{archive}: zip entry '{info.filename}' is a symbolic link")
@@ -136,6 +128,8 @@ def safe_extract(archive, target):
                     shutil.copyfileobj(src, out)     # zipfile checks each entry's size and CRC
     except zipfile.BadZipFile as exc:
         raise CorruptFileError(f"{archive}: not a valid zip archive ({exc})") from None
+    except UnicodeDecodeError:        # a name flagged UTF-8 that is not
+        raise CorruptFileError(f"{archive}: a zip entry's name is not valid UTF-8") from None
     except NotImplementedError as exc:
         raise CorruptFileError(f"{archive}: cannot be extracted ({exc})") from None
     except (OSError, EOFError, zipfile.LargeZipFile, ValueError, RuntimeError) as exc:

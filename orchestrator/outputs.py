@@ -27,10 +27,10 @@ def check_path(path, what, suffixes=None):
     if not text or "\x00" in text:
         raise OutputError(f"{what} {text!r}: not a usable file name")
     p = Path(text)
-    if suffixes and p.suffix.lower() not in suffixes:
-        raise OutputError(f"{what} {p}: expected a file name ending in {' or '.join(suffixes)}")
     if p.is_dir():
         raise OutputError(f"{what} {p}: is a folder, not a file")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise OutputError(f"{what} {p}: expected a file name ending in {' or '.join(suffixes)}")
     parent = p.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)

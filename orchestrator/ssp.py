@@ -54,13 +54,19 @@ def parse_xml(path, kind):
         tree = ET.parse(path)
     except ET.ParseError as exc:
         raise CorruptFileError(f"{path}: not well-formed XML ({exc})") from None
+    except (LookupError, ValueError) as exc:      # an encoding expat cannot read
+        raise CorruptFileError(f"{path}: cannot be read as XML ({exc})") from None
+    except RecursionError:
+        raise CorruptFileError(f"{path}: elements nested too deeply") from None
     root = tree.getroot()
     expected = {"ssd": _q("ssd", "SystemStructureDescription"), "ssv": _q("ssv", "ParameterSet"),
                 "ssm": _q("ssm", "ParameterMapping")}[kind]
     if root.tag != expected:
         raise CorruptFileError(f"{path}: root element is {root.tag}, expected {expected}")
-    error = _schema(kind).iter_errors(tree)
-    first = next(iter(error), None)
+    try:
+        first = next(iter(_schema(kind).iter_errors(tree)), None)
+    except RecursionError:
+        raise CorruptFileError(f"{path}: elements nested too deeply for the schema check") from None
     if first is not None:
         where = first.path or ""
         reason = (first.reason or str(first)).splitlines()[0]
@@ -93,7 +99,14 @@ def locate(path):
 
 def _resolve_uri(base_file, uri, what):
     """A relative URI (RFC 3986) against the folder of `base_file`, as a local path."""
-    parsed = urllib.parse.urlparse(uri)
+    if len(uri) > 4096 or "\x00" in uri:
+        shown = uri[:40].replace("\x00", "\\0")
+        raise CorruptFileError(f"{base_file}: {what} '{shown}...' ({len(uri)} characters) is not a "
+                               "usable file reference")
+    try:
+        parsed = urllib.parse.urlparse(uri)
+    except ValueError as exc:
+        raise CorruptFileError(f"{base_file}: {what} '{uri[:80]}': not a valid URI ({exc})") from None
     if parsed.scheme == "file":
         return Path(urllib.parse.unquote(parsed.path))
     if parsed.scheme or parsed.netloc:
@@ -197,7 +210,8 @@ def _read_bindings(node, element, ssd_file, units):
             inline = b.find(_q("ssd", "ParameterValues"))
             pset = None if inline is None else inline.find(_q("ssv", "ParameterSet"))
             if pset is None:
-                continue
+                raise CorruptFileError(f"{ssd_file}: a parameter binding{' of ' + element if element else ''} "
+                                       "has neither a source nor inline parameter values")
             path = None
             values = _read_parameter_set(pset, f"{ssd_file} (inline parameter set)", units, prefix)
         mapping = _read_mapping(node, b, ssd_file)

@@ -146,7 +146,12 @@ class System:
         self.components = list(spec.components)
         self.infos = {}
         for name, comp in spec.components.items():
-            if not Path(comp.source).is_file():
+            try:
+                found = Path(comp.source).is_file()
+            except OSError as exc:      # e.g. a name longer than the file system allows
+                raise FileMissingError(f"{spec.ssd_file}: component '{name}' source: "
+                                       f"{exc.strerror or exc}") from None
+            if not found:
                 raise FileMissingError(f"{spec.ssd_file}: component '{name}' source "
                                        f"{comp.source}: file not found")
             self.infos[name] = read_fmu(comp.source)
@@ -678,25 +683,26 @@ def _bytes(n):
 
 def _check_options(**options):
     """OptionError naming the first run option whose value cannot be used."""
-    rules = {"output_interval": (0.0, True, False), "keep": (0.0, False, False),
-             "check_step": (0.0, False, False), "real_time": (0.0, False, False),
-             "coupling_tolerance": (0.0, True, True), "timeout": (0.0, False, True),
-             "max_memory": (0.0, False, True)}
+    S = steps.MAX_SECONDS
+    # name: (lowest, lowest allowed?, highest); every value must be a number, not NaN
+    rules = {"output_interval": (0.0, True, S), "keep": (0.0, False, S),
+             "check_step": (0.0, False, S), "real_time": (1e-6, True, 1e6),
+             "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, math.inf),
+             "max_memory": (0.0, False, math.inf)}
     for name, value in options.items():
         if value is None:
             continue
-        low, low_ok, inf_ok = rules[name]
+        low, low_ok, high = rules[name]
         flag = "--" + name.replace("_", "-")
         try:
             x = float(value)
         except (TypeError, ValueError):
             raise OptionError(f"{flag} {value!r}: not a number") from None
-        if x != x or (x == math.inf and not inf_ok) or x == -math.inf:
-            raise OptionError(f"{flag} {value!r}: must be a finite number")
-        if x < low or (x == low and not low_ok):
-            raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}")
-        if name in ("output_interval", "keep", "check_step") and x > steps.MAX_SECONDS:
-            raise OptionError(f"{flag} {value!r}: must be at most {steps.MAX_SECONDS:.0e} s")
+        if x != x:
+            raise OptionError(f"{flag} {value!r}: not a number")
+        if x < low or (x == low and not low_ok) or x > high:
+            raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}"
+                              + ("" if high == math.inf else f" and <= {high:g}"))
 
 
 def load(path, parameter_set=None, swaps=None, parameters=None):

@@ -5,6 +5,7 @@ import sys
 EXIT_FAILED_RUNS = 1       # the study ran, but some runs failed
 EXIT_BAD_INPUT = 2         # a bad study file, package, scheduler or output folder
 EXIT_INTERRUPTED = 130
+EXIT_UNEXPECTED = 3        # a bug: reported in one line (--debug shows the traceback)
 
 
 def parser(prog="python -m studies"):
@@ -70,6 +71,12 @@ def main(argv=None, prog="python -m studies"):
             raise
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as exc:    # a bug, not bad input: one line all the same
+        if args.debug:
+            raise
+        print(f"error: unexpected {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
+              "(rerun with --debug for the traceback)", file=sys.stderr)
+        return EXIT_UNEXPECTED
     n = len(report.executed)
     print(f"{report.total} runs: {report.skipped} already done, {n} run now "
           f"({report.ok} ok, {report.failed} failed)" +

@@ -157,7 +157,7 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
                          "project's environment (see docs/studies.md)")
     report.workers = sum(client.nthreads().values())   # one run at a time per thread
     [shared] = client.scatter([data], broadcast=True, hash=False)
-    experiment = study.experiment()
+    experiment = dict(study.experiment(), timeout=study.timeout)   # the limit is not in run keys
     t0 = time.perf_counter()
     by_future = {}
     for run in pending:
@@ -172,7 +172,7 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
             except KilledWorker as exc:
                 outcome = {"status": "failed", "message": "the worker process died during this "
                            f"run (KilledWorker after {exc.args[0] if exc.args else ''}); "
-                           "an FMU crash or out of memory", "wall_time": math.nan,
+                           "an FMU crash, out of memory, or an FMU call stuck past the run's timeout", "wall_time": math.nan,
                            "worker": str(getattr(exc, "last_worker", "") or "")}
             except Exception as exc:
                 outcome = {"status": "failed", "message": one_line(exc), "wall_time": math.nan}

@@ -14,6 +14,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,16 @@ from .figures import METRICS, DEFAULT_FIGURES
 SUFFIXES = {".toml": "toml", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 TOP_KEYS = {"study", "stimulus", "parameters", "grid", "monte_carlo", "figures", "plot"}
 STUDY_KEYS = {"name", "parameter_set", "stop_time", "start_time", "output_interval", "algorithm",
-              "step"}
+              "step", "timeout"}
+#: a study expands to at most this many runs (each run is a row kept in memory and on disk)
+MAX_RUNS = 100_000
+#: the wall-clock limit of one run (s) unless the study sets study.timeout
+DEFAULT_TIMEOUT = 1800.0
+#: times (s) are at most this (the orchestrator's bound)
+MAX_SECONDS = 1e9
+#: integers are stored as 64-bit values
+INT_RANGE = (-(2**63), 2**63 - 1)
+NAME_CHARS = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 MC_KEYS = {"samples", "seed", "parameters"}
 DISTRIBUTIONS = {
     "normal": ({"mean", "std"}, {"low", "high"}),
@@ -74,6 +84,7 @@ class Study:
     output_interval: float = 0.01  # s
     algorithm: str = "gauss-seidel"
     step: float = None             # s (None: negotiated)
+    timeout: float = DEFAULT_TIMEOUT   # wall-clock limit of one run, s (not part of run keys)
     stimulus: dict = field(default_factory=dict)      # system input -> stimulus text
     fixed: dict = field(default_factory=dict)         # "comp.var" -> value, every run
     grid: dict = field(default_factory=dict)          # "comp.var" -> list of values
@@ -183,7 +194,11 @@ def _read_raw(path):
 
 
 def _is_number(x):
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    if isinstance(x, int):
+        return INT_RANGE[0] <= x <= INT_RANGE[1]
+    return math.isfinite(x)
 
 
 def _is_value(x):
@@ -198,14 +213,22 @@ def _param_name(path, where, name):
     return str(name)
 
 
-def _number(path, key, value, positive=False, nonneg=False):
+def _number(path, key, value, positive=False, nonneg=False, seconds=False):
     if not _is_number(value):
-        raise StudyError(f"{path}: {key}: expected a number, got {value!r}")
+        raise StudyError(f"{path}: {key}: expected a finite number, got {_short(value)}")
+    if seconds and abs(value) > MAX_SECONDS:
+        raise StudyError(f"{path}: {key}: {value!r} s is beyond {MAX_SECONDS:.0e} s")
     if positive and value <= 0:
         raise StudyError(f"{path}: {key}: must be > 0, got {value!r}")
     if nonneg and value < 0:
         raise StudyError(f"{path}: {key}: must be >= 0, got {value!r}")
     return value
+
+
+def _short(value):
+    """repr of a value from a study file, cut to one short line."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _table(path, key, value):
@@ -228,8 +251,9 @@ def _grid_values(path, key, spec, unique=True):
         if not spec:
             raise StudyError(f"{path}: {key}: the list of values is empty")
         for i, v in enumerate(spec):
-            if not _is_value(v) or (isinstance(v, float) and not math.isfinite(v)):
-                raise StudyError(f"{path}: {key}[{i}]: expected a number, boolean or string, got {v!r}")
+            if not _is_value(v):
+                raise StudyError(f"{path}: {key}[{i}]: expected a finite number (integers within "
+                                 f"64 bits), boolean or string, got {_short(v)}")
         if unique and len({json.dumps(v) for v in spec}) != len(spec):
             raise StudyError(f"{path}: {key}: repeated values")
         return list(spec)
@@ -241,8 +265,9 @@ def _grid_values(path, key, spec, unique=True):
         a = _number(path, f"{key}.start", spec["start"])
         b = _number(path, f"{key}.stop", spec["stop"])
         n = spec["num"]
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise StudyError(f"{path}: {key}.num: expected a whole number >= 1, got {n!r}")
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_RUNS:
+            raise StudyError(f"{path}: {key}.num: expected a whole number from 1 to {MAX_RUNS}, "
+                             f"got {_short(n)}")
         log = spec.get("log", False)
         if not isinstance(log, bool):
             raise StudyError(f"{path}: {key}.log: expected true or false, got {log!r}")
@@ -272,7 +297,8 @@ def _distribution(path, key, spec):
     out = {"dist": kind}
     if kind == "choice":
         vals = spec["values"]
-        if not isinstance(vals, list) or not vals or not all(_is_value(v) for v in vals):
+        if not isinstance(vals, list) or not vals or len(vals) > MAX_RUNS or \
+                not all(_is_value(v) for v in vals):
             raise StudyError(f"{path}: {key}.values: expected a non-empty list of values")
         out["values"] = list(vals)
         if "weights" in spec:
@@ -338,23 +364,29 @@ def load_study(path):
     _unknown(path, "study", st, STUDY_KEYS)
     if "stop_time" not in st:
         raise StudyError(f"{path}: study.stop_time: missing (the simulated time of each run, s)")
-    stop = _number(path, "study.stop_time", st["stop_time"], positive=True)
-    start = _number(path, "study.start_time", st["start_time"], nonneg=True) \
+    stop = _number(path, "study.stop_time", st["stop_time"], positive=True, seconds=True)
+    start = _number(path, "study.start_time", st["start_time"], nonneg=True, seconds=True) \
         if "start_time" in st else None
     if start is not None and start >= stop:
         raise StudyError(f"{path}: study.start_time: must be before stop_time")
-    interval = _number(path, "study.output_interval", st.get("output_interval", 0.01), positive=True)
+    interval = _number(path, "study.output_interval", st.get("output_interval", 0.01),
+                       positive=True, seconds=True)
     algorithm = st.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise StudyError(f"{path}: study.algorithm: expected one of {', '.join(ALGORITHMS)}, "
                          f"got {algorithm!r}")
-    step = _number(path, "study.step", st["step"], positive=True) if "step" in st else None
+    step = _number(path, "study.step", st["step"], positive=True, seconds=True) \
+        if "step" in st else None
+    timeout = _number(path, "study.timeout", st["timeout"], positive=True, seconds=True) \
+        if "timeout" in st else DEFAULT_TIMEOUT
     pset = st.get("parameter_set")
     if pset is not None and not isinstance(pset, str):
         raise StudyError(f"{path}: study.parameter_set: expected a name such as \"az\", got {pset!r}")
     name = st.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise StudyError(f"{path}: study.name: expected a non-empty string")
+    # the name is the default output folder's name: one plain path component
+    if not isinstance(name, str) or not NAME_CHARS.fullmatch(name):
+        raise StudyError(f"{path}: study.name: {_short(name)} must be 1-100 letters, digits, '.', "
+                         "'_' or '-', starting with a letter or digit (it names the output folder)")
 
     stim = _table(path, "stimulus", data.get("stimulus", {}))
     for k, v in stim.items():
@@ -402,9 +434,10 @@ def load_study(path):
     if mc:
         samples = mc.get("samples")
         if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-            raise StudyError(f"{path}: monte_carlo.samples: expected a whole number >= 1, got {samples!r}")
+            raise StudyError(f"{path}: monte_carlo.samples: expected a whole number >= 1, "
+                             f"got {_short(samples)}")
         seed = mc.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= INT_RANGE[1]:
             raise StudyError(f"{path}: monte_carlo.seed: expected a whole number >= 0, got {seed!r}")
         ps = _table(path, "monte_carlo.parameters", mc.get("parameters", {}))
         if not ps:
@@ -416,6 +449,11 @@ def load_study(path):
             dists[k] = _distribution(path, f"monte_carlo.parameters.{k}", d)
     if not grid and not dists:
         raise StudyError(f"{path}: nothing to vary: give a [grid] or a [monte_carlo] table")
+    total = math.prod(len(a) for a in axes) * (samples if dists else 1)
+    if total > MAX_RUNS:
+        raise StudyError(f"{path}: the study expands to {total:.4g} runs; at most {MAX_RUNS} "
+                         f"are supported in one study file (about {total * 2e-6:.3g} GB of rows "
+                         "and run keys): split it into several studies")
     for k in list(grid) + list(dists):
         if k in fixed:
             raise StudyError(f"{path}: parameters.{k}: also varied by the study")
@@ -439,6 +477,7 @@ def load_study(path):
     return Study(path=path, name=name, stop_time=float(stop),
                  start_time=None if start is None else float(start), parameter_set=pset,
                  output_interval=float(interval), algorithm=algorithm,
-                 step=None if step is None else float(step), stimulus=dict(stim), fixed=fixed,
+                 step=None if step is None else float(step), timeout=float(timeout),
+                 stimulus=dict(stim), fixed=fixed,
                  grid=grid, axes=axes, distributions=dists, samples=samples, seed=seed, figures=figures,
                  plot=dict(plot))

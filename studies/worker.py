@@ -30,6 +30,12 @@ def package_path(data, digest=None):
     return path
 
 
+def _leave_hung_worker(guard):
+    """A run stuck in one FMU call past its timeout: end this worker process, which Dask
+    reports as a KilledWorker and the study records as a failed run."""
+    os._exit(70)
+
+
 def one_line(exc):
     """A one-line description of an exception: its type and first message line."""
     text = str(exc).strip().splitlines()
@@ -62,7 +68,8 @@ def simulate(package, experiment, values, figures, digest=None):
                             start_time=experiment.get("start_time"),
                             inputs=dict(experiment.get("stimulus") or {}),
                             step=experiment.get("step"), algorithm=experiment["algorithm"],
-                            output_interval=experiment["output_interval"])
+                            output_interval=experiment["output_interval"],
+                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker)
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
