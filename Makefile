@@ -10,7 +10,7 @@ BLOCKS := controller dac amplifier valve motor structure
 FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
 SSP := build/antenna_servo.ssp
 
-.PHONY: all venv fmus ssp run test bench validate clean
+.PHONY: all venv fmus ssp run test bench validate fuzz clean
 
 all: fmus
 
@@ -49,6 +49,10 @@ run: $(SSP)
 
 bench: $(SSP)
 	$(PY) -m bench
+
+# many more mutated inputs than the test suite runs (SEED=n CASES=n to vary)
+fuzz: fmus
+	$(PY) -m tests.fuzz_inputs --cases $${CASES:-20000} --seed $${SEED:-1}
 
 # ---- validation (validation/): cross-checks, controller design, report -------
 validate: $(SSP)
