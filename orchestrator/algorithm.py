@@ -22,6 +22,10 @@ Conventions (times in s, values in each connector's own unit):
 The per-tick work is compiled once per run into a small Python function
 (straight-line calls on preallocated ctypes arrays), so that the time spent
 outside the FMUs stays a small fraction.  `Engine.source()` shows that code.
+The generated code holds only generated identifiers and integers: stimuli,
+transformation factors and offsets are entries of lists (SS, FA, FB) loaded
+into locals by index, so no name or number read from a file or the command
+line ever becomes source text.
 """
 import ctypes
 import math
@@ -85,6 +89,9 @@ class Engine:
         self.timing = timing
         self.fmu_time = [0.0]
         self.stimuli = stimuli
+        # stimuli are referred to by position (S0, S1, ...), never by their names
+        self.stim_names = list(stimuli)
+        self.stim_index = {name: i for i, name in enumerate(self.stim_names)}
         idx = {n: i for i, n in enumerate(self.names)}
         self.idx = idx
         # buffers: connected outputs and connected inputs of each component
@@ -141,17 +148,18 @@ class Engine:
                 continue
             j = self.in_vars[dst].index(l.dst_var)
             if l.src is None:
-                if l.src_var not in self.stimuli:
+                if l.src_var not in self.stim_index:
                     continue
-                src = f"S_{l.src_var}[k]"
+                src = f"S{self.stim_index[l.src_var]}[k]"
             else:
                 s = self.idx[l.src]
                 src = f"O{s}[{self.out_vars[l.src].index(l.src_var)}]"
-            if l.factor != 1.0:
-                src += f" * {l.factor!r}"
-            if l.offset != 0.0:
-                src += f" + {l.offset!r}"
             li = l.index
+            # values by generated name only: no text from a file or the command line is code
+            if l.factor != 1.0:
+                src += f" * A{li}"
+            if l.offset != 0.0:
+                src += f" + B{li}"
             # monitor state in fast locals: u = value used, m = largest defect, p = peak |value|
             lines += [f"v = {src}",
                       f"d = v - u{li}",
@@ -244,7 +252,10 @@ class Engine:
         return "\n".join(code)
 
     def _monitor_prologue(self, ind):
-        return [ind + "ft = FT[0]"] + [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
+        consts = [ind + f"S{i} = SS[{i}]" for i in range(len(self.stim_names))]
+        consts += [ind + f"A{l.index} = FA[{l.index}]" for l in self.links if l.factor != 1.0]
+        consts += [ind + f"B{l.index} = FB[{l.index}]" for l in self.links if l.offset != 0.0]
+        return consts + [ind + "ft = FT[0]"] + [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
                 for l in self.links]
 
     def _monitor_epilogue(self, ind):
@@ -300,8 +311,9 @@ class Engine:
                        f"NI{n}": ctypes.c_size_t(len(self.in_vars[c])),
                        f"H{n}": ctypes.c_double((self.plan.blocks[c].factor * base.numerator)
                                                 / base.denominator)})
-        for name, values in self.stimuli.items():
-            ns[f"S_{name}"] = values
+        ns.update({"SS": [self.stimuli[name] for name in self.stim_names],
+                   "FA": [float(l.factor) for l in self.links],
+                   "FB": [float(l.offset) for l in self.links]})
         exec(compile(self.source(), f"<schedule {self.algorithm}>", "exec"), ns)
         self._ns = ns
         self._loop, self._tail, self._final, self._sweep = ns["loop"], ns["tail"], ns["final"], ns["sweep"]

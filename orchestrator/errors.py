@@ -22,7 +22,8 @@ class FileMissingError(OrchestratorError):
 
 
 class CorruptFileError(OrchestratorError):
-    """A file that is not a valid zip, not well-formed XML, or fails the SSP/FMI schema."""
+    """A file that is not a valid zip, not well-formed XML, or fails the SSP/FMI schema, or
+    holds a value no run can use (a non-finite or absurd transformation factor or offset)."""
     exit_code = 4
 
 

@@ -155,6 +155,31 @@ def _read_parameter_set(root, origin, units, prefix):
     return values
 
 
+#: largest |factor| or |offset| of a linear transformation taken as meant (unit conversions span
+#: at most ~1e24); beyond it, or non-finite (xs:double allows NaN and INF), the file is refused
+TRANSFORMATION_LIMIT = 1e30
+
+
+def _linear_transformation(lin, where):
+    """Transformation of an ssc:LinearTransformation element, or None; `where` names it."""
+    if lin is None:
+        return None
+    values = []
+    for attr, default in (("factor", 1.0), ("offset", 0.0)):
+        text = lin.get(attr)
+        try:
+            v = default if text is None else float(text)
+        except ValueError:
+            raise CorruptFileError(f"{where}: ssc:LinearTransformation {attr}={text!r} is not a "
+                                   "number") from None
+        if not abs(v) <= TRANSFORMATION_LIMIT:
+            raise CorruptFileError(f"{where}: ssc:LinearTransformation {attr}={text!r} is "
+                                   f"{'not finite' if v != v or abs(v) == float('inf') else 'absurd'}"
+                                   f" (|{attr}| must be at most {TRANSFORMATION_LIMIT:g})")
+        values.append(v)
+    return Transformation(*values)
+
+
 def _read_mapping(node, binding_node, ssd_file):
     """Mapping entries {source name: (target name, Transformation or None)} of a binding."""
     mapping = binding_node.find(_q("ssd", "ParameterMapping"))
@@ -169,9 +194,9 @@ def _read_mapping(node, binding_node, ssd_file):
             return None
     entries = {}
     for e in root.findall(_q("ssm", "MappingEntry")):
-        lin = e.find(_q("ssc", "LinearTransformation"))
-        tr = None if lin is None else Transformation(float(lin.get("factor", 1.0)),
-                                                     float(lin.get("offset", 0.0)))
+        tr = _linear_transformation(e.find(_q("ssc", "LinearTransformation")),
+                                    f"{source or ssd_file}: parameter mapping entry "
+                                    f"{e.get('source')} -> {e.get('target')}")
         entries[e.get("source")] = (e.get("target"), tr)
     return entries
 
@@ -266,18 +291,17 @@ def read_system(path):
     spec.bindings = _read_bindings(system, None, ssd_file, spec.units)
     conns = system.find(_q("ssd", "Connections"))
     for c in [] if conns is None else conns.findall(_q("ssd", "Connection")):
-        tr = None
         for t in ("BooleanMappingTransformation", "IntegerMappingTransformation",
                   "EnumerationMappingTransformation"):
             if c.find(_q("ssc", t)) is not None:
                 raise UnsupportedError(f"{ssd_file}: connection {c.get('startElement')}."
                                        f"{c.get('startConnector')}: ssc:{t} is not supported")
-        lin = c.find(_q("ssc", "LinearTransformation"))
-        if lin is not None:
-            tr = Transformation(float(lin.get("factor", 1.0)), float(lin.get("offset", 0.0)))
-        spec.connections.append(Connection(c.get("startElement"), c.get("startConnector"),
-                                           c.get("endElement"), c.get("endConnector"), tr,
-                                           c.get("suppressUnitConversion", "false") == "true"))
+        conn = Connection(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                          c.get("endConnector"), None,
+                          c.get("suppressUnitConversion", "false") == "true")
+        conn.transformation = _linear_transformation(c.find(_q("ssc", "LinearTransformation")),
+                                                     f"{ssd_file}: connection {conn.label}")
+        spec.connections.append(conn)
     for conn in spec.connections:
         for element, connector in ((conn.start_element, conn.start_connector),
                                    (conn.end_element, conn.end_connector)):

@@ -427,7 +427,7 @@ class System:
                                             f"(system inputs: {known})")
             stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
                 parse_stimulus(name, str(spec), unit, conv)
-            key = name.replace(".", "__")
+            key = name      # a system input's own name (names may hold any character)
             out.setdefault(key, TickStimulus(name, [], start, base)).stimuli.append((stim, spec))
             if name not in self.system_inputs and not any(l.dst == name.split(".")[0] and
                                                           l.dst_var == name.split(".", 1)[1] and

@@ -138,14 +138,16 @@ def ssd_text(blocks=BLOCKS, connectors=None, connections=None, system_connectors
     out.append('    </ssd:Elements>')
     out.append('    <ssd:Connections>')
     for sc, sv, dc, dv in connections:
-        s = f' startElement="{sc}"' if sc else ""
-        d = f' endElement="{dc}"' if dc else ""
+        s = f' startElement={quoteattr(sc)}' if sc else ""
+        d = f' endElement={quoteattr(dc)}' if dc else ""
+        ends = f'{s} startConnector={quoteattr(sv)}{d} endConnector={quoteattr(dv)}'
         tr = transformations.get((sc, sv, dc, dv))
         if tr is None:
-            out.append(f'      <ssd:Connection{s} startConnector="{sv}"{d} endConnector="{dv}"/>')
-        else:
-            out.append(f'      <ssd:Connection{s} startConnector="{sv}"{d} endConnector="{dv}">'
-                       f'<ssc:LinearTransformation factor="{tr[0]!r}" offset="{tr[1]!r}"/></ssd:Connection>')
+            out.append(f'      <ssd:Connection{ends}/>')
+        else:   # a str factor/offset is written as it is (e.g. the xs:double 'NaN' or 'INF')
+            f, o = (x if isinstance(x, str) else repr(x) for x in tr)
+            out.append(f'      <ssd:Connection{ends}>'
+                       f'<ssc:LinearTransformation factor={quoteattr(f)} offset={quoteattr(o)}/></ssd:Connection>')
     out.append('    </ssd:Connections>')
     out.append('  </ssd:System>')
     out.append('  <ssd:Units>')
