@@ -111,10 +111,15 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     root = str(Path(__file__).resolve().parents[1])
     path = os.environ.get("PYTHONPATH", "")
     env = {"PYTHONPATH": root + (os.pathsep + path if path else "")}
+    # Dask's scratch space (worker folders and their locks) goes beside the archive cache,
+    # not into the temporary directory: Dask purges stale worker folders there itself.
+    from orchestrator.archive import cache_root
+    scratch = cache_root().parent / "dask-scratch"
     with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
-                          "distributed.worker.daemon": False}):
+                          "distributed.worker.daemon": False,
+                          "temporary-directory": str(scratch)}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=env)
+                               dashboard_address=None, env=env, local_directory=str(scratch))
         client = Client(cluster)
     return client, cluster
 

@@ -346,3 +346,16 @@ def test_seeded_fuzzer_over_every_reader(tmp_path):
     assert all(t["cases"] > 0 for t in tally.values()), summary
     assert not failures, f"{len(failures)} of {cases} failed ({summary}); first: {failures[0]}"
     assert not (tmp_path / "PWNED").exists()
+
+
+def test_a_study_leaves_the_temp_directory_as_it_found_it(ssp_file, tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    f = _study(tmp_path, '[study]\nname = "tidy"\nparameter_set = "az"\nstop_time = 0.2\n'
+                         '[grid]\n"dac.bits" = [0, 12]\n')     # bits = 0: a failed run
+    env = dict(os.environ, TMPDIR=str(tmp), ANTENNA_SERVO_CACHE=str(tmp_path / "cache" / "a"))
+    p = subprocess.run([PY, "-m", "studies", ssp_file, "--study", f, "--out", tmp_path / "out",
+                        "--workers", "1", "--no-plot"], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 1 and "1 ok, 1 failed" in p.stdout, p.stderr
+    assert list(tmp.iterdir()) == []
