@@ -32,7 +32,16 @@ import math
 import time
 from dataclasses import dataclass
 
-from .errors import AlgebraicLoopError, NonFiniteError
+from .errors import AlgebraicLoopError, FmuError, NonFiniteError
+
+
+class SimulationEnded(Exception):
+    """An FMU ended the simulation itself (fmi2Discard from doStep, then fmi2Terminated):
+    the run stops there, successfully.  Not an error."""
+
+    def __init__(self, component, time):
+        super().__init__(component, time)
+        self.component, self.time = component, time
 
 
 @dataclass
@@ -50,6 +59,7 @@ class Link:
     dst_var: str
     factor: float = 1.0
     offset: float = 0.0
+    type: str = "Real"        # Integer, Boolean and Enumeration links carry values as they are
 
 
 class Engine:
@@ -77,6 +87,11 @@ class Engine:
         self.names = list(instances)
         self.order = order
         self.plan = plan
+        # Real links run in the compiled code; the others (rare: none in the servo) through
+        # one Python call per due component that has such inputs (_typed_exchange).
+        self.typed_links = [l for l in links if l.type != "Real"]
+        links = [l for l in links if l.type == "Real"]
+        assert all(l.index == i for i, l in enumerate(links)), "Real links are numbered first"
         self.links = links
         self.algorithm = algorithm
         self.start = float(start_time)
@@ -101,6 +116,7 @@ class Engine:
         # buffers: connected outputs and connected inputs of each component
         outs = {n: [] for n in self.names}
         ins = {n: [] for n in self.names}
+        self.typed_in = {n: [l for l in self.typed_links if l.dst == n] for n in self.names}
         for l in links:
             if l.src is not None and l.src_var not in outs[l.src]:
                 outs[l.src].append(l.src_var)
@@ -127,8 +143,13 @@ class Engine:
         self.RV = {}
         extra = {n: [] for n in self.names}
         cols = []
+        self.rec_typed = []        # (position, component, variable) of non-Real columns
         for col in self.columns:
             comp, var = col.split(".", 1)
+            if vrs[comp][var].type != "Real":
+                self.rec_typed.append((len(cols), comp, var))
+                cols.append((None, 0))
+                continue
             if var in outs[comp]:
                 cols.append((self.O[comp], outs[comp].index(var)))
             elif var in ins[comp]:
@@ -139,7 +160,8 @@ class Engine:
         for n in self.names:
             self.RV[n] = (ctypes.c_uint * len(extra[n]))(*[vrs[n][v].vr for v in extra[n]])
             self.R[n] = (ctypes.c_double * len(extra[n]))()
-        self.rec_cols = [(self.R[c], i) if isinstance(c, str) else (c, i) for c, i in cols]
+        self.rec_cols = [(self.R[c], i) if isinstance(c, str) else ((0.0,), 0) if c is None else
+                         (c, i) for c, i in cols]
         self.rec_reads = [n for n in self.names if extra[n]]
         self._compile()
 
@@ -201,6 +223,8 @@ class Engine:
             [c for c in self.names if c in due]
         for c in seq:
             code += self._transfer_code(c, ind)
+            if self.typed_in[c]:
+                code.append(ind + f"typed({self.idx[c]}, t)")
             code += self._set_code(c, ind)
             if self.algorithm == "gauss-seidel" and self.ft_read[c] and self.out_vars[c]:
                 code += self._get_code(c, ind)
@@ -270,8 +294,8 @@ class Engine:
         ind = "    "
         code = ["def final(k):", f"    t = {'(k * NUM) / DEN' if self.start == 0.0 else 'T0 + (k * NUM) / DEN'}"]
         code += self._monitor_prologue(ind)
-        if self.algorithm == "gauss-seidel":
-            code += self._comm_code(frozenset(self.names), ind)
+        # the last row shows the inputs at t_end under either algorithm (Jacobi too)
+        code += self._comm_code(frozenset(self.names), ind)
         code += self._monitor_epilogue(ind)
         code.append("    record(k, t)")
         return "\n".join(code)
@@ -283,6 +307,8 @@ class Engine:
         code = ["def sweep(k):", "    t = T0 + (k * NUM) / DEN"] + self._monitor_prologue(ind)
         for c in self.order:
             code += self._transfer_code(c, ind)
+            if self.typed_in[c]:
+                code.append(ind + f"typed({self.idx[c]}, t)")
             code += self._set_code(c, ind)
             if self.out_vars[c]:
                 code += self._get_code(c, ind)
@@ -302,6 +328,7 @@ class Engine:
               "L": self.plan.hyperperiod, "PH": tuple(phase), "RE": self.record_every,
               "KN": self.n_ticks, "MX": self.defect, "PK": self.peak,
               "fail": self._fail, "nan": self._nan, "record": self._record,
+              "typed": self._typed_exchange,
               "clock": time.perf_counter, "sleep": time.sleep, "W": [0.0],
               "RT": self.realtime or 1.0, "SLACK": float(base) / (self.realtime or 1.0),
               "late": self._late, "min": min, "U": self.used, "INF": math.inf,
@@ -324,7 +351,27 @@ class Engine:
 
     # ------------------------------------------------------------------ callbacks
     def _fail(self, n, what, status, t):
-        raise self.instances[self.names[n]].status_error(what, status, t)
+        inst = self.instances[self.names[n]]
+        if status == 2 and what == "fmi2DoStep":       # discard: did it end the simulation?
+            ended, last = inst.terminated()
+            # pythonfmu reports terminated after any refused step: one that logged an error
+            # is a failure, not an end
+            if ended and not any(s in ("error", "fatal") for s, _ in inst.messages):
+                raise SimulationEnded(inst.name, t if last is None else last)
+        raise inst.status_error(what, status, t)
+
+    def _typed_exchange(self, n, t):
+        """Integer/Boolean/Enumeration inputs of component n from their sources' current
+        outputs (values as they are: SSP transformations apply to Reals only)."""
+        dst = self.instances[self.names[n]]
+        for l in self.typed_in[self.names[n]]:
+            if l.src is None:
+                continue
+            try:
+                value = self.instances[l.src].get_value(l.src_var)
+                dst.set_value(l.dst_var, value)
+            except Exception as exc:
+                raise FmuError(f"connection {l.label} at t={t:.6g} s: {exc}") from None
 
     def _nan(self, li, t):
         l = self.links[li]
@@ -347,6 +394,8 @@ class Engine:
             if s > 1:
                 self._fail(self.idx[c], "fmi2GetReal", s, t)
         row = [a[i] for a, i in self.rec_cols]
+        for pos, comp, var in self.rec_typed:
+            row[pos] = float(self.instances[comp].get_value(var))
         total = sum(row)
         if total != total or total - total != 0.0:
             for name, v in zip(self.columns, row):
@@ -357,23 +406,42 @@ class Engine:
         self.on_record(k, t, row)
 
     # ------------------------------------------------------------------ running
+    #: initialization sweeps at most, and the relative change below which inputs are settled
+    INIT_SWEEPS = 100
+    INIT_TOLERANCE = 1e-12
+
     def initialize(self, max_sweeps=None):
-        """Propagate outputs to inputs at tick 0 until every connected input equals its source."""
-        max_sweeps = max_sweeps or len(self.names) + 2
+        """Propagate outputs to inputs at tick 0 until every connected input settles.
+
+        Without an algebraic loop a few Gauss-Seidel sweeps give exact agreement; a loop
+        (allowed under Jacobi) is iterated as a fixed point until no input moves by more than
+        INIT_TOLERANCE relative to its size, at most `max_sweeps` (INIT_SWEEPS) times.
+        """
+        max_sweeps = max_sweeps or self.INIT_SWEEPS
         sweep = self._sweep
+        sweep(0)
         for _ in range(max_sweeps):
-            sweep(0)
             before = {c: list(self.I[c]) for c in self.names}
             sweep(0)
-            if all(list(self.I[c]) == before[c] for c in self.names):
+            moving = self._moving(before)
+            if not moving:
                 break
         else:
-            changing = [l.label for l in self.links if l.src is not None and
-                        self.I[l.dst][self.in_vars[l.dst].index(l.dst_var)] !=
-                        l.factor * self.O[l.src][self.out_vars[l.src].index(l.src_var)] + l.offset]
-            raise AlgebraicLoopError(f"initialization did not converge after {max_sweeps} sweeps; "
-                                     f"still changing: {', '.join(changing) or 'unknown'}")
+            raise AlgebraicLoopError(
+                f"initialization did not converge after {max_sweeps} sweeps; still changing: "
+                + ", ".join(f"{l.label} (by {d:.3g})" for l, d in moving[:5]))
         self.reset_monitor()
+
+    def _moving(self, before):
+        """[(link, change)] of the links whose input moved in the last sweep beyond tolerance."""
+        out = []
+        for l in self.links:
+            j = self.in_vars[l.dst].index(l.dst_var)
+            new, old = self.I[l.dst][j], before[l.dst][j]
+            d = abs(new - old)
+            if d > self.INIT_TOLERANCE * max(abs(new), abs(old)) and d > 1e-300:
+                out.append((l, d))
+        return out
 
     def reset_monitor(self):
         for i in range(len(self.defect)):

@@ -145,6 +145,9 @@ def cmd_plan(args, out):
     plan = system.plan(step=args.step, uniform=args.uniform)
     print(f"system '{system.name}': {args.ssp}", file=out)
     print(plan.describe(), file=out)
+    if system.delayed_links:
+        print("  Gauss-Seidel delays by one step: " + ", ".join(system.delayed_links)
+              + " (loops through undeclared output dependencies)", file=out)
     return 0
 
 
@@ -158,7 +161,10 @@ def cmd_check(args, out):
     n = sum(len(p) for p in system.parameters.values())
     print(f"  parameters applied: {n}", file=out)
     if system.algebraic_loop:
-        print("  algebraic loop: " + " -> ".join(system.algebraic_loop) + " (Jacobi only)", file=out)
+        print("  algebraic loop: " + system.algebraic_loop + " (Jacobi only)", file=out)
+    if system.delayed_links:
+        print("  delayed one step under Gauss-Seidel (they close loops through outputs whose "
+              "dependencies the FMUs do not declare): " + ", ".join(system.delayed_links), file=out)
     print(f"  Gauss-Seidel order: {', '.join(system.order)}", file=out)
     print(system.plan(step=args.step, uniform=args.uniform).describe(), file=out)
     return 0

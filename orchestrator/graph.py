@@ -7,9 +7,6 @@ in this graph is an algebraic loop.  The component order for Gauss-Seidel
 is a topological order of the components in which A precedes B whenever an
 output of A that feeds through from A's inputs is connected to B.
 """
-from .errors import AlgebraicLoopError
-
-
 def find_cycle(edges):
     """A cycle [n0, n1, ..., n0] in the directed graph {node: [successors]}, or None."""
     WHITE, GREY, BLACK = 0, 1, 2
@@ -50,22 +47,47 @@ def find_cycle(edges):
 
 
 def variable_graph(links, feedthrough):
-    """links: iterable of (src_comp, src_var, dst_comp, dst_var); feedthrough: {comp: {out: inputs}}."""
+    """links: iterable of (src_comp, src_var, dst_comp, dst_var); feedthrough: {comp: {out: inputs}}.
+    Nodes are (component, variable) pairs (names may contain '.')."""
     edges = {}
     for sc, sv, dc, dv in links:
-        edges.setdefault(f"{sc}.{sv}", []).append(f"{dc}.{dv}")
+        edges.setdefault((sc, sv), []).append((dc, dv))
     for comp, outs in feedthrough.items():
         for out, ins in outs.items():
             for i in ins:
-                edges.setdefault(f"{comp}.{i}", []).append(f"{comp}.{out}")
+                edges.setdefault((comp, i), []).append((comp, out))
     return edges
 
 
-def check_algebraic_loops(links, feedthrough):
-    cycle = find_cycle(variable_graph(links, feedthrough))
-    if cycle:
-        raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
-                                 + " -> ".join(cycle))
+def cycle_text(cycle):
+    """'a.x -> b.u -> ...' for a cycle of (component, variable) nodes."""
+    return " -> ".join(f"{c}.{v}" for c, v in cycle)
+
+
+def break_undeclared_loops(links, feedthrough, declared):
+    """Delay links until no cycle runs through an output whose dependencies the FMU did not
+    declare (FMI 2.0 reads no declaration as "depends on every input").
+
+    links: [(src_comp, src_var, dst_comp, dst_var)]; declared: {comp: {output: bool}}.
+    Returns (indices of the links to delay by one step, a remaining cycle or None): in each
+    cycle, the link into the input of its first undeclared dependency edge is delayed; a
+    cycle made only of declared feedthrough is a true algebraic loop and is returned.
+    """
+    active = dict(enumerate(links))
+    delayed = []
+    while True:
+        cycle = find_cycle(variable_graph(active.values(), feedthrough))
+        if cycle is None:
+            return delayed, None
+        pick = None
+        for (ca, va), (cb, vb) in zip(cycle, cycle[1:]):
+            if ca == cb and not declared.get(ca, {}).get(vb, True):     # inside one FMU
+                pick = next(i for i, l in active.items() if (l[2], l[3]) == (ca, va))
+                break
+        if pick is None:
+            return delayed, cycle
+        delayed.append(pick)
+        del active[pick]
 
 
 def component_order(components, links, feedthrough):

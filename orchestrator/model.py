@@ -66,6 +66,8 @@ class ComponentSpec:
     connectors: dict = field(default_factory=dict)   # name -> Connector
     implementation: str = "any"
     bindings: list = field(default_factory=list)
+    #: the step constraint the SSD's annotations give it: (kind, value s, where), or None
+    step_constraint: Optional[tuple] = None
 
 
 @dataclass
@@ -79,5 +81,6 @@ class SystemSpec:
     units: UnitTable = field(default_factory=UnitTable)
     start_time: Optional[float] = None
     stop_time: Optional[float] = None
+    base_step: Optional[float] = None   # osp:FixedStepAlgorithm baseStepSize (s), if given
     parameter_sets: dict = field(default_factory=dict)  # name -> .ssv path found in the package
     source: Optional[Path] = None  # what the user gave: .ssp, folder or .ssd

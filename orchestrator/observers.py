@@ -25,7 +25,7 @@ class CsvRecorder:
         self.rows = 0
 
     def write(self, t, row):
-        self._f.write(repr(t) + "," + ",".join(map(repr, row)) + "\n")
+        self._f.write(",".join([repr(t), *map(repr, row)]) + "\n")
         self._f.flush()
         self.rows += 1
 

@@ -60,6 +60,7 @@ class FmuInfo:
     variables: dict                  # name -> Variable
     units: UnitTable
     feedthrough: dict                # output name -> tuple of input names it depends on directly
+    declared: dict                   # output name -> whether the FMU declared its dependencies
     constraint: StepConstraint
     can_get_set_state: bool
     default_step: Optional[float] = None
@@ -93,7 +94,10 @@ def read_fmu(path):
     try:
         md = read_model_description(str(md_file), validate=True)
     except Exception as exc:
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        # fmpy puts the problems on the lines after "Failed to validate ...:"; keep them
+        lines = [line.strip(" -") for line in str(exc).strip().splitlines() if line.strip(" -")]
+        reason = "; ".join(lines[1:4] if len(lines) > 1 and lines[0].endswith(":") else lines[:1]) \
+            or type(exc).__name__
         raise CorruptFileError(f"{path}: invalid modelDescription.xml ({reason})") from None
     if md.fmiVersion != "2.0":
         raise CorruptFileError(f"{path}: FMI {md.fmiVersion} is not supported (FMI 2.0 only)")
@@ -112,13 +116,14 @@ def read_fmu(path):
         variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                                      unit, v.start)
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
-    feedthrough = {}
+    feedthrough, declared = {}, {}
     for o in md.outputs:
         deps = inputs if o.dependencies is None else tuple(
             d.name for d in o.dependencies if d.causality == "input")
         feedthrough[o.variable.name] = deps
+        declared[o.variable.name] = o.dependencies is not None
     info = FmuInfo(path, folder, md.guid, md.coSimulation.modelIdentifier, variables, units,
-                   feedthrough, _read_constraint(md_file, path),
+                   feedthrough, declared, _read_constraint(md_file, path),
                    bool(md.coSimulation.canGetAndSetFMUstate),
                    md.defaultExperiment.stepSize if md.defaultExperiment else None)
     if info.default_step is not None:
@@ -274,6 +279,19 @@ class Instance:
                   "Enumeration": self.fmu.getInteger, "Boolean": self.fmu.getBoolean,
                   "String": self.fmu.getString}[v.type]
         return self.call(f"getting '{name}'", getter, [v.vr])[0]
+
+    def terminated(self):
+        """Whether the FMU has ended the simulation (fmi2GetBooleanStatus fmi2Terminated), and
+        its last successful time (s, or None): asked after a doStep returned discard."""
+        try:
+            ended = bool(self.fmu.getBooleanStatus(3))      # fmi2Terminated
+        except Exception:
+            return False, None
+        try:
+            last = float(self.fmu.getRealStatus(2))         # fmi2LastSuccessfulTime
+        except Exception:
+            last = None
+        return ended, last
 
     def get_state(self):
         return self.call("fmi2GetFMUstate", self.fmu.getFMUstate)

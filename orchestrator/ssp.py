@@ -27,6 +27,10 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
 }
+OSP_TYPE = "com.opensimulationplatform"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: the vendor annotation of this project (also in the FMUs' modelDescription)
+STEP_TYPE = "org.antenna-servo.step-constraints"
 SCHEMAS = {"ssd": "SystemStructureDescription.xsd", "ssv": "SystemStructureParameterValues.xsd",
            "ssm": "SystemStructureParameterMapping.xsd"}
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
@@ -268,6 +272,46 @@ def _find_parameter_sets(root):
     return found
 
 
+def _annotation(node, kind):
+    """The ssc:Annotation of `kind` under node's ssd:Annotations, or None."""
+    holder = node.find(_q("ssd", "Annotations"))
+    for a in [] if holder is None else holder.findall(_q("ssc", "Annotation")):
+        if a.get("type") == kind:
+            return a
+    return None
+
+
+def _seconds_attr(el, attr, where):
+    text = el.get(attr)
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise CorruptFileError(f"{where}: {attr}={text!r} is not a number") from None
+    if not (0 < value <= 1e9):
+        raise CorruptFileError(f"{where}: {attr}={text!r} must be a positive number of seconds")
+    return value
+
+
+def _component_step(el, where):
+    """(kind, value, source) from a component's SSD annotations: this project's
+    StepConstraint, else OSP's StepSizeHint (a largest step); None if neither."""
+    ours = _annotation(el, STEP_TYPE)
+    c = None if ours is None else ours.find("StepConstraint")
+    if c is not None and c.get("kind") in ("sampled", "continuous", "memoryless"):
+        kind = c.get("kind")
+        if kind == "memoryless":
+            return ("memoryless", None, "the SSD's step-constraint annotation")
+        attr = "samplePeriod" if kind == "sampled" else "maxStepSize"
+        return (kind, _seconds_attr(c, attr, f"{where} StepConstraint"),
+                "the SSD's step-constraint annotation")
+    osp = _annotation(el, OSP_TYPE)
+    hint = None if osp is None else osp.find(f"{{{OSP_NS}}}StepSizeHint")
+    if hint is not None:
+        return ("continuous", _seconds_attr(hint, "value", f"{where} osp:StepSizeHint"),
+                "osp:StepSizeHint in the SSD")
+    return None
+
+
 def read_system(path):
     """Read `path` (.ssp, folder or .ssd) into a SystemSpec, validating every file."""
     ssd_file, root_dir = locate(path)
@@ -279,6 +323,10 @@ def read_system(path):
     if exp is not None:
         spec.start_time = float(exp.get("startTime")) if exp.get("startTime") else None
         spec.stop_time = float(exp.get("stopTime")) if exp.get("stopTime") else None
+        osp = _annotation(exp, OSP_TYPE)
+        algo = None if osp is None else osp.find(f"{{{OSP_NS}}}Algorithm/{{{OSP_NS}}}FixedStepAlgorithm")
+        if algo is not None:
+            spec.base_step = _seconds_attr(algo, "baseStepSize", f"{ssd_file}: osp:FixedStepAlgorithm")
     if system.find(_q("ssd", "SignalDictionaries")) is not None:
         raise UnsupportedError(f"{ssd_file}: signal dictionaries are not supported")
     spec.connectors = _read_connectors(system)
@@ -301,6 +349,7 @@ def read_system(path):
         source = _resolve_uri(ssd_file, el.get("source"), f"component '{name}' source")
         comp = ComponentSpec(name, source, _read_connectors(el), el.get("implementation", "any"))
         comp.bindings = _read_bindings(el, name, ssd_file, spec.units)
+        comp.step_constraint = _component_step(el, f"{ssd_file}: component '{name}'")
         spec.components[name] = comp
     spec.bindings = _read_bindings(system, None, ssd_file, spec.units)
     conns = system.find(_q("ssd", "Connections"))

@@ -115,9 +115,10 @@ class Plan:
     def describe(self):
         lines = [f"base step {fmt_time(self.base)} ({self.base} s): {self.reason}"]
         width = max([len(n) for n in self.blocks] + [9])
-        lines.append(f"  {'component':<{width}}  {'constraint':<44}  {'step':>10}  factor")
+        cw = max([len(b.constraint_text()) for b in self.blocks.values()] + [44])
+        lines.append(f"  {'component':<{width}}  {'constraint':<{cw}}  {'step':>10}  factor")
         for b in self.blocks.values():
-            lines.append(f"  {b.name:<{width}}  {b.constraint_text():<44}  "
+            lines.append(f"  {b.name:<{width}}  {b.constraint_text():<{cw}}  "
                          f"{fmt_time(self.base * b.factor):>10}  {b.factor}")
         lines.append(f"  schedule repeats every {self.hyperperiod} base steps "
                      f"({fmt_time(self.base * self.hyperperiod)})")

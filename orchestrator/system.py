@@ -11,6 +11,7 @@
 A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
+import dataclasses
 import fnmatch
 import math
 import time
@@ -20,17 +21,19 @@ from pathlib import Path
 import numpy as np
 
 from . import ssp, steps
-from .algorithm import Engine, Link
+from .algorithm import Engine, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, FileMissingError, LimitError, MismatchError,
                      OptionError, OrchestratorError, StepError, StimulusError,
                      UnknownReferenceError, UnsupportedError)
-from .graph import component_order, find_cycle, variable_graph
+from .graph import break_undeclared_loops, component_order, cycle_text
 from .guard import RunGuard
 from .observers import CsvRecorder, ProgressBar, RowBuffer
 from .runtime import Instance, read_fmu
 from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: variable types a run can record (Booleans as 0/1)
+RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
                      "calculatedParameter": "calculatedParameter"}
 
@@ -74,6 +77,7 @@ class Result:
     complete: bool = False
     csv_path: object = None
     fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
+    ended_by: object = None      # the component that ended the simulation itself, if one did
 
     @property
     def master_overhead(self):
@@ -167,9 +171,16 @@ class System:
         self._resolve_connections()
         self.parameters = self._resolve_parameters(extra_parameters or {})
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
-        pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in self.links if l.src is not None]
-        self.algebraic_loop = find_cycle(variable_graph(pairs, self.feedthrough))
-        self.order, self._comp_cyclic = component_order(self.components, pairs, self.feedthrough)
+        internal = [l for l in self.links if l.src is not None]
+        pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in internal]
+        declared = {n: self.infos[n].declared for n in self.components}
+        # Gauss-Seidel: a loop closed only through undeclared dependencies is run with a
+        # one-step delay on one link per loop (named in `check`); true loops need Jacobi.
+        cut, loop = break_undeclared_loops(pairs, self.feedthrough, declared)
+        self.delayed_links = [internal[i].label for i in cut]
+        self.algebraic_loop = None if loop is None else cycle_text(loop)
+        kept = [p for i, p in enumerate(pairs) if i not in cut]
+        self.order, _ = component_order(self.components, kept, self.feedthrough)
         self.constraints = {n: self._constraint(n) for n in self.components}
 
     # ------------------------------------------------------------------ checks
@@ -263,12 +274,21 @@ class System:
             ta, tb = self._type(*a), self._type(*b)
             if ta != tb:
                 raise MismatchError(f"{where}: connection {conn.label}: type {ta} -> {tb}")
-            if ta != "Real":
-                raise UnsupportedError(f"{where}: connection {conn.label}: only Real connections "
-                                       f"are supported (this one is {ta})")
-            ua, ub = self._effective_unit(*a), self._effective_unit(*b)
+            if ta not in ("Real", "Integer", "Boolean", "Enumeration"):
+                raise UnsupportedError(f"{where}: connection {conn.label}: {ta} connections "
+                                       "are not supported (Real, Integer, Boolean, Enumeration)")
             tr = conn.transformation
-            if ua != ub and tr is None:
+            if ta != "Real" and tr is not None:
+                raise UnsupportedError(f"{where}: connection {conn.label}: a linear transformation "
+                                       f"on a {ta} connection (SSP 1.0 applies them to Reals)")
+            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if ta == "Real" else (None, None)
+            if ta == "Real" and (ua is None) != (ub is None) and tr is None:
+                # one end declares no unit at all (common in third-party FMUs): FMI reads
+                # that as "unknown", so it cannot be checked; say so rather than refuse
+                self.load_notes.append(f"connection {conn.label}: no unit on the "
+                                       f"{'start' if ua is None else 'end'} side, so the unit "
+                                       f"{ua or ub} is not checked")
+            elif ua != ub and tr is None:
                 Ua, Ub = self._unit(a[0], ua), self._unit(b[0], ub)
                 if Ua is None or Ub is None or not Ua.same(Ub):
                     hint = (f"; add an ssc:LinearTransformation factor="
@@ -289,7 +309,8 @@ class System:
             fed[key] = conn.label
             if a[0] is None:
                 self.system_inputs.setdefault(a[1], []).append((b[0], b[1], factor, offset))
-            self.links.append(Link(len(self.links), conn.label, a[0], a[1], b[0], b[1], factor, offset))
+            self.links.append(Link(len(self.links), conn.label, a[0], a[1], b[0], b[1], factor,
+                                   offset, ta))
         for name, c in self.spec.connectors.items():
             if c.kind == "input":
                 self.system_inputs.setdefault(name, [])
@@ -342,8 +363,18 @@ class System:
         return params
 
     def _constraint(self, comp):
+        """(kind, value s, where it came from) of a component's step constraint: the FMU's own
+        annotation (its parameter's applied value); else the SSD's annotations of the
+        component; else the SSD's osp:FixedStepAlgorithm base step as a largest step."""
         info = self.infos[comp]
         c = info.constraint
+        if c.kind == "none":
+            own = self.spec.components[comp].step_constraint
+            if own is not None:
+                return own
+            if self.spec.base_step is not None:
+                return ("continuous", self.spec.base_step, "osp:FixedStepAlgorithm in the SSD")
+            return (c.kind, c.value, c.parameter)
         value = c.value
         if c.parameter:
             if c.parameter in self.parameters[comp]:
@@ -374,7 +405,7 @@ class System:
         stim_fed = {(c, v) for targets in self.system_inputs.values() for c, v, _, _ in targets}
         for n in self.components:
             for v in self.infos[n].variables.values():
-                if v.type == "Real" and (v.causality == "output" or (n, v.name) in stim_fed):
+                if v.type in RECORDABLE and (v.causality == "output" or (n, v.name) in stim_fed):
                     cols.append(f"{n}.{v.name}")
         return cols
 
@@ -384,12 +415,12 @@ class System:
         cols = []
         for pattern in record:
             hits = [f"{n}.{v.name}" for n in self.components for v in self.infos[n].variables.values()
-                    if v.type == "Real" and v.causality in ("output", "input") and
+                    if v.type in RECORDABLE and v.causality in ("output", "input") and
                     fnmatch.fnmatchcase(f"{n}.{v.name}", pattern)]
             if pattern in self.system_outputs:
                 hits = [self.output_aliases[pattern][0]]
             if not hits:
-                raise UnknownReferenceError(f"--record {pattern}: matches no Real input or output")
+                raise UnknownReferenceError(f"--record {pattern}: matches no input or output that can be recorded")
             cols += [h for h in hits if h not in cols]
         for col, _, _ in self.output_aliases.values():   # system outputs are always available
             if col not in cols:
@@ -482,7 +513,7 @@ class System:
             raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
         if algorithm == "gauss-seidel" and self.algebraic_loop:
             raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
-                                     + " -> ".join(self.algebraic_loop)
+                                     + self.algebraic_loop
                                      + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
         _check_options(output_interval=output_interval, keep=keep, check_step=check_step,
                        real_time=real_time, coupling_tolerance=coupling_tolerance,
@@ -523,8 +554,9 @@ class System:
             links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
         # system-input links without a stimulus keep the FMU start values
         links = [l for l in links if l.src is not None or l.src_var in stimuli]
-        links = [Link(i, l.label, l.src, l.src_var, l.dst, l.dst_var, l.factor, l.offset)
-                 for i, l in enumerate(links)]
+        # Real links first: the compiled schedule and its monitor index them 0..n-1
+        links = sorted(links, key=lambda l: l.type != "Real")
+        links = [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
 
         n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
         row_dt = every * float(plan.base)
@@ -586,7 +618,12 @@ class System:
             engine.poll = guard.check
             guard.check(start)
             wall0 = time.perf_counter()
-            engine.run()
+            try:
+                engine.run()
+            except SimulationEnded as end:
+                result.warnings.append(f"{end.component} ended the simulation at "
+                                       f"t={end.time:.6g} s (fmi2Terminated)")
+                result.ended_by = end.component
             result.complete = True
         except OrchestratorError as exc:
             exc.result = result
@@ -608,7 +645,7 @@ class System:
             if engine is not None:
                 result.overruns, result.max_lateness = engine.overruns, engine.max_lateness
                 result.fmu_time = engine.fmu_time[0] if timing else None
-                result.coupling = self._coupling(engine, links)
+                result.coupling = self._coupling(engine, engine.links)
             for n, msgs in result.messages.items():
                 for status, m in msgs:
                     if status == "warning":

@@ -1,0 +1,74 @@
+"""Build the foreign C FMUs (foreign.c) with gcc: one shared library per model, its
+modelDescription.xml written here, zipped into `<model>.fmu`.
+
+Like many third-party exports they declare no units, no output dependencies (FMI 2.0 then
+means "depends on every input") and no DefaultExperiment step size.
+"""
+import subprocess
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+HERE = Path(__file__).resolve().parent
+
+# name, type, causality, variability, value reference, start (None: none)
+_INTEGRATOR = [("u", "Real", "input", "continuous", 0, 0.0),
+               ("x", "Real", "output", "continuous", 1, None),
+               ("k", "Real", "parameter", "fixed", 2, 1.0),
+               ("x0", "Real", "parameter", "fixed", 3, 0.0),
+               ("steps", "Integer", "output", "discrete", 0, None),
+               ("positive", "Boolean", "output", "discrete", 0, None)]
+MODELS = {
+    "integrator": _INTEGRATOR,
+    "terminator": _INTEGRATOR + [("stop_time", "Real", "parameter", "fixed", 7, 9.0)],
+    "gain": [("u", "Real", "input", "continuous", 0, 0.0),
+             ("a", "Real", "parameter", "fixed", 4, 1.0),
+             ("b", "Real", "parameter", "fixed", 5, 0.0),
+             ("y", "Real", "output", "continuous", 6, None),
+             ("mode", "Integer", "input", "discrete", 1, 0),
+             ("enable", "Boolean", "input", "discrete", 1, True)],
+}
+
+
+def model_description(model):
+    rows, outputs = [], []
+    for i, (name, typ, causality, variability, vr, start) in enumerate(MODELS[model], 1):
+        attrs = ""
+        if start is not None:
+            text = ("true" if start else "false") if typ == "Boolean" else repr(start)
+            attrs = f" start={quoteattr(text)}"
+        rows.append(f'    <ScalarVariable name={quoteattr(name)} valueReference="{vr}" '
+                    f'causality="{causality}" variability="{variability}">'
+                    f'<{typ}{attrs}/></ScalarVariable>')
+        if causality == "output":
+            outputs.append(f'      <Unknown index="{i}"/>')
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n'
+            f'<fmiModelDescription fmiVersion="2.0" modelName="{model}" '
+            f'guid="{{foreign-{model}}}" generationTool="foreign test FMUs" '
+            'variableNamingConvention="flat" numberOfEventIndicators="0">\n'
+            f'  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"/>\n'
+            '  <ModelVariables>\n' + "\n".join(rows) + '\n  </ModelVariables>\n'
+            '  <ModelStructure>\n    <Outputs>\n' + "\n".join(outputs) +
+            '\n    </Outputs>\n    <InitialUnknowns>\n' + "\n".join(outputs) +
+            '\n    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n')
+
+
+def build(model, out_dir, headers):
+    """Compile `model` and package it as out_dir/<model>.fmu; returns the path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lib = out_dir / f"{model}.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror",
+                    f"-DMODEL_{model.upper()}", f"-I{headers}", str(HERE / "foreign.c"),
+                    "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
+    fmu = out_dir / f"{model}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", model_description(model))
+        z.write(lib, f"binaries/linux64/{model}.so")
+    return fmu
+
+
+def build_all(out_dir):
+    import fmpy
+    headers = Path(fmpy.__file__).parent / "c-code"
+    return {m: build(m, out_dir, headers) for m in MODELS}

@@ -1,0 +1,80 @@
+"""SSDs that join the foreign C FMUs with each other and with the project's blocks, written
+the way other tools write them: connectors without units, OSP step annotations."""
+import shutil
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+      'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+      'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+      'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"')
+
+
+def ssd(components, connections, system_connectors=(), parameters=None, base_step=None,
+        hints=None, stop_time=1.0):
+    """components {name: (source, [(connector, kind, type)])}; connections
+    [(start element or None, start connector, end element or None, end connector)];
+    parameters {"comp.var": value} inline at system level; hints {comp: step s}."""
+    hints = hints or {}
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<ssd:SystemStructureDescription version="1.0" name="foreign" {NS}>',
+           '  <ssd:System name="foreign">']
+    if system_connectors:
+        out.append("    <ssd:Connectors>")
+        out += [f'      <ssd:Connector name="{n}" kind="{k}"><ssc:{t}/></ssd:Connector>'
+                for n, k, t in system_connectors]
+        out.append("    </ssd:Connectors>")
+    if parameters:
+        rows = []
+        for name, v in parameters.items():
+            tag = "Boolean" if isinstance(v, bool) else "Integer" if isinstance(v, int) else "Real"
+            text = str(v).lower() if isinstance(v, bool) else repr(v)
+            rows.append(f'<ssv:Parameter name={quoteattr(name)}><ssv:{tag} value="{text}"/></ssv:Parameter>')
+        out.append('    <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                   '<ssv:ParameterSet version="1.0" name="inline"><ssv:Parameters>'
+                   + "".join(rows) + '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
+                   '</ssd:ParameterBinding></ssd:ParameterBindings>')
+    out.append("    <ssd:Elements>")
+    for name, (source, connectors) in components.items():
+        out.append(f'      <ssd:Component name="{name}" source={quoteattr(source)}>')
+        out.append("        <ssd:Connectors>")
+        out += [f'          <ssd:Connector name="{c}" kind="{k}"><ssc:{t}/></ssd:Connector>'
+                for c, k, t in connectors]
+        out.append("        </ssd:Connectors>")
+        if name in hints:
+            out.append('        <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+                       f'<osp:StepSizeHint value="{hints[name]!r}"/></ssc:Annotation></ssd:Annotations>')
+        out.append("      </ssd:Component>")
+    out.append("    </ssd:Elements>")
+    out.append("    <ssd:Connections>")
+    for sc, sv, dc, dv in connections:
+        s = f' startElement="{sc}"' if sc else ""
+        d = f' endElement="{dc}"' if dc else ""
+        out.append(f'      <ssd:Connection{s} startConnector="{sv}"{d} endConnector="{dv}"/>')
+    out.append("    </ssd:Connections>")
+    out.append("  </ssd:System>")
+    exp = f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}"'
+    if base_step is None:
+        out.append(exp + "/>")
+    else:
+        out += [exp + ">", '    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+                f'<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{base_step!r}"/>'
+                '</osp:Algorithm></ssc:Annotation></ssd:Annotations>', "  </ssd:DefaultExperiment>"]
+    out.append("</ssd:SystemStructureDescription>")
+    return "\n".join(out) + "\n"
+
+
+def package(folder, text, fmus):
+    """An unpacked SSP: SystemStructure.ssd = text, resources/<file> for each FMU path."""
+    folder = Path(folder)
+    (folder / "resources").mkdir(parents=True, exist_ok=True)
+    for f in fmus:
+        shutil.copy(f, folder / "resources" / Path(f).name)
+    (folder / "SystemStructure.ssd").write_text(text)
+    return folder
+
+
+INTEGRATOR = [("u", "input", "Real"), ("x", "output", "Real"), ("steps", "output", "Integer"),
+              ("positive", "output", "Boolean")]
+GAIN = [("u", "input", "Real"), ("y", "output", "Real"), ("mode", "input", "Integer"),
+        ("enable", "input", "Boolean")]
