@@ -10,7 +10,6 @@ Every message an FMU logs is kept (`Instance.messages`) so that an error can
 be reported with the FMU's own reason.
 """
 import ctypes
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -324,15 +323,3 @@ class Instance:
             self.fmu.fmi2FreeInstance(self.fmu.component)
         except Exception:
             pass
-
-
-def real_array(values):
-    return (ctypes.c_double * len(values))(*values)
-
-
-def vr_array(vrs):
-    return (ctypes.c_uint * len(vrs))(*vrs)
-
-
-def is_finite(x):
-    return not (math.isnan(x) or math.isinf(x))

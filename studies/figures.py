@@ -107,16 +107,3 @@ def extract(result, figures):
         ref = result[f.reference] if f.reference else None
         out[f.name] = metric(f.metric, result.time, y, start, stop, f.start, f.stop, ref)
     return out
-
-
-def units(result, figures):
-    """{figure name: unit text} for the figures of a run (period in s, sustained '1')."""
-    out = {}
-    for f in figures:
-        if f.metric == "period":
-            out[f.name] = "s"
-        elif f.metric == "sustained":
-            out[f.name] = "1"
-        else:
-            out[f.name] = result.units.get(f.signal) or ""
-    return out
