@@ -105,6 +105,8 @@ def build_parser():
     p.add_argument("--output-interval", type=float, default=0.01, metavar="S",
                    help="time between recorded rows in s (default 0.01)")
     p.add_argument("--csv", metavar="FILE", help="stream results to this CSV (time,<comp>.<var>,...)")
+    p.add_argument("--parquet", metavar="FILE", help="also write the kept rows as Parquet")
+    p.add_argument("--mat", metavar="FILE", help="also write the kept rows as a MATLAB .mat file")
     p.add_argument("--record", action="append", default=[], metavar="PATTERN",
                    help="record these 'comp.var' (glob) or system outputs (default: all outputs)")
     p.add_argument("--plot", metavar="PNG", help="write a Fig. 9-style plot of the system outputs")
@@ -227,6 +229,22 @@ def _summary(system, result, args, out):
         print("  wrote " + ", ".join(files), file=out)
 
 
+def _meta(system, result, inputs, status="complete", message=""):
+    from .results import metadata
+    return metadata(system, result, inputs, status, message)
+
+
+def _write_sidecars(system, result, args, inputs, status="complete", message=""):
+    """One JSON sidecar beside each result file (out.csv -> out.json), saying what made it."""
+    from .results import sidecar_path, write_sidecar
+    files = [f for f in (args.csv, args.plot, args.parquet, args.mat) if f]
+    if not files:
+        return
+    meta = _meta(system, result, inputs, status, message)
+    for target in dict.fromkeys(sidecar_path(f) for f in files):
+        write_sidecar(target, meta)
+
+
 def cmd_run(args, out):
     system = _load(args)
     inputs = {}
@@ -236,6 +254,8 @@ def cmd_run(args, out):
     progress = False if args.quiet else True
     check_path(args.plot, "--plot", (".png",))
     check_path(args.csv, "--csv")
+    check_path(args.parquet, "--parquet", (".parquet",))
+    check_path(args.mat, "--mat", (".mat",))
 
     def on_hang(guard):     # an FMU call that never returns: report, keep the rows, leave
         kept = ""
@@ -259,10 +279,17 @@ def cmd_run(args, out):
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
                              on_hang=on_hang)
     except OrchestratorError as exc:
+        if exc.result is not None:
+            _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
         if exc.result is not None and args.csv:
             exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "
                         f"kept in {args.csv})",)
         raise
+    if args.parquet:
+        result.write_parquet(args.parquet, _meta(system, result, inputs))
+    if args.mat:
+        result.write_mat(args.mat)
+    _write_sidecars(system, result, args, inputs)
     if not args.quiet:
         for w in result.warnings:
             print(f"warning: {w}", file=sys.stderr)

@@ -1,7 +1,7 @@
 """Observers of a run: CSV recorder, progress bar, and the limit-cycle summary.
 
-The CSV has a header `time,<component>.<variable>,...` (values in each
-variable's FMU unit, time in s) and is flushed after every row, so a run
+The CSV has a header `time [s],<component>.<variable> [<unit>],...` (values in
+each variable's FMU unit; no brackets for a variable without one) and is flushed after every row, so a run
 that dies leaves a readable file with everything recorded up to then (as
 `<file>.partial` if the process was killed; see outputs.py).
 """
@@ -16,11 +16,13 @@ from .outputs import PartialFile, check_path
 class CsvRecorder:
     """Streams rows to a CSV file as they are recorded."""
 
-    def __init__(self, path, columns):
+    def __init__(self, path, columns, units=None):
         self.path = check_path(path, "--csv")
         self._out = PartialFile(self.path, "--csv")
         self._f = self._out.file
-        self._f.write(",".join(["time", *columns]) + "\n")
+        units = units or {}
+        header = ["time [s]"] + [f"{c} [{units[c]}]" if units.get(c) else c for c in columns]
+        self._f.write(",".join(header) + "\n")
         self._f.flush()
         self.rows = 0
 

@@ -102,6 +102,19 @@ class Result:
     def realtime_factor(self):
         return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
 
+    def to_dataframe(self):
+        """The kept rows as a pandas DataFrame indexed by time (units in .attrs['units'])."""
+        from .results import to_dataframe
+        return to_dataframe(self)
+
+    def write_parquet(self, path, meta=None):
+        from .results import write_parquet
+        return write_parquet(self, path, meta)
+
+    def write_mat(self, path):
+        from .results import write_mat
+        return write_mat(self, path)
+
     def coupling_warnings(self):
         return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
 
@@ -577,7 +590,8 @@ class System:
             notes.append(f"only the last {fits * row_dt:g} s of rows are kept in memory (the "
                          f"memory limit is {_bytes(budget)}); {csv} has every row")
         rows_kept = RowBuffer(len(columns), capacity)
-        recorder = CsvRecorder(csv, columns) if csv else None
+        units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
+        recorder = CsvRecorder(csv, columns, units) if csv else None
         bar = ProgressBar(start, stop, enabled=None if progress is True else bool(progress)) \
             if progress else None
 
@@ -591,7 +605,7 @@ class System:
         result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, algorithm, start, stop,
                         aliases=dict(self.output_aliases), csv_path=csv,
                         coupling_tolerance=coupling_tolerance)
-        result.units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
+        result.units = dict(units)
         for name, (comp, var, f, o, unit) in self.system_outputs.items():
             result.units[name] = unit
         result.warnings += self.load_notes + notes
@@ -762,4 +776,6 @@ def load(path, parameter_set=None, swaps=None, parameters=None):
         if not Path(fmu).is_file():
             raise FileMissingError(f"{fmu}: file not found (--swap {comp})")
         spec.components[comp].source = Path(fmu).resolve()
-    return System(spec, swaps, parameters)
+    system = System(spec, swaps, parameters)
+    system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
+    return system

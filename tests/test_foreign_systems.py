@@ -88,7 +88,7 @@ def test_an_fmu_that_ends_the_simulation_stops_the_run_cleanly(tmp_path, fmus):
     assert set(np.unique(pos)) == {0.0, 1.0} and np.all(pos == (x > 0))
     assert np.all(y == np.where(x > 0, 2.0 * x, 0.0))
     header = csv.read_text().splitlines()[0].split(",")
-    assert header == ["time", "term.u", "term.x", "term.steps", "term.positive", "g.y"]
+    assert header == ["time [s]", "term.u", "term.x", "term.steps", "term.positive", "g.y"]
 
 
 def test_jacobi_iterates_a_contracting_algebraic_loop_at_initialization(tmp_path, fmus):

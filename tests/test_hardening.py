@@ -56,7 +56,7 @@ def test_no_command_leaves_anything_in_the_temp_directory(ssp_file, tmp_path):
     assert 1 <= len(entries) <= 8 and all(len(e.name) == 64 for e in entries)
     # the killed run's rows stay readable under the .partial name
     rows = (tmp_path / "k.csv.partial").read_text().splitlines()
-    assert rows[0].startswith("time,") and len(rows) > 2
+    assert rows[0].startswith("time [s],") and len(rows) > 2
 
 
 def _wait_for_rows(path, rows=3, limit=120):

@@ -60,7 +60,12 @@ def test_run_writes_csv_plot_and_summary(ssp_file, tmp_path):
     assert "pressure" in out and "peak-to-peak" in out and "encoder counts" in out
     assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
     header = csv.read_text().splitlines()[0].split(",")
-    assert header[0] == "time" and "motor.pressure" in header
+    assert header[0] == "time [s]" and "motor.pressure [psi]" in header
+    import json
+    meta = json.loads(csv.with_suffix(".json").read_text())
+    assert meta["parameter_set"] == "az" and meta["stimuli"] == {"position_command": ["step:3counts@0"]}
+    assert meta["status"] == "complete" and meta["plan"]["base_step_s"] == 0.001
+    assert len(meta["package_sha256"]) == 64 and meta["columns"]["motor.pressure"] == "psi"
 
 
 @pytest.mark.parametrize("args,code,text", [

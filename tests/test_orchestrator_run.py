@@ -98,12 +98,25 @@ def test_bad_stimuli(system):
 def test_csv_streams_what_the_api_returns(system, tmp_path):
     out = tmp_path / "r.csv"
     r = system.run(stop_time=1.0, inputs=STEP, csv=out)
-    from fmpy.util import read_csv
-    table = read_csv(str(out))
-    assert list(table.dtype.names) == ["time", *r.columns]
-    np.testing.assert_array_equal(table["time"], r.time)
-    for name in r.columns:
-        np.testing.assert_array_equal(table[name], r[name])
+    header = out.read_text().splitlines()[0].split(",")
+    assert header == ["time [s]"] + [f"{c} [{r.units[c]}]" if r.units[c] else c for c in r.columns]
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(table[:, 0], r.time)
+    for j, name in enumerate(r.columns, 1):
+        np.testing.assert_array_equal(table[:, j], r[name])
+    # the same rows as a DataFrame, Parquet and .mat
+    import pyarrow.parquet as pq
+    from scipy.io import loadmat
+    df = r.to_dataframe()
+    np.testing.assert_array_equal(df.index.values, r.time)
+    np.testing.assert_array_equal(df["motor.pressure"].values, r["motor.pressure"])
+    assert df.attrs["units"]["motor.pressure"] == "psi"
+    pt = pq.read_table(r.write_parquet(tmp_path / "r.parquet"))
+    np.testing.assert_array_equal(pt.column("motor.pressure").to_numpy(), r["motor.pressure"])
+    assert pt.schema.field("motor.pressure").metadata[b"unit"] == b"psi"
+    m = loadmat(r.write_mat(tmp_path / "r.mat"))
+    np.testing.assert_array_equal(m["data"], r.data)
+    assert [str(c[0]) for c in m["columns"].ravel()] == list(r.columns)
     assert r.time[-1] == 1.0 and len(r.time) == 101
 
 
@@ -176,7 +189,7 @@ def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode,
     else:
         assert "fmi2DoStep" in msg and "refusing the step" in msg
     lines = out.read_text().splitlines()
-    assert lines[0].startswith("time,")
+    assert lines[0].startswith("time [s],")
     last = float(lines[-1].split(",")[0])
     assert 0.45 <= last <= 0.5 and len(lines) > 40
     partial = info.value.result

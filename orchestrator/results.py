@@ -1,0 +1,118 @@
+"""What a run leaves beside its rows: a JSON sidecar saying what produced them, and the rows
+as a pandas DataFrame, a Parquet file or a MATLAB .mat file.
+
+The sidecar of `out.csv` is `out.json`: the package and its SHA-256, the parameter set, the
+overrides and swaps, the stimuli, the step plan, the algorithm, start and stop time, whether
+the run completed (or why not), and the versions of Python, numpy, fmpy and this project.
+"""
+import hashlib
+import json
+import platform
+import sys
+from pathlib import Path
+
+from .outputs import replace_with
+
+
+def project_version():
+    try:
+        from importlib.metadata import version
+        return version("antenna-servo")
+    except Exception:
+        return "unknown"
+
+
+def _sha256(path):
+    p = Path(path)
+    if p.is_dir():
+        p = p / "SystemStructure.ssd"
+    h = hashlib.sha256()
+    try:
+        with open(p, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def metadata(system, result, inputs=None, status="complete", message=""):
+    """The sidecar's content for `result` of `system` (a dict of JSON types)."""
+    import fmpy
+    import numpy
+    plan = result.plan
+    return {
+        "system": system.name,
+        "package": str(system.spec.source or system.spec.ssd_file),
+        "package_sha256": _sha256(system.spec.source or system.spec.ssd_file),
+        "parameter_set": getattr(system, "parameter_set", None),
+        "overrides": {k: v for k, v in (getattr(system, "overrides", None) or {}).items()},
+        "swaps": {k: str(v) for k, v in system.swaps.items()},
+        "stimuli": {k: [str(s) for s in (v if isinstance(v, (list, tuple)) else [v])]
+                    for k, v in (inputs or {}).items()},
+        "algorithm": result.algorithm,
+        "start_time_s": result.start_time, "stop_time_s": result.stop_time,
+        "plan": {"base_step_s": plan.base_step, "reason": plan.reason,
+                 "blocks": {n: {"constraint": b.constraint_text(), "step_s": plan.step_of(n),
+                                "factor": b.factor} for n, b in plan.blocks.items()}},
+        "columns": {c: result.units.get(c) or "" for c in result.columns},
+        "status": status, "message": message, "ended_by": result.ended_by,
+        "rows_in_memory": int(len(result.time)), "wall_time_s": result.wall_time,
+        "warnings": list(result.warnings),
+        "versions": {"antenna-servo": project_version(), "python": sys.version.split()[0],
+                     "platform": platform.platform(), "numpy": numpy.__version__,
+                     "fmpy": fmpy.__version__},
+    }
+
+
+def sidecar_path(path):
+    return Path(path).with_suffix(".json")
+
+
+def write_sidecar(path, meta):
+    """Write `meta` as the sidecar of the result file `path` (atomic); returns its path."""
+    target = sidecar_path(path)
+    text = json.dumps(meta, indent=2, default=str) + "\n"
+    replace_with(target, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return target
+
+
+def labelled(result):
+    """Column labels with units: 'motor.pressure [psi]' (no brackets when unitless)."""
+    return [f"{c} [{result.units[c]}]" if result.units.get(c) else c for c in result.columns]
+
+
+def to_dataframe(result):
+    """The kept rows as a pandas DataFrame indexed by time (s); column names as recorded, their
+    units in `DataFrame.attrs['units']`."""
+    import pandas as pd
+    df = pd.DataFrame(result.data, columns=list(result.columns))
+    df.index = pd.Index(result.time, name="time")
+    df.attrs["units"] = {c: result.units.get(c) or "" for c in result.columns}
+    return df
+
+
+def write_parquet(result, path, meta=None):
+    """The kept rows as Parquet (a time column, one per recorded variable; units and the
+    sidecar's content in the schema metadata)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    arrays = [pa.array(result.time)] + [pa.array(result.data[:, i]) for i in range(len(result.columns))]
+    fields = [pa.field("time", pa.float64(), metadata={"unit": "s"})] + [
+        pa.field(c, pa.float64(), metadata={"unit": result.units.get(c) or ""}) for c in result.columns]
+    schema = pa.schema(fields, metadata={"run": json.dumps(meta or {}, default=str)})
+    table = pa.Table.from_arrays(arrays, schema=schema)
+    replace_with(path, lambda tmp: pq.write_table(table, tmp))
+    return Path(path)
+
+
+def write_mat(result, path):
+    """The kept rows as a MATLAB .mat file: `time` and one matrix `data` (rows x columns), with
+    `columns` and `units` as cell arrays of strings."""
+    import numpy as np
+    from scipy.io import savemat
+    content = {"time": np.asarray(result.time), "data": np.asarray(result.data),
+               "columns": np.array(list(result.columns), dtype=object),
+               "units": np.array([result.units.get(c) or "" for c in result.columns], dtype=object)}
+    replace_with(path, lambda tmp: savemat(tmp, content, do_compression=True))
+    return Path(path)
