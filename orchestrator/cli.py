@@ -55,7 +55,8 @@ def _add_system_args(p):
                    help="parameter set (.ssv stem or ParameterSet name in the package, or a path) "
                         "replacing the system-level .ssv bindings")
     p.add_argument("--parameter", action="append", default=[], metavar="COMP.VAR=VALUE",
-                   help="override one parameter after all bindings (repeatable)")
+                   help="override one parameter after all bindings (repeatable); a value may "
+                        "carry a unit, converted to the parameter's: motor.coulomb_friction=60ft*lbf")
     p.add_argument("--swap", action="append", default=[], metavar="COMP=FMU",
                    help="replace a component's FMU for this run; its interface must match the "
                         "SSD connectors (repeatable)")
@@ -72,7 +73,7 @@ def build_parser():
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,sweep}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,sweep}")
     sub.required = True
     # Listed for --help; `sweep` arguments are parsed by the studies tool (see main()).
     sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask "
@@ -83,6 +84,15 @@ def build_parser():
                                    "constraint (after parameters) and the step it will take.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_system_args(p)
+
+    p = sub.add_parser("params", help="list every parameter: value, unit, source tag, origin",
+                       description="List the parameters of every component (or one): the value "
+                                   "a run would apply, its unit, the [paper]/[assumed] tag of "
+                                   "its description, and which file the value comes from.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_system_args(p)
+    p.add_argument("--component", metavar="NAME", help="only this component")
+    p.add_argument("--format", choices=("table", "csv", "json"), default="table")
 
     p = sub.add_parser("check", help="read and check a system without running it",
                        description="Validate the SSP (schema, components, connectors, units, "
@@ -150,6 +160,17 @@ def cmd_plan(args, out):
     if system.delayed_links:
         print("  Gauss-Seidel delays by one step: " + ", ".join(system.delayed_links)
               + " (loops through undeclared output dependencies)", file=out)
+    return 0
+
+
+def cmd_params(args, out):
+    from . import params
+    from .errors import UnknownReferenceError
+    system = _load(args)
+    if args.component is not None and args.component not in system.components:
+        raise UnknownReferenceError(f"--component {args.component}: no such component (components: "
+                                    f"{', '.join(system.components)})")
+    print(params.text(system, args.component, args.format), file=out)
     return 0
 
 
@@ -312,7 +333,8 @@ def main(argv=None, out=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check}[args.command](args, out)
+        return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
+                "params": cmd_params}[args.command](args, out)
     except OrchestratorError as exc:
         if args.debug:
             traceback.print_exc()

@@ -48,6 +48,7 @@ class Variable:
     variability: str
     unit: Optional[str]
     start: object
+    description: str = ""
 
 
 @dataclass
@@ -113,7 +114,7 @@ def read_fmu(path):
         unit = v.unit if v.unit else (v.declaredType.unit if v.declaredType is not None and
                                       getattr(v.declaredType, "unit", None) else None)
         variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                                     unit, v.start)
+                                     unit, v.start, v.description or "")
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     feedthrough, declared = {}, {}
     for o in md.outputs:

@@ -182,6 +182,7 @@ class System:
                 raise MismatchError(f"{what}: " + "; ".join(problems))
         self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
         self._resolve_connections()
+        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
         self.parameters = self._resolve_parameters(extra_parameters or {})
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
         internal = [l for l in self.links if l.src is not None]
@@ -338,9 +339,14 @@ class System:
             ordered += [(v.name, v) for v in b.values]
         from .model import ParameterValue
         for name, value in extra.items():                    # then the caller's overrides
+            unit = None
+            if isinstance(value, str):                       # "60 ft*lbf": a value with a unit
+                q = _quantity(value)
+                if q is not None:
+                    value, unit = q
             t = "Real" if isinstance(value, float) else "Integer" if isinstance(value, int) and \
                 not isinstance(value, bool) else "Boolean" if isinstance(value, bool) else "String"
-            ordered.append((name, ParameterValue(name, t, value, None, "parameter override")))
+            ordered.append((name, ParameterValue(name, t, value, unit, "parameter override")))
         for full, v in ordered:
             comp, _, var = full.partition(".")
             if comp not in params or not var:
@@ -366,13 +372,17 @@ class System:
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
                 raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
                                     f"{fv.type} variable")
-            if vtype == "Real" and v.unit and fv.unit and v.unit != fv.unit:
-                us, ut = self.spec.units.get(v.unit), info.units.get(fv.unit) or self.spec.units.get(fv.unit)
-                if us is None or ut is None or not us.compatible(ut):
+            if vtype == "Real" and v.unit and v.unit != fv.unit:
+                us = self.spec.units.get(v.unit) or info.units.get(v.unit)
+                ut = (info.units.get(fv.unit) or self.spec.units.get(fv.unit)) if fv.unit else None
+                if us is None:
+                    raise MismatchError(f"{v.origin}: parameter '{full}': unknown unit '{v.unit}'")
+                if ut is None or not us.compatible(ut):
                     raise MismatchError(f"{v.origin}: parameter '{full}': unit {v.unit} cannot be "
-                                        f"converted to the variable's unit {fv.unit}")
+                                        f"converted to the variable's unit {fv.unit or 'none'}")
                 value = us.convert(value, ut)
             params[comp][var] = value
+            self.parameter_origins[full] = v.origin
         return params
 
     def _constraint(self, comp):
@@ -722,6 +732,15 @@ class System:
                 "half_step": float(half.base),
                 "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
                 "range": {c: float(s) for c, s in zip(columns, span)}}
+
+
+def _quantity(text):
+    """(value, unit name) of '60 ft*lbf' or '81.3N.m' ('*' spelled '.'), else None."""
+    import re
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][\w.*/^-]*)\s*", text)
+    if not m or m.group(2).lower() in ("nan", "inf", "infinity", "e"):
+        return None
+    return float(m.group(1)), m.group(2).replace("*", ".")
 
 
 #: bytes the rows a Result keeps in memory may take, unless a run says otherwise

@@ -115,3 +115,35 @@ def test_main_returns_exit_codes_in_process(ssp_file, capsys):
     assert main(["plan", str(ssp_file)]) == 0
     assert "base step" in capsys.readouterr().out
     assert main(["plan", str(ssp_file), "--step", "0.0003"]) == errors.StepError.exit_code
+
+
+def test_params_lists_every_parameter_with_unit_tag_and_origin(ssp_file, tmp_path):
+    import json
+    from fmpy import read_model_description
+    code, out, err = run_cli("params", ssp_file, "--parameter-set", "az", "--format", "json")
+    assert code == 0, err
+    rows = json.loads(out)
+    # one row per parameter of every component's FMU (counted independently with fmpy)
+    system = orchestrator.load(ssp_file)
+    expected = sum(1 for c in system.components for v in
+                   read_model_description(str(system.infos[c].path)).modelVariables
+                   if v.causality == "parameter")
+    assert len(rows) == expected
+    sf = next(r for r in rows if (r["component"], r["name"]) == ("motor", "static_friction"))
+    assert sf["value"] == 53.48 and sf["unit"] == "ft.lbf" and sf["tag"] == "paper"
+    assert sf["origin"] == "FMU default"        # the test package's az.ssv does not set it
+    inertia = next(r for r in rows if (r["component"], r["name"]) == ("motor", "inertia"))
+    assert inertia["value"] == 1.0 and inertia["origin"].endswith("az.ssv")
+    assert any(r["tag"] == "assumed" for r in rows)
+    code, out, _ = run_cli("params", ssp_file, "--component", "motor")
+    assert code == 0 and all(line.startswith(("parameter", "motor.")) for line in out.splitlines())
+    code, _, err = run_cli("params", ssp_file, "--component", "pump")
+    assert code == 6 and "no such component" in err
+
+
+def test_parameter_values_with_units_are_converted_or_refused(ssp_file):
+    s = orchestrator.load(ssp_file, parameters={"motor.coulomb_friction": "81.3 N*m"})
+    assert s.parameters["motor"]["coulomb_friction"] == pytest.approx(81.3 / 1.3558179483314004,
+                                                                      rel=1e-12)
+    code, _, err = run_cli("plan", ssp_file, "--parameter", "motor.coulomb_friction=3 psi")
+    assert code == 7 and "cannot be converted" in err
