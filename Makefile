@@ -1,5 +1,5 @@
-# Every target sets up what it needs: a fresh clone needs only python3 (and,
-# for the third-party engine tests, Debian's libtbb12, which .ci/run installs).
+# Every target sets up what it needs: a fresh clone needs only python3 (3.11 or newer) and make;
+# everything else, the third-party engines' native libraries included, comes from PyPI into .venv/.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python

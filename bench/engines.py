@@ -76,8 +76,9 @@ assert ex.step(int(round(STOP / 1e-3)))
 report(time.perf_counter() - t)
 """,
     "ecos (ecospy 0.7.2)": """
-from ssp.engines import extract, variant_dir
-from ecospy import EcosLib, EcosSimulation
+from ssp.engines import extract, import_ecospy, variant_dir
+ecospy = import_ecospy()
+EcosLib, EcosSimulation = ecospy.EcosLib, ecospy.EcosSimulation
 EcosLib.set_log_level("err")
 root = extract(Path(SSP), tempfile.mkdtemp())
 sim = EcosSimulation(ssp_path=str(variant_dir(root, "az")), step_size=1e-3)

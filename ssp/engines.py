@@ -17,7 +17,9 @@ Engines can crash the process (a native fault is not a Python exception):
 run this as a subprocess where that matters; the tests do.
 """
 import argparse
+import ctypes
 import csv
+import importlib.metadata
 import os
 import sys
 import tempfile
@@ -42,6 +44,26 @@ _KEEP = []
 
 class EngineError(RuntimeError):
     """The engine refused the package or a call (one-line reason)."""
+
+
+def import_ecospy():
+    """The ecospy module, with the libtbb.so.12 it links against loaded first.
+
+    ecos's native library needs oneTBB's libtbb.so.12.  PyPI's `tbb` wheel (a pinned test
+    dependency) installs it under the environment's lib/, which is not on the loader's path;
+    loading it with RTLD_GLOBAL first lets the loader resolve ecos's dependency by its soname,
+    without root and without a system package.  A system libtbb12 is used when no wheel is
+    installed."""
+    try:
+        files = importlib.metadata.distribution("tbb").files or []
+    except importlib.metadata.PackageNotFoundError:
+        files = []
+    for f in files:
+        if f.name == "libtbb.so.12":
+            ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
+            break
+    import ecospy
+    return ecospy
 
 
 def extract(package, dest):
@@ -127,7 +149,8 @@ def run_ecos(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD, set_name=None):
 
     ecos ignores osp:FixedStepAlgorithm and needs the step: it is read from the SSD.
     set_name selects the component-level set (without it ecos applies none)."""
-    from ecospy import EcosLib, EcosSimulation
+    ecospy = import_ecospy()
+    EcosLib, EcosSimulation = ecospy.EcosLib, ecospy.EcosSimulation
 
     EcosLib.set_log_level("err")
     h = base_step(ssd_dir)
