@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SSP = ROOT / "build" / "antenna_servo.ssp"
+SSP = ROOT / "build" / "antenna_servo.ssp"     # default of --ssp
 
 
 def _noop(x):
@@ -42,7 +42,7 @@ position_command = "step:3counts@0"
 """
 
 
-def measure(workers, runs, stop_time, folder):
+def measure(workers, runs, stop_time, folder, ssp=SSP):
     import dask
     from distributed import Client, LocalCluster
     from studies import load_study, run_study
@@ -54,12 +54,12 @@ def measure(workers, runs, stop_time, folder):
         with Client(cluster) as client:
             warm = folder / f"warm{workers}.toml"
             warm.write_text(study_text(f"warm{workers}", workers, 0.1))
-            run_study(load_study(warm), SSP, out=folder / f"warm{workers}", client=client,
+            run_study(load_study(warm), ssp, out=folder / f"warm{workers}", client=client,
                       progress=False, plot=False)
             # every worker has now run once (one run per worker, queued one at a time)
             path = folder / f"bench{workers}.toml"
             path.write_text(study_text(f"bench{workers}", runs, stop_time))
-            report = run_study(load_study(path), SSP, out=folder / f"bench{workers}", client=client,
+            report = run_study(load_study(path), ssp, out=folder / f"bench{workers}", client=client,
                                progress=False, plot=False)
             t0 = time.perf_counter()
             n_noop = 200
@@ -86,9 +86,10 @@ def main(argv=None):
     p.add_argument("--runs", type=int, default=8, help="runs per configuration (default 8)")
     p.add_argument("--workers", default="1,2", help="worker counts, comma separated (default 1,2)")
     p.add_argument("--stop-time", type=float, default=40.0, help="simulated s per run (default 40)")
+    p.add_argument("--ssp", type=Path, default=SSP, help="the system package (default build/antenna_servo.ssp)")
     args = p.parse_args(argv)
-    if not SSP.is_file():
-        print(f"error: {SSP} not built; run `make ssp`", file=sys.stderr)
+    if not args.ssp.is_file():
+        print(f"error: {args.ssp} not built; run `make ssp`", file=sys.stderr)
         return 2
     counts = [int(w) for w in args.workers.split(",")]
     print(f"sweep benchmark: {args.runs} runs of the {args.stop_time:g} s AZ case "
@@ -97,7 +98,7 @@ def main(argv=None):
           f"{'overhead/run (s)':>16} {'no-op latency (ms)':>18} {'no-op /task (ms)':>16}")
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         for w in counts:
-            r = measure(w, args.runs, args.stop_time, tmp)
+            r = measure(w, args.runs, args.stop_time, tmp, args.ssp.resolve())
             print(f"{r['workers']:>7} {r['runs_per_min']:>9.1f} {r['run_wall']:>8.2f} "
                   f"{r['elapsed']:>11.1f} {r['overhead']:>16.3f} {r['noop_latency'] * 1e3:>18.2f} "
                   f"{r['noop_throughput'] * 1e3:>16.2f}", flush=True)

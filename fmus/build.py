@@ -96,8 +96,8 @@ def build_fmu(script, modules, out_file, prefix=None):
     return out_file
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None, prog=None):
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="build/fmus", help="output folder")
     parser.add_argument("blocks", nargs="*", choices=[[], *BLOCKS, *VARIANTS],
                         help="blocks or variants to build (all)")
@@ -107,7 +107,8 @@ def main(argv=None):
         out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
         path = build_fmu(ROOT / script, [ROOT / m for m in modules], out)
         print(f"built {path}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -66,9 +66,9 @@ def _add_system_args(p):
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
-def build_parser():
+def build_parser(prog="python -m orchestrator"):
     parser = argparse.ArgumentParser(
-        prog="python -m orchestrator",
+        prog=prog,
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -132,6 +132,10 @@ def build_parser():
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
+    p.add_argument("--log-level", choices=("error", "warning", "info", "debug"), default="warning",
+                   help="messages printed after the run: error (none), warning (default: the "
+                        "FMUs' and the master's warnings), info or debug (also every other "
+                        "message an FMU logged)")
     return parser
 
 
@@ -290,9 +294,14 @@ def cmd_run(args, out):
     if args.mat:
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
-    if not args.quiet:
+    if not args.quiet and args.log_level != "error":
         for w in result.warnings:
             print(f"warning: {w}", file=sys.stderr)
+    if not args.quiet and args.log_level in ("info", "debug"):
+        for component, messages in result.messages.items():
+            for status, text in messages:
+                if status == "ok":        # warnings and errors are reported above or as errors
+                    print(f"info: {component}: {text}", file=sys.stderr)
     if args.plot:
         from .plot import figure_9
         figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
@@ -302,14 +311,14 @@ def cmd_run(args, out):
     return 0
 
 
-def main(argv=None, out=None):
+def main(argv=None, out=None, prog="python -m orchestrator"):
     out = out or sys.stdout
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sweep"]:
         # Studies are a client of the orchestrator; imported only when asked for.
         from studies.cli import main as sweep_main
-        return sweep_main(argv[1:], prog="python -m orchestrator sweep")
-    parser = build_parser()
+        return sweep_main(argv[1:], prog=f"{prog} sweep")
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check}[args.command](args, out)

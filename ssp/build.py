@@ -63,8 +63,8 @@ def write_zip(files, out):
     return out
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None, prog=None):
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--fmus", default="build/fmus", help="folder with <component>.fmu")
     parser.add_argument("--out", default="build/antenna_servo.ssp", help="archive to write")
     args = parser.parse_args(argv)

@@ -4,8 +4,8 @@ import argparse
 from . import report
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m validation", description=__doc__)
+def main(argv=None, prog="python -m validation"):
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__)
     ap.add_argument("--out", default="results/validation", help="output folder")
     args = ap.parse_args(argv)
     path = report.write(args.out)

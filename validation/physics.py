@@ -7,12 +7,16 @@ name keeps the two apart while still running the very same source.
 """
 import copy
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO / "fmus"
-BUILD_FMUS = REPO / "build" / "fmus"
+# the built FMUs and package: the checkout's build/, or ANTENNA_SERVO_BUILD (the installed
+# `antenna-servo validate` points it at ./build)
+BUILD = Path(os.environ.get("ANTENNA_SERVO_BUILD") or REPO / "build")
+BUILD_FMUS = BUILD / "fmus"
 
 _FILES = {
     "controller_law": "controller/controller_law.py",

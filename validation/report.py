@@ -252,8 +252,8 @@ def convergence_section(out, fig_dir):
 
 def sensitivity_section(data, out_dir):
     """The limit cycle's sensitivity, run as a study on the Dask tool (studies/)."""
-    from . import sensitivity
-    package = Path(__file__).resolve().parents[1] / "build" / "antenna_servo.ssp"
+    from . import physics, sensitivity
+    package = physics.BUILD / "antenna_servo.ssp"
     lines = ["## 5. Sensitivity of the limit cycle", ""]
     if not package.is_file():
         return lines + [f"Not run: {package} is not built (`make ssp`).", ""]

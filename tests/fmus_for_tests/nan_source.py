@@ -1,7 +1,9 @@
 """Test FMU: a current source that goes bad at a chosen time.
 
 mode 0: the output becomes NaN from fail_time on (status stays OK, so the
-master must notice); mode 1: doStep returns an error from fail_time on.
+master must notice); mode 1: doStep returns an error from fail_time on;
+mode 2: the output stays good and the FMU logs one warning at fail_time.
+It logs one plain (status OK) message when initialized.
 Before fail_time the output is `level` (mA).  No feedthrough, no units
 (pythonfmu writes none), so the test SSD converts with a transformation.
 """
@@ -21,9 +23,16 @@ class nan_source(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.tunable))
 
+    def exit_initialization_mode(self):
+        self.log(f"nan_source: level {self.level!r} mA, mode {self.mode!r}")
+
     def do_step(self, current_time, step_size):
         end = current_time + step_size
-        if end > self.fail_time + 1e-12:
+        if self.mode >= 2:
+            if current_time < self.fail_time <= end:
+                self.log(f"nan_source: passed t={self.fail_time!r}", Fmi2Status.warning)
+            self.current = self.level
+        elif end > self.fail_time + 1e-12:
             if self.mode >= 1:
                 self.log(f"nan_source: refusing the step to t={end!r}", Fmi2Status.error)
                 return False

@@ -1,0 +1,100 @@
+"""`antenna-servo [--version] [--log-level LEVEL] COMMAND [ARGS]`: dispatch to the modules.
+
+Each subcommand's arguments are parsed by the module that owns them (`antenna-servo run --help`
+is `python -m orchestrator run --help`); nothing is parsed twice.  Exit codes are the modules'
+own (docs/orchestrator.md; 2 for a usage error everywhere).
+"""
+import argparse
+import logging
+import os
+import sys
+from pathlib import Path
+
+from . import __version__
+
+PROG = "antenna-servo"
+LOG_LEVELS = ("error", "warning", "info", "debug")
+
+
+def _fmus(argv):
+    from fmus.build import main
+    return main(argv, prog=f"{PROG} build-fmus")
+
+
+def _ssp(argv):
+    from ssp.build import main
+    return main(argv, prog=f"{PROG} build-ssp")
+
+
+def _orchestrator(command):
+    def go(argv):
+        from orchestrator.cli import main
+        return main([command, *argv], prog=PROG)
+    return go
+
+
+def _validate(argv):
+    # validation finds the built FMUs and package under ./build, as the other commands do
+    os.environ.setdefault("ANTENNA_SERVO_BUILD", str(Path("build").resolve()))
+    from validation.__main__ import main
+    return main(argv, prog=f"{PROG} validate")
+
+
+def _bench(argv):
+    from bench.__main__ import main
+    return main(argv, prog=f"{PROG} bench")
+
+
+# command -> (what it does, function(argv) -> exit code)
+COMMANDS = {
+    "build-fmus": ("build the six block FMUs and the variants into build/fmus", _fmus),
+    "build-ssp": ("package the FMUs as build/antenna_servo.ssp", _ssp),
+    "plan": ("print the negotiated schedule of a system", _orchestrator("plan")),
+    "check": ("read and check a system without running it", _orchestrator("check")),
+    "run": ("simulate a system (CSV, Fig. 9 plot, summary)", _orchestrator("run")),
+    "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _orchestrator("sweep")),
+    "validate": ("cross-checks and controller design: results/validation/report.md",
+                 _validate),
+    "bench": ("benchmarks: FMU step cost, engines, studies", _bench),
+}
+
+
+def build_parser():
+    epilog = "commands:\n" + "\n".join(f"  {name:<11} {what}" for name, (what, _)
+                                      in COMMANDS.items())
+    epilog += f"\n\n`{PROG} COMMAND --help` shows a command's options."
+    p = argparse.ArgumentParser(
+        prog=PROG, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=epilog,
+        description="FMI co-simulation of the NASA/JPL 70-m antenna axis servo "
+                    "(Hill 1988, TDA 42-95).")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    p.add_argument("--log-level", choices=LOG_LEVELS, default="warning",
+                   help="messages shown, the FMUs' own included: error, warning (default), "
+                        "info (every message an FMU logs), debug")
+    p.add_argument("command", choices=COMMANDS, metavar="COMMAND", help="one of the commands below")
+    p.add_argument("args", nargs=argparse.REMAINDER, help="the command's own arguments")
+    return p
+
+
+def main(argv=None):
+    """Exit code of one command (argparse exits 2 itself on a usage error)."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(name)s: %(message)s")
+    rest = list(args.args)
+    if args.command == "run" and "--log-level" not in rest:
+        rest = ["--log-level", args.log_level, *rest]
+    return COMMANDS[args.command][1](rest) or 0
+
+
+def run():
+    """Console-script entry point."""
+    argv = sys.argv[1:]
+    try:
+        code = main(argv)
+    except SystemExit as exc:               # argparse: --help, --version, usage errors
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr)
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    # pythonfmu's native destructors can crash at interpreter exit (orchestrator/process.py)
+    from orchestrator.process import exit_now
+    exit_now(code)

@@ -1,0 +1,133 @@
+"""The `antenna-servo` command: installed from a wheel into a fresh venv and run from another
+folder, its dispatch to the modules, and --log-level showing the FMUs' own messages.
+
+The installed-tool test builds a wheel of the checkout, installs it (no dependencies) into a new
+venv that reuses the project venv's pinned packages, and runs the console script from an empty
+folder: nothing may come from the checkout.  FMUs and package built there must be byte-identical
+to the checkout's build (both builders are deterministic) and the run must give the same CSV as
+the checkout's `python -m orchestrator run`.
+"""
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from fmus_for_tests.fixtures import FMU_DIR, ROOT, nan_source_fmu  # noqa: F401
+from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
+
+BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+RUN = ["--parameter-set", "az", "--stop-time", "2", "--input", "position_command=step:3counts@0"]
+IGNORED = shutil.ignore_patterns(".venv", "build", "results", ".git", "__pycache__", "*.egg-info",
+                                 ".pytest_cache", "dask-worker-space")
+
+
+def _version():
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory, fmu_paths):
+    """(console script, python, empty working folder) of a wheel installed into a fresh venv."""
+    tmp = tmp_path_factory.mktemp("installed")
+    src = tmp / "src"
+    shutil.copytree(ROOT, src, ignore=IGNORED)      # a clean tree: the wheel build writes build/
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(tmp / "dist"), str(src)], check=True, capture_output=True)
+    wheel, = (tmp / "dist").glob("antenna_servo-*.whl")
+    venv = tmp / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    purelib = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                             check=True, capture_output=True, text=True).stdout.strip()
+    # the pinned dependencies come from the project venv: a plain path entry, so its .pth files
+    # (the editable install of the checkout among them) are not processed
+    Path(purelib, "_project_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps",
+                    "-q", str(wheel)], check=True, capture_output=True)
+    work = tmp / "work"
+    work.mkdir()
+    return venv / "bin" / "antenna-servo", py, work
+
+
+def _run(cmd, cwd, *args):
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "ANTENNA_SERVO_BUILD")}
+    p = subprocess.run([str(cmd), *map(str, args)], cwd=cwd, capture_output=True, text=True,
+                       env=env, timeout=600)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path):
+    tool, py, work = installed
+    code, out, err = _run(py, work, "-c", "import orchestrator, fmus, ssp, validation; "
+                          "print(orchestrator.__file__, fmus.__file__, ssp.__file__)")
+    assert code == 0, err
+    assert str(ROOT) not in out and out.count(str(py.parents[1])) == 3
+    code, out, err = _run(tool, work, "--version")
+    assert (code, out.strip()) == (0, f"antenna-servo {_version()}"), err
+
+    code, out, err = _run(tool, work, "build-fmus")
+    assert code == 0, err
+    for block in BLOCKS:
+        assert (work / "build/fmus" / f"{block}.fmu").read_bytes() == (FMU_DIR / f"{block}.fmu").read_bytes()
+    code, out, err = _run(tool, work, "build-ssp")
+    assert code == 0, err
+    built = work / "build/antenna_servo.ssp"
+    assert built.read_bytes() == (ROOT / "build/antenna_servo.ssp").read_bytes()
+
+    code, out, err = _run(tool, work, "run", built, *RUN, "--csv", "out.csv", "--summary")
+    assert code == 0, err
+    assert "step chosen: base 1 ms" in out and "peak-to-peak" in out
+    ref = tmp_path / "ref.csv"
+    p = subprocess.run([sys.executable, "-m", "orchestrator", "run", built, *RUN, "--csv", ref,
+                        "--quiet"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rows = (work / "out.csv").read_text().splitlines()
+    assert len(rows) == 202 and rows == ref.read_text().splitlines()
+
+
+def test_installed_tool_dispatches_help_and_usage_errors(installed):
+    tool, _, work = installed
+    code, out, _ = _run(tool, work, "--help")
+    assert code == 0
+    for command in ("build-fmus", "build-ssp", "plan", "check", "run", "sweep", "validate", "bench"):
+        assert f"\n  {command} " in out
+    code, out, _ = _run(tool, work, "run", "--help")
+    assert code == 0 and "usage: antenna-servo run" in out and "--log-level" in out
+    code, out, _ = _run(tool, work, "sweep", "--help")
+    assert code == 0 and "usage: antenna-servo sweep" in out and "--study" in out
+    for command, option in (("validate", "--out"), ("bench", "--only"), ("build-ssp", "--fmus")):
+        code, out, _ = _run(tool, work, command, "--help")
+        assert code == 0 and f"usage: antenna-servo {command}" in out and option in out
+    code, _, err = _run(tool, work, "simulate")
+    assert code == 2 and "invalid choice: 'simulate'" in err
+    code, _, err = _run(tool, work, "plan", "missing.ssp")
+    assert code == 3 and err.strip() == "error: missing.ssp: file not found"
+
+
+def _source_package(tmp_path, fmu, mode):
+    pkg = write_package(tmp_path / "p", FMU_DIR)
+    (pkg / "resources" / "nan_source.fmu").write_bytes(fmu.read_bytes())
+    text = ssd_text(blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
+                                                            "valve": CONNECTORS["valve"]},
+                    connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
+                    sources={"source": "resources/nan_source.fmu"}, binding=None,
+                    transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
+                    inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5})
+    (pkg / "SystemStructure.ssd").write_text(text)
+    return pkg
+
+
+@pytest.mark.parametrize("level,warning,info", [("error", False, False), ("warning", True, False),
+                                                ("info", True, True)])
+def test_log_level_shows_the_fmus_own_messages(tmp_path, nan_source_fmu, level, warning, info):
+    pkg = _source_package(tmp_path, nan_source_fmu, mode=2)
+    p = subprocess.run([sys.executable, "-m", "antenna_servo", "--log-level", level, "run", pkg,
+                        "--stop-time", "1"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert ("warning: source: nan_source: passed t=0.5" in p.stderr) == warning
+    assert ("info: source: nan_source: level 0.1 mA, mode 2.0" in p.stderr) == info
