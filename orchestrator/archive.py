@@ -20,6 +20,7 @@ written, a per-process temporary folder is used and removed at exit.
 import atexit
 import hashlib
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -40,6 +41,7 @@ _STALE_PARTIAL_S = 3600.0
 
 _CACHE = {}     # (resolved path, size, mtime_ns) -> extraction folder, in this process
 _ROOT = None
+_ORIGIN = {}    # extraction folder (as text) -> the archive it came from, as the user named it
 
 
 def cache_root():
@@ -159,7 +161,7 @@ def extract_once(archive):
     key = (str(archive.resolve()), st.st_size, st.st_mtime_ns)
     folder = _CACHE.get(key)
     if folder is not None and folder.is_dir():
-        return folder
+        return _named(folder, archive)
     try:
         digest = _digest(archive)
     except OSError as exc:
@@ -183,7 +185,28 @@ def extract_once(archive):
             raise
         _trim(root, keep=folder)
     _CACHE[key] = folder
+    return _named(folder, archive)
+
+
+def _named(folder, archive):
+    for name in {str(folder), str(folder.resolve())}:
+        _ORIGIN[name] = str(archive)
     return folder
+
+
+def public(text):
+    """`text` with extraction folders named by their archives: a path inside one becomes
+    '<member> in <archive>' (nested: 'modelDescription.xml in resources/valve.fmu in
+    servo.ssp'), so no message shows the cache or a temporary folder."""
+    for _ in range(8):                   # archives inside archives: a few levels at most
+        before = text
+        for folder in sorted(_ORIGIN, key=len, reverse=True):
+            pattern = re.escape(folder) + r"(?:/([^\s'\"(),;:]+))?"
+            text = re.sub(pattern, lambda m, f=folder: f"{m.group(1)} in {_ORIGIN[f]}"
+                          if m.group(1) else _ORIGIN[f], text)
+        if text == before:
+            break
+    return text
 
 
 def extract_bytes(data, digest=None):

@@ -111,7 +111,8 @@ def build_parser(prog="python -m orchestrator"):
                    help="record these 'comp.var' (glob) or system outputs (default: all outputs)")
     p.add_argument("--plot", metavar="PNG", help="write a Fig. 9-style plot of the system outputs")
     p.add_argument("--summary", action="store_true",
-                   help="print step, wall time, real-time factor and limit-cycle amplitude/period")
+                   help="print step, wall time, real-time factor and limit-cycle amplitude/period "
+                        "(the default when neither --csv nor --plot is given)")
     p.add_argument("--coupling-tolerance", type=float, default=0.2, metavar="REL",
                    help="warn when a connection's largest per-step defect exceeds this fraction of "
                         "its peak value (default 0.2)")
@@ -295,8 +296,9 @@ def cmd_run(args, out):
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
     if not args.quiet and args.log_level != "error":
+        from .archive import public
         for w in result.warnings:
-            print(f"warning: {w}", file=sys.stderr)
+            print(f"warning: {public(w)}", file=sys.stderr)
     if not args.quiet and args.log_level in ("info", "debug"):
         for component, messages in result.messages.items():
             for status, text in messages:
@@ -306,7 +308,7 @@ def cmd_run(args, out):
         from .plot import figure_9
         figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
                  f"({result.algorithm}, base step {result.plan.base_step * 1e3:g} ms)")
-    if args.summary:
+    if args.summary or not (args.csv or args.plot):   # a bare run still reports what it did
         _summary(system, result, args, out)
     return 0
 
@@ -322,6 +324,9 @@ def main(argv=None, out=None, prog="python -m orchestrator"):
     args = parser.parse_args(argv)
     try:
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check}[args.command](args, out)
+    except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except OrchestratorError as exc:
         if args.debug:
             traceback.print_exc()

@@ -15,6 +15,10 @@ class OrchestratorError(Exception):
     #: partial Result of a run that failed mid-way (None before the run started)
     result = None
 
+    def __str__(self):
+        from .archive import public     # name a package's member, not its temporary copy
+        return public(super().__str__())
+
 
 class FileMissingError(OrchestratorError):
     """A .ssp/.ssd/.ssv/.ssm/.fmu/.csv file that does not exist."""

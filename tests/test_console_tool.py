@@ -131,3 +131,49 @@ def test_log_level_shows_the_fmus_own_messages(tmp_path, nan_source_fmu, level, 
     assert p.returncode == 0, p.stderr
     assert ("warning: source: nan_source: passed t=0.5" in p.stderr) == warning
     assert ("info: source: nan_source: level 0.1 mA, mode 2.0" in p.stderr) == info
+
+
+# ------------------------------------------------------------------ small usability points
+def _cli(*args, module="orchestrator"):
+    p = subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_bench_help_prints_help_without_benchmarking():
+    code, out, err = _cli("--help", module="bench")
+    assert code == 0, err
+    assert out.startswith("usage: python -m bench") and "--only" in out and "==" not in out
+
+
+def test_a_bare_run_prints_its_summary():
+    ssp = ROOT / "build/antenna_servo.ssp"
+    code, out, err = _cli("run", ssp, "--stop-time", "1", "--input", "position_command=step:3counts@0")
+    assert code == 0, err
+    assert "1 s simulated" in out and "step chosen: base 1 ms" in out and "peak-to-peak" in out
+
+
+@pytest.mark.parametrize("option,value", [("--parameter", "motor.inertia"), ("--swap", "valve"),
+                                          ("--input", "position_command")])
+def test_a_missing_equals_sign_is_a_usage_error(option, value):
+    code, _, err = _cli("run", ROOT / "build/antenna_servo.ssp", "--stop-time", "0.1", option, value)
+    assert code == 2
+    assert err.strip() == f"error: {option} '{value}': expected NAME=VALUE"
+
+
+def test_messages_name_the_package_member_not_its_temporary_copy(tmp_path):
+    import zipfile
+    src = ROOT / "build/antenna_servo.ssp"
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "resources/valve.fmu":
+                data = b"not a zip archive"
+            zout.writestr(info.filename, data)
+    code, _, err = _cli("check", bad)
+    assert code == 4
+    assert err.startswith(f"error: resources/valve.fmu in {bad}: not a valid zip archive")
+    from orchestrator.archive import cache_root
+    assert str(cache_root()) not in err and "/tmp/" not in err.replace(str(tmp_path), "")
+    assert err.count("\n") == 1

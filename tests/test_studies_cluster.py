@@ -223,8 +223,10 @@ def test_a_run_whose_worker_dies_is_recorded_failed(tmp_path):
                 t.start()
                 victim = None
                 deadline = time.monotonic() + 60
+                run_keys = {r.key for r in study.runs()}
                 while victim is None and time.monotonic() < deadline:
-                    for key in list(plugin.keys):
+                    # a run's task, not the study's worker-environment check before the runs
+                    for key in [k for k in plugin.keys if str(k).rsplit("-", 1)[-1] in run_keys]:
                         ts = c.scheduler.tasks.get(key)
                         if ts is not None and ts.processing_on is not None:
                             victim = (key, ts.processing_on.address)
