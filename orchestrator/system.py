@@ -440,6 +440,11 @@ class System:
                 cols.append(col)
         return cols
 
+    def check_inputs(self, inputs, start_time=0.0, step=None):
+        """Parse and evaluate stimuli (as run() takes them) without running: raises the error
+        a run would (unknown input, unit that cannot be converted, unreadable CSV)."""
+        self._stimuli(inputs, float(start_time), self.plan(step=step).base)
+
     def _stimuli(self, inputs, start, base):
         """{system input: TickStimulus on the grid start + k base}, and extra links for
         component inputs."""

@@ -84,4 +84,7 @@ def main(argv=None, prog="python -m studies"):
            f"({report.runs_per_minute:.1f} runs/min)" if n else ""))
     print(f"results: {report.out / 'runs.csv'}, {report.out / 'runs.parquet'}"
           + (f"; plot: {report.plot}" if report.plot else ""))
-    return EXIT_FAILED_RUNS if report.failed else 0
+    if report.stored_failed:      # skipped, but not successful: a resume must not look clean
+        print(f"error: {len(report.stored_failed)} of the runs already done had failed (first: "
+              f"{report.stored_failed[0]}); --retry-failed runs them again", file=sys.stderr)
+    return EXIT_FAILED_RUNS if report.failed or report.stored_failed else 0

@@ -32,6 +32,7 @@ class Report:
     workers: int = 0
     interrupted: bool = False
     plot: Path = None
+    stored_failed: list = field(default_factory=list)  # messages of skipped runs stored as failed
 
     @property
     def runs_per_minute(self):

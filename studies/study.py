@@ -45,6 +45,11 @@ def check_against_system(study, package):
         if name not in base.system_inputs and comp not in base.components:
             raise StudyError(f"{where}: stimulus.{name}: no system input '{name}' (system inputs: "
                              f"{', '.join(sorted(base.system_inputs))})")
+        try:      # parsed against the input's unit and evaluated, as each run will
+            base.check_inputs({name: study.stimulus[name]}, step=study.step)
+        except orchestrator.OrchestratorError as exc:
+            raise StudyError(f"{where}: stimulus.{name} = {study.stimulus[name]!r}: "
+                             f"{str(exc).split(': ', 1)[-1]}") from None
     signals = set(base.system_outputs) | set(base.default_columns())
     for f in study.figures:
         for key, sig in (("signal", f.signal), ("reference", f.reference)):
@@ -132,6 +137,8 @@ def run_study(study, package, out=None, scheduler=None, workers=None, progress=N
     known = {r.key for r in runs}
     pending = [r for r in runs if r.key not in done]
     report = Report(out=out, total=len(runs), skipped=len(runs) - len(pending))
+    report.stored_failed = [store.rows[r.key]["message"] for r in runs
+                            if r.key in done and store.rows[r.key]["status"] != "ok"]
     say = log or (lambda m: None)
     if previous and previous != digest and done & known:
         say(f"note: {out} holds runs made with another build of the package "

@@ -139,6 +139,25 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
         assert same(t["pressure_p2p"], float(r["pressure_p2p"]))
     assert (out / "summary.png").stat().st_size > 0
 
+    # resuming: nothing is left to run, but the stored failures are reported, not exit 0
+    p = subprocess.run([sys.executable, "-m", "studies", str(SSP), "--study", str(path), "--out",
+                        str(out), "--no-plot"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 1, p.stderr
+    assert "6 runs: 6 already done, 0 run now" in p.stdout
+    assert p.stderr.startswith("error: 2 of the runs already done had failed (first: FmuError: motor "
+                             "(motor.fmu): fmi2ExitInitializationMode returned fatal")
+    assert "--retry-failed" in p.stderr and p.stderr.count("\n") == 1
+
+
+def test_check_refuses_a_stimulus_in_a_wrong_unit(tmp_path):
+    path = study_file(tmp_path, '[grid]\n"valve.hysteresis" = [0.0]\n', name="unit")
+    path.write_text(path.read_text().replace("step:3counts@0", "step:3psi@0"))
+    p = subprocess.run([sys.executable, "-m", "studies", str(SSP), "--study", str(path), "--check"],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 2
+    assert p.stderr == (f"error: {path}: stimulus.position_command = 'step:3psi@0': unit 'psi' "
+                        "cannot be converted to 'rad'\n")
+
 
 def test_killed_study_resumes_without_rerunning_finished_runs(tmp_path, cluster):
     path = study_file(tmp_path, """
@@ -243,3 +262,23 @@ def test_a_run_whose_worker_dies_is_recorded_failed(tmp_path):
     dead = rows[victim[0].rsplit("-", 1)[1]]
     assert dead["status"] == "failed" and "worker process died" in dead["message"]
     assert report.failed == 1 and report.ok == 1
+
+
+def test_the_monte_carlo_example_runs_long_enough_for_its_figures():
+    """Sample 10 of studies/examples/montecarlo.toml has the longest limit-cycle period of its
+    20 samples (5.06 s, measured): at the example's stop time its default figures all exist;
+    the same run's first 20 s (the example's former length) give no period."""
+    from studies import worker
+    from studies.figures import metric
+    study = load_study(ROOT / "studies" / "examples" / "montecarlo.toml")
+    run = next(r for r in study.runs() if r.sample == 10)
+    out = worker.simulate(SSP.read_bytes(), study.experiment(), run.values, study.figures)
+    assert out["status"] == "ok", out["message"]
+    fig = out["figures"]
+    assert all(math.isfinite(v) for v in fig.values()), fig
+    assert 4.5 < fig["period"] < 5.5 and fig["sustained"] == 1.0
+    assert fig["pressure_p2p"] > 2 * 420           # swings past static friction both ways (Hill)
+    # the 20 s run: an independent check through the same rule on the recorded signal
+    system = orchestrator.load(SSP, parameter_set="az", parameters={**study.fixed, **run.values})
+    result = system.run(stop_time=20.0, inputs=dict(study.stimulus))
+    assert math.isnan(metric("period", result.time, result["pressure"], 0.0, 20.0))
