@@ -308,8 +308,8 @@ def cmd_run(args, out):
         from .plot import figure_9
         figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
                  f"({result.algorithm}, base step {result.plan.base_step * 1e3:g} ms)")
-    if args.summary or not (args.csv or args.plot):   # a bare run still reports what it did
-        _summary(system, result, args, out)
+    if args.summary or not (args.csv or args.plot or args.parquet or args.mat):
+        _summary(system, result, args, out)            # a bare run still reports what it did
     return 0
 
 
