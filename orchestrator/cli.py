@@ -67,9 +67,9 @@ def _add_system_args(p):
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
-def build_parser():
+def build_parser(prog="python -m orchestrator"):
     parser = argparse.ArgumentParser(
-        prog="python -m orchestrator",
+        prog=prog,
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -121,7 +121,8 @@ def build_parser():
                    help="record these 'comp.var' (glob) or system outputs (default: all outputs)")
     p.add_argument("--plot", metavar="PNG", help="write a Fig. 9-style plot of the system outputs")
     p.add_argument("--summary", action="store_true",
-                   help="print step, wall time, real-time factor and limit-cycle amplitude/period")
+                   help="print step, wall time, real-time factor and limit-cycle amplitude/period "
+                        "(the default when neither --csv nor --plot is given)")
     p.add_argument("--coupling-tolerance", type=float, default=0.2, metavar="REL",
                    help="warn when a connection's largest per-step defect exceeds this fraction of "
                         "its peak value (default 0.2)")
@@ -142,6 +143,10 @@ def build_parser():
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
+    p.add_argument("--log-level", choices=("error", "warning", "info", "debug"), default="warning",
+                   help="messages printed after the run: error (none), warning (default: the "
+                        "FMUs' and the master's warnings), info or debug (also every other "
+                        "message an FMU logged)")
     return parser
 
 
@@ -311,30 +316,39 @@ def cmd_run(args, out):
     if args.mat:
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
-    if not args.quiet:
+    if not args.quiet and args.log_level != "error":
+        from .archive import public
         for w in result.warnings:
-            print(f"warning: {w}", file=sys.stderr)
+            print(f"warning: {public(w)}", file=sys.stderr)
+    if not args.quiet and args.log_level in ("info", "debug"):
+        for component, messages in result.messages.items():
+            for status, text in messages:
+                if status == "ok":        # warnings and errors are reported above or as errors
+                    print(f"info: {component}: {text}", file=sys.stderr)
     if args.plot:
         from .plot import figure_9
         figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
                  f"({result.algorithm}, base step {result.plan.base_step * 1e3:g} ms)")
-    if args.summary:
-        _summary(system, result, args, out)
+    if args.summary or not (args.csv or args.plot or args.parquet or args.mat):
+        _summary(system, result, args, out)            # a bare run still reports what it did
     return 0
 
 
-def main(argv=None, out=None):
+def main(argv=None, out=None, prog="python -m orchestrator"):
     out = out or sys.stdout
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sweep"]:
         # Studies are a client of the orchestrator; imported only when asked for.
         from studies.cli import main as sweep_main
-        return sweep_main(argv[1:], prog="python -m orchestrator sweep")
-    parser = build_parser()
+        return sweep_main(argv[1:], prog=f"{prog} sweep")
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
                 "params": cmd_params}[args.command](args, out)
+    except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except OrchestratorError as exc:
         if args.debug:
             traceback.print_exc()
