@@ -51,6 +51,8 @@ COMMANDS = {
     "build-ssp": ("package the FMUs as build/antenna_servo.ssp", _ssp),
     "plan": ("print the negotiated schedule of a system", _orchestrator("plan")),
     "check": ("read and check a system without running it", _orchestrator("check")),
+    "params": ("list every parameter: value, unit, [paper]/[assumed] tag, origin",
+               _orchestrator("params")),
     "run": ("simulate a system (CSV, Fig. 9 plot, summary)", _orchestrator("run")),
     "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _orchestrator("sweep")),
     "validate": ("cross-checks and controller design: results/validation/report.md",
