@@ -54,6 +54,8 @@ COMMANDS = {
     "params": ("list every parameter: value, unit, [paper]/[assumed] tag, origin",
                _orchestrator("params")),
     "run": ("simulate a system (CSV, Fig. 9 plot, summary)", _orchestrator("run")),
+    "compare": ("overlay two or more results with their differences and limit-cycle figures",
+                _orchestrator("compare")),
     "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _orchestrator("sweep")),
     "validate": ("cross-checks and controller design: results/validation/report.md",
                  _validate),

@@ -73,7 +73,7 @@ def build_parser(prog="python -m orchestrator"):
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,sweep}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,compare,sweep}")
     sub.required = True
     # Listed for --help; `sweep` arguments are parsed by the studies tool (see main()).
     sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask "
@@ -93,6 +93,18 @@ def build_parser(prog="python -m orchestrator"):
     _add_system_args(p)
     p.add_argument("--component", metavar="NAME", help="only this component")
     p.add_argument("--format", choices=("table", "csv", "json"), default="table")
+
+    p = sub.add_parser("compare", help="overlay two or more result CSVs with their differences",
+                       description="Compare results (CSV files a run wrote): per-signal "
+                                   "differences to the first file, each run's oscillation "
+                                   "figures side by side, and a PNG of overlays and differences.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("files", nargs="+", metavar="CSV", help="result files; the first is the baseline")
+    p.add_argument("--signal", action="append", default=[], metavar="COMP.VAR",
+                   help="a column to compare (repeatable; default: the 4 that differ most)")
+    p.add_argument("--plot", metavar="PNG", help="write the overlays and differences")
+    p.add_argument("--table", metavar="TXT", help="also write the table to this file")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
 
     p = sub.add_parser("check", help="read and check a system without running it",
                        description="Validate the SSP (schema, components, connectors, units, "
@@ -176,6 +188,25 @@ def cmd_params(args, out):
         raise UnknownReferenceError(f"--component {args.component}: no such component (components: "
                                     f"{', '.join(system.components)})")
     print(params.text(system, args.component, args.format), file=out)
+    return 0
+
+
+def cmd_compare(args, out):
+    from . import compare
+    from .errors import StimulusError
+    if len(args.files) < 2:
+        raise StimulusError("compare needs at least two result files")
+    check_path(args.plot, "--plot", (".png",))
+    check_path(args.table, "--table")
+    runs = [compare.Run(f) for f in args.files]
+    names = compare.choose_signals(runs, args.signal or None)
+    lines = compare.table(runs, names)
+    print("\n".join(lines), file=out)
+    if args.table:
+        Path(args.table).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if args.plot:
+        compare.figure(runs, names, args.plot)
+        print(f"wrote {args.plot}", file=out)
     return 0
 
 
@@ -345,7 +376,7 @@ def main(argv=None, out=None, prog="python -m orchestrator"):
     args = parser.parse_args(argv)
     try:
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
-                "params": cmd_params}[args.command](args, out)
+                "params": cmd_params, "compare": cmd_compare}[args.command](args, out)
     except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -147,3 +147,30 @@ def test_parameter_values_with_units_are_converted_or_refused(ssp_file):
                                                                       rel=1e-12)
     code, _, err = run_cli("plan", ssp_file, "--parameter", "motor.coulomb_friction=3 psi")
     assert code == 7 and "cannot be converted" in err
+
+
+def test_compare_reports_the_differences_of_a_swapped_valve(ssp_file, tmp_path):
+    base, swapped = tmp_path / "base.csv", tmp_path / "swapped.csv"
+    common = ["run", ssp_file, "--parameter-set", "az", "--stop-time", "6", "--input",
+              "position_command=step:3counts@0", "--quiet"]
+    assert run_cli(*common, "--csv", base)[0] == 0
+    variant = ROOT / "build" / "fmus" / "variants" / "valve_measured.fmu"
+    assert run_cli(*common, "--csv", swapped, "--swap", f"valve={variant}")[0] == 0
+    png = tmp_path / "cmp.png"
+    code, out, err = run_cli("compare", base, swapped, "--signal", "motor.pressure",
+                             "--signal", "valve.flow", "--plot", png)
+    assert code == 0, err
+    assert png.read_bytes()[:4] == b"\x89PNG" and "swapped (az, valve=" in out
+    # the reported largest difference equals one computed here from the two CSVs
+    a, b = (np.loadtxt(f, delimiter=",", skiprows=1) for f in (base, swapped))
+    header = base.read_text().splitlines()[0].split(",")
+    j = header.index("motor.pressure [psi]")
+    expected = np.max(np.abs(b[:, j] - a[:, j]))
+    line = next(l for l in out.splitlines() if l.strip().startswith("motor.pressure") and "psi" in l)
+    assert float(line.split()[-4]) == pytest.approx(expected, rel=1e-3) and expected > 1.0
+    # a result against itself differs nowhere; an unknown column is refused
+    code, out, _ = run_cli("compare", base, base, "--signal", "motor.pressure")
+    line = next(l for l in out.splitlines() if l.strip().startswith("motor.pressure") and "psi" in l)
+    assert float(line.split()[-4]) == 0.0
+    code, _, err = run_cli("compare", base, swapped, "--signal", "motor.nope")
+    assert code == 6 and "not a column" in err
