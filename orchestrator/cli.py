@@ -60,6 +60,9 @@ def _add_system_args(p):
     p.add_argument("--swap", action="append", default=[], metavar="COMP=FMU",
                    help="replace a component's FMU for this run; its interface must match the "
                         "SSD connectors (repeatable)")
+    p.add_argument("--port-map", action="append", default=[], metavar="COMP=FILE",
+                   help="a swapped component's port names: a JSON/TOML table of "
+                        "\"SSD connector\" = \"FMU variable\" (repeatable)")
     p.add_argument("--step", type=float, metavar="S",
                    help="force the base step in s (refused if it breaks a block's constraint)")
     p.add_argument("--uniform", action="store_true",
@@ -166,7 +169,9 @@ def _load(args):
     from .system import load
     swaps = dict(_key_value(s, "--swap") for s in args.swap)
     params = {k: _param_value(v) for k, v in (_key_value(s, "--parameter") for s in args.parameter)}
-    return load(args.ssp, parameter_set=args.parameter_set, swaps=swaps, parameters=params)
+    port_maps = dict(_key_value(s, "--port-map") for s in args.port_map)
+    return load(args.ssp, parameter_set=args.parameter_set, swaps=swaps, parameters=params,
+                port_maps=port_maps)
 
 
 def cmd_plan(args, out):

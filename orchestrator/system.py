@@ -22,8 +22,8 @@ import numpy as np
 
 from . import ssp, steps
 from .algorithm import Engine, Link, SimulationEnded
-from .errors import (AlgebraicLoopError, FileMissingError, LimitError, MismatchError,
-                     OptionError, OrchestratorError, StepError, StimulusError,
+from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
+                     MismatchError, OptionError, OrchestratorError, StepError, StimulusError,
                      UnknownReferenceError, UnsupportedError)
 from .graph import break_undeclared_loops, component_order, cycle_text
 from .guard import RunGuard
@@ -162,6 +162,7 @@ class System:
         self.swaps = dict(swaps or {})
         self.components = list(spec.components)
         self.infos = {}
+        self.unit_conversions = {}   # (component, connector) -> (system unit, swapped FMU's unit)
         for name, comp in spec.components.items():
             try:
                 found = Path(comp.source).is_file()
@@ -229,9 +230,32 @@ class System:
                 problems.append(f"connector '{c.name}': type {c.type} but the FMU's is {v.type}")
             if c.unit is not None and c.unit != v.unit:
                 a, b = self.spec.units.get(c.unit), info.units.get(v.unit) if v.unit else None
-                if v.unit is None or a is None or b is None or not a.same(b):
+                if swapped and a is not None and b is not None and a.compatible(b) and \
+                        not a.same(b) and v.type == "Real":
+                    # a swapped block with another but compatible unit: converted on its links
+                    self.unit_conversions[(comp.name, c.name)] = (a, b)
+                    self.load_notes.append(f"{comp.name}: swapped FMU's '{c.name}' is in {v.unit}, "
+                                           f"the system's in {c.unit}: converted")
+                elif v.unit is None or a is None or b is None or not a.same(b):
                     problems.append(f"connector '{c.name}': unit {c.unit} but the FMU's is {v.unit or 'none'}")
         return problems
+
+    def _convert_for_swap(self, src, dst, factor, offset):
+        """(factor, offset) of a link dst = factor * src + offset, extended by the unit
+        conversions of swapped blocks at either end (system unit <-> the FMU's own)."""
+        conv = self.unit_conversions.get(src)
+        if conv is not None:          # the swapped FMU's output, in its unit -> the system's
+            fmu_u, sys_u = conv[1], conv[0]
+            a = fmu_u.convert(1.0, sys_u) - fmu_u.convert(0.0, sys_u)
+            b = fmu_u.convert(0.0, sys_u)
+            factor, offset = factor * a, factor * b + offset
+        conv = self.unit_conversions.get(dst)
+        if conv is not None:          # the system's unit -> the swapped FMU's input unit
+            sys_u, fmu_u = conv
+            a = sys_u.convert(1.0, fmu_u) - sys_u.convert(0.0, fmu_u)
+            b = sys_u.convert(0.0, fmu_u)
+            factor, offset = a * factor, a * offset + b
+        return factor, offset
 
     def _effective_unit(self, element, connector):
         if element is None:
@@ -312,6 +336,7 @@ class System:
                     raise MismatchError(f"{where}: connection {conn.label}: unit {ua or 'none'} -> "
                                         f"{ub or 'none'}{hint}")
             factor, offset = (tr.factor, tr.offset) if tr else (1.0, 0.0)
+            factor, offset = self._convert_for_swap(a, b, factor, offset)
             if b[0] is None:       # component output -> system output
                 self.system_outputs[b[1]] = (a[0], a[1], factor, offset, ub)
                 self.output_aliases[b[1]] = (f"{a[0]}.{a[1]}", factor, offset)
@@ -780,7 +805,45 @@ def _check_options(**options):
                               + ("" if high == math.inf else f" and <= {high:g}"))
 
 
-def load(path, parameter_set=None, swaps=None, parameters=None):
+def _rename_ports(spec, comp, mapping, where):
+    """Rename a component's SSD connectors (and the connections that name them) to the
+    swapped FMU's variable names: mapping {SSD connector: FMU variable}."""
+    connectors = spec.components[comp].connectors
+    for old, new in mapping.items():
+        if old not in connectors:
+            raise UnknownReferenceError(f"{where}: component '{comp}' has no connector '{old}' "
+                                        f"(connectors: {', '.join(connectors)})")
+    renamed = {}
+    for name, c in connectors.items():
+        c.name = mapping.get(name, name)
+        renamed[c.name] = c
+    spec.components[comp].connectors = renamed
+    for conn in spec.connections:
+        if conn.start_element == comp:
+            conn.start_connector = mapping.get(conn.start_connector, conn.start_connector)
+        if conn.end_element == comp:
+            conn.end_connector = mapping.get(conn.end_connector, conn.end_connector)
+
+
+def read_port_map(path):
+    """{SSD connector: FMU variable} from a JSON or TOML file of "old" = "new" pairs."""
+    import json
+    import tomllib
+    path = Path(path)
+    if not path.is_file():
+        raise FileMissingError(f"{path}: file not found (--port-map)")
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise CorruptFileError(f"{path}: not a valid port map ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) and v
+                                             for k, v in data.items()):
+        raise CorruptFileError(f"{path}: a port map is a table of \"SSD connector\" = \"FMU variable\"")
+    return data
+
+
+def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None):
     """Read, validate and check a system; returns a System ready to run.
 
     path: .ssp file, unpacked SSP folder, or .ssd file.
@@ -789,6 +852,9 @@ def load(path, parameter_set=None, swaps=None, parameters=None):
     swaps: {component: path of a replacement FMU}; its interface is checked against the
         component's SSD connectors (names, kinds, types, units).
     parameters: {'comp.var': value} applied after all bindings.
+    port_maps: {component: {SSD connector: FMU variable} or the path of a JSON/TOML file of
+        them}, for a swapped FMU whose ports have other names.  A swapped FMU whose port has
+        another but compatible unit (mA for A, ...) is converted on its connections.
     """
     spec = ssp.read_system(path)
     if parameter_set:
@@ -800,6 +866,14 @@ def load(path, parameter_set=None, swaps=None, parameters=None):
         if not Path(fmu).is_file():
             raise FileMissingError(f"{fmu}: file not found (--swap {comp})")
         spec.components[comp].source = Path(fmu).resolve()
+    for comp, mapping in (port_maps or {}).items():
+        if comp not in (swaps or {}):
+            raise UnknownReferenceError(f"--port-map {comp}: only a swapped component's ports "
+                                        "can be renamed (give --swap too)")
+        where = f"--port-map {comp}"
+        if not isinstance(mapping, dict):
+            where, mapping = str(mapping), read_port_map(mapping)
+        _rename_ports(spec, comp, mapping, where)
     system = System(spec, swaps, parameters)
     system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
     return system
