@@ -27,7 +27,7 @@ def variants(tmp_path_factory):
 
 def test_help_for_the_program_and_each_subcommand():
     code, out, _ = run_cli("--help")
-    assert code == 0 and "{run,plan,check,sweep}" in out and "exit codes" in out
+    assert code == 0 and "{run,plan,check,params,compare,sweep}" in out and "exit codes" in out
     for sub in ("run", "plan", "check"):
         code, out, _ = run_cli(sub, "--help")
         assert code == 0 and "--parameter-set" in out

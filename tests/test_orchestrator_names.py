@@ -5,6 +5,7 @@ that would have run a shell command had it been pasted into the compiled schedul
 through the real command line on the real FMUs; each stimulus must reach its FMU input.
 """
 import csv as csvmod
+import re
 import subprocess
 import sys
 
@@ -41,7 +42,7 @@ def renamed_package(folder, position_name, torque_name, transformations=None):
 def recorded(path):
     with open(path, newline="") as f:
         rows = list(csvmod.reader(f))
-    head = rows[0]
+    head = [re.sub(r" \[[^\]]*\]$", "", h) for h in rows[0]]     # names without their units
     data = np.array([[float(x) for x in r] for r in rows[1:]])
     return {h: data[:, i] for i, h in enumerate(head)}
 
