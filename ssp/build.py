@@ -3,7 +3,7 @@
     python -m ssp.build --fmus build/fmus --out build/antenna_servo.ssp
 
 Layout: SystemStructure.ssd at the root; resources/<component>.fmu, the
-parameter sets resources/az.ssv, resources/el.ssv, and one engine variant of
+parameter sets resources/<set>.ssv (topology.PARAMETER_SETS), and one engine variant of
 the SSD per set, resources/engines/<set>/SystemStructure.ssd (see writer.ssd).  Every file is validated
 against the SSP 1.0 schemas before it is written.  Entries are sorted and
 timestamps fixed, so building twice gives the same bytes.
@@ -17,10 +17,6 @@ from pathlib import Path
 from . import fmu_info, parameters, schema, writer
 from .topology import COMPONENTS, PARAMETER_SETS, SSD_NAME, engine_ssd_path, fmu_path, ssv_path
 
-DESCRIPTIONS = {
-    "az": "Azimuth axis: Hill 1988 Table 1 AZ values, every parameter of every block",
-    "el": "Elevation axis: Hill 1988 Table 1 EL values, every parameter of every block",
-}
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -39,7 +35,7 @@ def package_files(fmu_dir):
     files = {SSD_NAME: writer.ssd(infos)}
     for name in PARAMETER_SETS:
         params = parameters.parameter_set(name, infos, defaults)
-        files[ssv_path(name)] = writer.ssv(name, DESCRIPTIONS[name], params, unit_table)
+        files[ssv_path(name)] = writer.ssv(name, PARAMETER_SETS[name][2], params, unit_table)
         files[engine_ssd_path(name)] = writer.ssd(infos, engine_set=(name, params))
     for label, data in files.items():
         schema.validate(data, "ssd" if label.endswith(".ssd") else "ssv", label=label)

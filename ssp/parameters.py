@@ -1,8 +1,10 @@
-"""The az and el parameter sets: every parameter of every block, per axis.
+"""The parameter sets (topology.PARAMETER_SETS): every parameter of every block.
 
 Values come from three places, so none is copied by hand:
 * the axis-specific values (Hill 1988, Table 1) from the physics modules'
-  AZIMUTH / ELEVATION dicts, imported from fmus/ (single source of truth);
+  AZIMUTH / ELEVATION dicts, imported from fmus/ (single source of truth), or
+  the named table a set puts in their place (e.g. the amplifier's
+  APPENDIX_AZIMUTH for `az_appendix`);
 * the controller's designed gains (the PID equivalent, and the estimator/state-
   feedback law as A, B, C, D with its rate-limit feedback G, F) from
   validation/controller_gains.json, written by `python -m validation.controller_design`;
@@ -20,6 +22,8 @@ from pathlib import Path
 from fmpy import extract
 from fmpy.fmi2 import FMU2Slave
 from fmpy import read_model_description
+
+from .topology import PARAMETER_SETS
 
 REPO = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO / "fmus"
@@ -68,13 +72,19 @@ def controller_values(path=CONTROLLER_GAINS):
     return out
 
 
-def axis_values(component, axis):
-    """{variable name: value} of one block's axis dict, arrays flattened to name[i]."""
+def table_name(component, set_name):
+    """Name of the physics module's dict that set `set_name` takes for `component`."""
+    axis, tables, _ = PARAMETER_SETS[set_name]
+    return tables.get(component, AXES[axis])
+
+
+def axis_values(component, set_name):
+    """{variable name: value} of one block's dict in a set, arrays flattened to name[i]."""
     if component == "controller":
         return controller_values()
     if component not in PHYSICS:
         return {}
-    table = getattr(load_physics(component), AXES[axis])
+    table = getattr(load_physics(component), table_name(component, set_name))
     flat = {}
     for name, value in table.items():
         if isinstance(value, (list, tuple)):
@@ -107,18 +117,18 @@ def fmu_defaults(fmu_path, instance="ssp_build"):
         fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see ssp/engines.py)
 
 
-def parameter_set(axis, infos, defaults):
-    """The complete set for one axis: [Parameter] in component and FMU order.
+def parameter_set(set_name, infos, defaults):
+    """The complete set `set_name`: [Parameter] in component and FMU order.
 
     infos: {component: FmuInfo}; defaults: {component: fmu_defaults(...)}.
     """
     params = []
     for component, info in infos.items():
-        overrides = axis_values(component, axis)
+        overrides = axis_values(component, set_name)
         declared = {v.name: v for v in info.variables if v.causality == "parameter"}
         unknown = sorted(set(overrides) - set(declared))
         if unknown:
-            raise ValueError(f"{PHYSICS.get(component, CONTROLLER_GAINS.name)}: {AXES[axis]} has {unknown}, "
+            raise ValueError(f"{PHYSICS.get(component, CONTROLLER_GAINS.name)}: {table_name(component, set_name)} has {unknown}, "
                              f"which {info.path.name} does not declare as parameters")
         for name, var in declared.items():
             type_, value = defaults[component][name]

@@ -36,8 +36,24 @@ SYSTEM_OUTPUTS = {
     "encoder_angle": ("structure", "encoder_angle", "rad"),
 }
 
-# Parameter sets shipped in resources/; the first is bound by default.
-PARAMETER_SETS = ("az", "el")
+# Parameter sets shipped in resources/<name>.ssv; the first is bound by default.
+# name -> (axis, {component: table of its physics module replacing the axis table}, description)
+# (docs/model.md says why each exists).
+PARAMETER_SETS = {
+    "az": ("az", {}, "Azimuth axis: Hill 1988 Table 1 AZ values, the Fig. 3 amplifier "
+                     "(the report's simulation set), every parameter of every block"),
+    "el": ("el", {}, "Elevation axis: Hill 1988 Table 1 EL values, the amplifier from the "
+                     "appendix formulas for EL, every parameter of every block"),
+    "az_appendix": ("az", {"amplifier": "APPENDIX_AZIMUTH"},
+                    "Azimuth axis with the appendix-derived amplifier (1006 rad/s tachometer "
+                    "pole, DC rate-loop gain 42.26) instead of Fig. 3"),
+    "fig9": ("az", {"amplifier": "LINEAR_AZIMUTH"},
+             "The report's Fig. 9 simulation: azimuth, PID equivalent, linear amplifier "
+             "(limiters and current clamp out of reach), linear valve"),
+    "dss14": ("az", {"motor": "DSS14"},
+              "The DSS-14 antenna of Fig. 10: azimuth with the 150 psi bias torque; "
+              "axis-side Coulomb friction structure.axis_coulomb_friction (default 0)"),
+}
 DEFAULT_SET = "az"
 
 START_TIME = 0.0

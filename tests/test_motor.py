@@ -127,9 +127,12 @@ def test_stick_slip_timing_against_an_event_located_reference(load):
     assert np.all((sticks - sticks_ref > -1e-9) & (sticks - sticks_ref <= 0.005 + h + 1e-9))
 
 
-def test_rate_loop_dc_gain_is_near_the_papers_40(load):
-    """Open rate loop at DC through the FMUs: omega_m -> amplifier -> valve -> motor -> omega_m."""
-    amp = load("amplifier")
+@pytest.mark.parametrize("name", ["fig3", "appendix"])
+def test_rate_loop_dc_gain_is_near_the_papers_40(load, name):
+    """Open rate loop at DC through the FMUs: omega_m -> amplifier -> valve -> motor -> omega_m.
+    Fig. 3's amplifier gives the report's K_DC = 40; the appendix's about 6 % more."""
+    from test_amplifier import compensation_tf, driver_tf, parameters
+    amp = load("amplifier", **parameters(name))
     amp.run(0.05, 2000, {"motor_rate": lambda t: 1.0})          # 100 s: past the 0.238 rad/s pole
     current = amp.get("valve_current")
     valve = load("valve")
@@ -138,6 +141,8 @@ def test_rate_loop_dc_gain_is_near_the_papers_40(load):
     motor = load("motor", **NO_FRICTION)
     motor.run(0.01, 8000, {"flow": lambda t: flow})              # 80 s: resonance decays as exp(-0.3 t)
     loop_gain = -motor.get("motor_rate") / 1.0
-    expected = 0.04852 * 7.61 * 5.0 * 4.47 / (0.238 * 82.4) * 1217 / 303 * 38.3 / V
+    num, den = compensation_tf(name)
+    (gd,), (_, pd) = driver_tf(name)
+    expected = 0.04852 * num[-1] / den[-1] * gd / pd * 38.3 / V
     assert loop_gain == pytest.approx(expected, rel=1e-4)
-    assert loop_gain == pytest.approx(40, rel=0.07)             # paper: K_DC = 40
+    assert loop_gain == pytest.approx({"fig3": 40.08, "appendix": 42.37}[name], abs=0.01)

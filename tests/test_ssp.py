@@ -40,19 +40,36 @@ SYSTEM_OUT = {"pressure": ("motor", "pressure", "psi"),
 # Hill 1988 Table 1 (model-spec.md sections 3, 5, 6): the axis-specific values.
 TABLE1 = {
     "az": {"motor.inertia": 1.00, "structure.gear_stiffness": 2.1654e11,
-           "structure.bullgear_inertia": 1.4965e8, "amplifier.comp_pole_2": 82.4,
+           "structure.bullgear_inertia": 1.4965e8,
            "structure.mode_stiffness": [2.238e9, 4.516e9, 3.651e9, 1.233e9, 0.564e9],
            "structure.mode_frequency_squared": [63.47, 69.09, 97.81, 189.0, 285.68],
            "structure.ira_coefficient": [0.1331, 0.2767, 0.1169, 0.0099, 0.0376],
            "structure.base_inertia": [2.105e8, 1.74e8],
            "structure.base_frequency_squared": [3.0936e4, 4.063e4]},
     "el": {"motor.inertia": 0.664, "structure.gear_stiffness": 3.0759e11,
-           "structure.bullgear_inertia": 8.7989e7, "amplifier.comp_pole_2": 84.01,
+           "structure.bullgear_inertia": 8.7989e7,
            "structure.mode_stiffness": [22.61e9, 6.564e9, 1.566e9, 3.406e9, 0.699e9],
            "structure.mode_frequency_squared": [218.77, 313.04, 411.12, 476.72, 656.85],
            "structure.ira_coefficient": [0.2939, 0.0977, 0.0266, 0.0309, 0.0050],
            "structure.base_inertia": [1.197e7, 1.098e8],
            "structure.base_frequency_squared": [4600.0, 1026.0]},
+}
+# The amplifier [paper]: Fig. 3 (the report's simulation set) for AZ; the appendix's
+# formulas for EL (R_M = 7.847 kOhm: tachometer pole 1163 rad/s, gain 7.61 x 1.0325, PL1 = 84.01);
+# the appendix's AZ values in az_appendix.
+AMPLIFIER = {
+    "az": {"amplifier.tach_pole": 464.0, "amplifier.comp_gain": 16 * 0.4494,
+           "amplifier.comp_zero_2": 4.4, "amplifier.comp_pole_1": 0.24,
+           "amplifier.comp_pole_2": 80.0, "amplifier.driver_gain": 1200.0,
+           "amplifier.driver_pole": 300.0},
+    "el": {"amplifier.tach_pole": 1163.0, "amplifier.comp_gain": 7.77,
+           "amplifier.comp_zero_2": 4.47, "amplifier.comp_pole_1": 0.238,
+           "amplifier.comp_pole_2": 84.01, "amplifier.driver_gain": 1217.0,
+           "amplifier.driver_pole": 303.0},
+    "az_appendix": {"amplifier.tach_pole": 1006.0, "amplifier.comp_gain": 7.61,
+                    "amplifier.comp_zero_2": 4.47, "amplifier.comp_pole_1": 0.238,
+                    "amplifier.comp_pole_2": 82.4, "amplifier.driver_gain": 1217.0,
+                    "amplifier.driver_pole": 303.0},
 }
 # Same on both axes [paper]: spot checks that the sets are complete, not just axis values.
 COMMON = {"motor.displacement": 1.528, "motor.compressibility": 0.00314,
@@ -240,7 +257,7 @@ def test_default_experiment_and_step_annotations(ssd, fmu_paths):
 def test_parameter_sets_hold_table1_and_every_parameter(files, models, axis):
     root, values = ssv_values(files[f"resources/{axis}.ssv"])
     assert root.get("name") == axis and root.get("version") == "1.0"
-    for name, expected in {**flat(TABLE1[axis]), **COMMON}.items():
+    for name, expected in {**flat(TABLE1[axis]), **COMMON, **AMPLIFIER[axis]}.items():
         kind, text, _ = values[name]
         assert kind == "Real" and float(text) == pytest.approx(expected, rel=1e-12), name
     every = {f"{b}.{v.name}": v for b, md in models.items() for v in md.modelVariables
@@ -257,7 +274,27 @@ def test_az_and_el_differ_exactly_in_the_axis_specific_values(files):
     _, el = ssv_values(files["resources/el.ssv"])
     differ = {n for n in az if az[n] != el[n]}
     # ira_coefficient[4] is 0.0099 / 0.0309, all listed; modal values all differ
-    assert differ == set(flat(TABLE1["az"]))
+    assert differ == set(flat(TABLE1["az"])) | set(AMPLIFIER["az"])
+
+
+@pytest.mark.parametrize("name, changed", [
+    ("az_appendix", AMPLIFIER["az_appendix"]),
+    ("fig9", {"amplifier.acceleration_clamp": 1e6, "amplifier.rate_clamp": 1e6,
+              "amplifier.current_limit": 1e6}),
+    ("dss14", {"motor.bias_torque": 150 * 1.528 / 12}),        # 150 psi x V / 12 [paper]
+])
+def test_named_cases_differ_from_az_in_exactly_their_own_values(files, name, changed):
+    _, az = ssv_values(files["resources/az.ssv"])
+    root, other = ssv_values(files[f"resources/{name}.ssv"])
+    assert root.get("name") == name and set(other) == set(az)
+    differ = {n for n in az if az[n] != other[n]}
+    assert differ == set(changed)
+    for n, v in changed.items():
+        assert float(other[n][1]) == pytest.approx(v, rel=1e-12), n
+    # fig9 keeps the PID equivalent and the linear valve the report ran
+    assert float(other["controller.mode"][1]) == 0
+    assert float(other["valve.hysteresis"][1]) == float(other["valve.deadband"][1]) == 0
+    assert float(other["structure.axis_coulomb_friction"][1]) == 0
 
 
 def test_az_set_equals_what_the_fmus_run_with_by_default(files, models):

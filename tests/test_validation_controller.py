@@ -52,7 +52,7 @@ def test_designs_are_stable_on_the_full_linear_loop():
         law = controller_performance.law_matrices(ctrl)
         # with 0.1 % pedestal damping every mode of the sampled loop decays
         assert np.max(position_loop.growth_rates(*law, p=damped)) < 0
-        # with the paper's undamped pedestal its 178.6 rad/s mode is at most marginal
+        # with the paper's undamped pedestal its 178.6 rad/s mode is at most marginal (Fig. 3 set: decays)
         # (growth below 1e-4 1/s: hours), every other mode decays
         rates = np.sort(position_loop.growth_rates(*law))
         assert rates[-1] < 1e-4 and rates[-3] < 0

@@ -38,10 +38,41 @@ def test_reference_model_assembly_has_the_analytic_eigenvalues(analytic):
     assert linearize_fmus.agree(analytic, lam, abs_tol=1e-7, rel_tol=1e-9).all()
 
 
+@pytest.mark.parametrize("name, k_dc", [("az", 39.98), ("az_appendix", 42.26)])
+def test_dc_loop_gain_of_each_amplifier_set(name, k_dc):
+    """|L(0)| of the assembled loop against the hand product of the stages' DC gains;
+    Fig. 3's set gives the report's K_DC = 40, the appendix's 42.26."""
+    p = linear_model.SPECS[name]
+    m = linear_model.margins(p)
+    assert m["dc_loop_gain"] == pytest.approx(linear_model.dc_loop_gain(p), rel=1e-6)
+    assert m["dc_loop_gain"] == pytest.approx(k_dc, abs=0.005)
+
+
+@pytest.mark.parametrize("name", ["az", "az_appendix", "el"])
+def test_gain_margin_is_where_the_scaled_loop_reaches_the_imaginary_axis(name):
+    """Independent check of the margin: multiplying the compensation gain by the gain margin
+    puts a closed-loop pole pair on the imaginary axis at the phase crossover."""
+    p = linear_model.SPECS[name]
+    m = linear_model.margins(p)
+    g, zs, ps = p["comp"]
+    at_margin = dict(p, comp=(g * 10 ** (m["gain_margin_db"] / 20), zs, ps))
+    lam = linear_model.eigenvalues(at_margin)
+    k = int(np.argmin(np.abs(lam.imag - m["phase_crossover"])))
+    assert abs(lam[k].real) < 1e-6 * m["phase_crossover"]
+    assert lam[k].imag == pytest.approx(m["phase_crossover"], rel=1e-6)
+    # that pair crosses there: 2 % less gain damps it, 2 % more makes it grow
+    for f, sign in ((0.98, -1), (1.02, 1)):
+        lam = linear_model.eigenvalues(dict(at_margin, comp=(at_margin["comp"][0] * f, zs, ps)))
+        k = int(np.argmin(np.abs(lam - 1j * m["phase_crossover"])))
+        assert np.sign(lam[k].real) == sign
+    assert np.max(linear_model.eigenvalues(p).real) < 1e-9         # the nominal loop is stable
+
+
 def test_rate_loop_numbers_against_the_paper():
     m = linear_model.margins()
-    # K_DC: paper 40; the spec's reconstruction 42.4 (ours includes leakage and axis damping)
-    assert m["dc_loop_gain"] == pytest.approx(42.4, abs=0.3)
+    # with Fig. 3's amplifier: 11.0 dB at 71 rad/s (12.0 dB at 78 rad/s with the appendix set)
+    assert m["gain_margin_db"] == pytest.approx(11.0, abs=0.05)
+    assert m["phase_crossover"] == pytest.approx(71.0, abs=0.1)
     assert linear_model.hydraulic_resonance() == pytest.approx(7.87, abs=0.01)
     # 19.48 V per deg/s calibrates the loop to about unity rate gain
     assert m["closed_loop_dc"] == pytest.approx(1.0, abs=0.01)

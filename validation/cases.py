@@ -52,7 +52,7 @@ class Case:
     name: str
     command: Command
     stop_time: float
-    axis: str = "az"
+    axis: str = "az"                # parameter set: az, el, az_appendix, fig9, dss14
     controller: dict = field(default_factory=pid_controller)
     dac: dict = field(default_factory=lambda: dict(physics.DAC_DEFAULTS))
     overrides: dict = field(default_factory=dict)     # {block: {parameter: value}}

@@ -1,6 +1,6 @@
 """Analytic linear model of the rate loop, assembled from the spec, independently of the FMU code.
 
-Built from the transfer functions of docs/model-spec (Hill 1988 Fig. 3 and
+Built from the transfer functions of docs/model.md (Hill 1988 Fig. 3 and
 appendix) and the mass-spring equations with Table 1 values, written out here
 again on purpose: this is the independent side of the paper's eigenvalue
 cross-check, so it must not import the blocks' matrices.  Friction and the
@@ -21,13 +21,28 @@ import numpy as np
 from scipy import signal
 from scipy.optimize import brentq
 
-# ---- spec values (Hill 1988 appendix / Table 1, AZ) --------------------------------------
+# ---- spec values (Hill 1988 Fig. 3, appendix, Table 1) -----------------------------------
+# The amplifier sets (docs/model.md): Fig. 3, the report's simulation diagram; the appendix's
+# AZ transfer functions; the appendix's formulas evaluated for EL (R_M = 7.847 kOhm).
+AMPLIFIER_FIG3 = {
+    "tach": (0.04852 * 464.0, 464.0),     # V per rad/s of motor rate, pole rad/s
+    "comp": (16.0 * 0.4494, (5.0, 4.4), (80.0, 0.24)),   # 16(s+5)/(s+80) x 0.4494(s+4.4)/(s+0.24)
+    "driver": (1200.0, 300.0),            # mA/V numerator, pole rad/s
+}
+AMPLIFIER_APPENDIX_AZ = {
+    "tach": (0.04852 * 1006.0, 1006.0),
+    "comp": (7.61, (5.0, 4.47), (0.238, 82.4)),
+    "driver": (1217.0, 303.0),
+}
+AMPLIFIER_APPENDIX_EL = {
+    "tach": (0.04852 * 1163.0, 1163.0),
+    "comp": (7.77, (5.0, 4.47), (0.238, 84.01)),
+    "driver": (1217.0, 303.0),
+}
 SPEC_AZ = {
     "limiter_pole": 1001.0 / 1.925,       # rad/s: gain 1001 into R_IN*C24 = 1.925 s
     "k_c": 960.1 / 750.0,                 # (R65 + R66) / R15
-    "tach": (0.04852 * 1006.0, 1006.0),   # V per rad/s of motor rate, pole rad/s
-    "comp": (7.61, (5.0, 4.47), (0.238, 82.4)),
-    "driver": (1217.0, 303.0),            # mA/V numerator, pole rad/s
+    **AMPLIFIER_FIG3,
     "valve_gain": 38.3,                   # in^3/s per mA
     "valve_tau": 1.0 / 200.0,             # s [assumed in the spec]
     "V": 1.528, "C": 0.00314, "D_over_C": 0.60, "J_M": 1.00, "N": 28730.0,
@@ -38,6 +53,24 @@ SPEC_AZ = {
     "zeta_P": 0.0,                        # pedestal damping ratio [assumed 0, as the paper]
     "dac_scale": 19.48,                   # V per deg/s at the rate-command input
 }
+SPEC_AZ_APPENDIX = dict(SPEC_AZ, **AMPLIFIER_APPENDIX_AZ)
+SPEC_EL = dict(                           # Table 1 EL; the alidade in place of the pedestal
+    SPEC_AZ, **AMPLIFIER_APPENDIX_EL,
+    J_M=0.664, K_G=3.0759e11, J_B=8.7989e7,
+    K_i=[22.61e9, 6.564e9, 1.566e9, 3.406e9, 0.699e9],
+    w2_i=[218.77, 313.04, 411.12, 476.72, 656.85],
+    J_P=[1.197e7, 1.098e8], w2_P=[4600.0, 1026.0])
+SPECS = {"az": SPEC_AZ, "az_appendix": SPEC_AZ_APPENDIX, "el": SPEC_EL}
+
+
+def dc_loop_gain(p=SPEC_AZ):
+    """K_DC by hand: tach x compensation x driver x valve gain at DC over the motor's effective
+    displacement V + 12 D B / (N^2 V) (leakage D carrying the axis damping's pressure)."""
+    kt, pt = p["tach"]
+    g, zs, ps = p["comp"]
+    kd, pd = p["driver"]
+    v = p["V"] + 12.0 * p["D_over_C"] * p["C"] * p["B"] / (p["N"] ** 2 * p["V"])
+    return kt / pt * g * math.prod(zs) / math.prod(ps) * kd / pd * p["valve_gain"] / v
 
 
 def _tf_ss(num, den):

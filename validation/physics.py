@@ -49,9 +49,14 @@ _AXIS_MODULES = {"amplifier": "amplifier_circuit", "valve": "valve_flow",
 
 
 def axis_parameters(block, axis="az"):
-    """A fresh copy of one block's parameter dict for axis 'az' or 'el'."""
-    table = getattr(module(_AXIS_MODULES[block]), {"az": "AZIMUTH", "el": "ELEVATION"}[axis])
-    return copy.deepcopy(table)
+    """A fresh copy of one block's parameter dict in a parameter set: 'az', 'el' or any name
+    of ssp.topology.PARAMETER_SETS ('az_appendix', 'fig9', 'dss14'), as the package has it."""
+    from ssp.topology import PARAMETER_SETS
+    if axis not in PARAMETER_SETS:
+        raise ValueError(f"unknown parameter set '{axis}' (known: {', '.join(PARAMETER_SETS)})")
+    base, tables, _ = PARAMETER_SETS[axis]
+    name = tables.get(block, {"az": "AZIMUTH", "el": "ELEVATION"}[base])
+    return copy.deepcopy(getattr(module(_AXIS_MODULES[block]), name))
 
 
 # DAC values the FMU uses by default (dac.py): 19.48 V/(deg/s) [paper], 12 bits, +-10 V [assumed].

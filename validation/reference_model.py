@@ -75,6 +75,9 @@ class ReferenceModel:
         mp = case.block_parameters("motor")
         self.motor = motor_mod.Motor(**mp)
         sp = case.block_parameters("structure")
+        if sp.get("axis_coulomb_friction", 0.0):
+            raise ValueError("reference model: structure.axis_coulomb_friction must be 0 "
+                             "(axis-side friction is modelled in the structure FMU only)")
         self.structure = struct_mod.Structure(**sp)
         a_s, b_s, c_s = struct_mod.state_space(**sp)
         self.c_s = c_s
@@ -96,6 +99,7 @@ class ReferenceModel:
         self.nonlinear_valve = vp["hysteresis"] > 0 or vp["deadband"] > 0
         self.current_limit = case.block_parameters("amplifier")["current_limit"]
         self.static_friction = mp["static_friction"]
+        self.bias = mp.get("bias_torque", 0.0)     # enters like T_R (and like T_f in B)
         self.gear_ratio = mp["gear_ratio"]
         self.stuck, self.mode, self.friction, self.stop_at = True, self._stick_mode, 0.0, None
 
@@ -179,7 +183,7 @@ class ReferenceModel:
     def _friction_sample(self, tick):
         x = self.x
         self.motor.set_state(self._motor_state(x[P:W + 1], tick))
-        self.motor._sample(self.flow(x), self.reaction_torque(x))
+        self.motor._sample(self.flow(x), self.reaction_torque(x) + self.bias)
         s = self.motor.get_state()
         self.stuck, self.mode = s["stuck"], s["mode"]
         self.friction, self.stop_at = s["friction"], s["stop_at"]
@@ -203,21 +207,21 @@ class ReferenceModel:
             stuck = self.mode == self._stick_mode
             regime = self.amp._regime(x[0], v_rc)
             duration, v_end = self.amp._segment(regime, x[0], v_rc, remaining)
-            u[T_F] = 0.0 if stuck else self.friction
+            u[T_F] = 0.0 if stuck else self.friction + self.bias
             u[I_RES] = self.valve_current(x) - x[4]
             u[Q_RES] = self.flow(x) / self.flow_gain - x[VALVE]
             key = (regime, stuck)
             x_new = self._propagate(key, x, u, duration)
-            if stuck and abs(self.torque_row @ x_new) > self.static_friction:
+            if stuck and abs(self.torque_row @ x_new - self.bias) > self.static_friction:
                 # break-away inside the piece: locate |T_a| = STC on the coupled solution
-                side = math.copysign(1.0, self.torque_row @ x_new)
-                f = lambda tau: side * (self.torque_row @ self._propagate(key, x, u, tau)) \
-                    - self.static_friction                    # noqa: E731
+                side = math.copysign(1.0, self.torque_row @ x_new - self.bias)
+                f = lambda tau: side * (self.torque_row @ self._propagate(key, x, u, tau)
+                                        - self.bias) - self.static_friction   # noqa: E731
                 tau = duration if f(0.0) >= 0 else brentq(f, 0.0, duration, xtol=1e-13, rtol=1e-14)
                 if tau > 0:
                     x_new = self._propagate(key, x, u, tau)
                 self.motor.set_state(self._motor_state(x_new[P:W + 1], 0))
-                self.motor._break_away(self.torque_row @ x_new)
+                self.motor._break_away(self.torque_row @ x_new - self.bias)
                 s = self.motor.get_state()
                 self.stuck, self.mode, self.friction = s["stuck"], s["mode"], s["friction"]
                 duration, v_end = tau, None

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import (controller_design, controller_performance, convergence, limit_cycle,  # noqa: E402
-               linear_model, linearize_fmus)
+               linear_model, linearize_fmus, position_loop)
 
 
 def _c(z):
@@ -45,8 +45,9 @@ def eigen_section(out):
               f"for every eigenvalue: {bool(np.all(np.abs(ref - lam) <= 1e-3))}).", ""]
     m = linear_model.margins()
     lines += ["### Rate-loop margins and bandwidth (analytic model)", "",
-              f"- DC loop gain |L(0)| = {m['dc_loop_gain']:.2f} (paper: K_DC = 40; the spec's "
-              f"reconstruction 42.4); hydraulic resonance with J_M alone "
+              f"- DC loop gain |L(0)| = {m['dc_loop_gain']:.2f} with the Fig. 3 amplifier (paper: "
+              f"K_DC = 40; the appendix set gives {linear_model.margins(linear_model.SPEC_AZ_APPENDIX)['dc_loop_gain']:.2f}); "
+              f"hydraulic resonance with J_M alone "
               f"{linear_model.hydraulic_resonance():.2f} rad/s.",
               "- Loop broken at the tachometer feedback (L = V_AT / e). The lightly damped "
               "structural modes make |L| dip through 1 at their antiresonances; every "
@@ -87,6 +88,17 @@ def controller_section(out, fig_dir):
                  _c(np.log(complex(*p)) / 0.05) for p in ss["regulator_poles"]) + ".",
              "Estimator poles (s-plane): " + ", ".join(
                  _c(np.log(complex(*p)) / 0.05) for p in ss["estimator_poles"]) + ".", ""]
+    lam = linear_model.eigenvalues()
+    real = lam[np.abs(lam.imag) < 1e-9].real
+    slow = float(np.max(real[real < -0.1]))
+    a, b, c, _ = linear_model.rate_loop()
+    droop = abs(linear_model.freq_response(a, b, c[1:2], [3.0])[0]) * linear_model.SPEC_AZ["dac_scale"]
+    damped = dict(linear_model.SPEC_AZ, zeta_P=0.001)
+    growth, growth_damped = {}, {}
+    for name, ctrl in designs.items():
+        law = controller_performance.law_matrices(ctrl)
+        growth[name] = float(np.max(position_loop.growth_rates(*law)))
+        growth_damped[name] = float(np.max(position_loop.growth_rates(*law, p=damped)))
     rows = []
     res = {}
     for name, ctrl in designs.items():
@@ -116,14 +128,15 @@ def controller_section(out, fig_dir):
               "0.2503 deg/s at the axis), so the lag built up while accelerating at 0.2 deg/s^2 "
               "(about 0.25^2 / (2 x 0.2) = 0.16 deg plus the loop's own lag) is never recovered.",
               "The LQG design's overshoot exceeds what the reduced model predicts (its own "
-              "closed loop is well damped): the rate loop's slow real mode at -2.46 1/s and its "
-              "low-frequency gain droop (0.89 at 3 rad/s) are not in the first-order reduction; a "
-              "second-order reduced rate loop is the next refinement.",
-              "Linear stability of the sampled loop (position_loop.growth_rates): PID, every mode "
-              "decays; LQG, every mode decays except the undamped 178.6 rad/s pedestal mode, "
-              "which the sampled loop leaves marginally unstable (growth about 7e-6 1/s, a "
-              "doubling time of about a day: invisible in any run here); with 0.1 % pedestal "
-              "damping (the paper has none) both loops are strictly stable.", ""]
+              f"closed loop is well damped): the rate loop's slow real mode at {slow:.2f} 1/s and "
+              f"its low-frequency gain droop ({droop:.2f} at 3 rad/s) are not in the first-order "
+              "reduction; a second-order reduced rate loop is the next refinement.",
+              "Linear stability of the sampled loop (position_loop.growth_rates), largest growth "
+              "rate of any mode with the paper's undamped pedestal: " + ", ".join(
+                  f"{k.upper()} {v:.2e} 1/s" for k, v in growth.items()) + " (negative: every "
+              "mode decays; the undamped pedestal modes decay only through the loop, so a value "
+              "near 0 is one of them); with 0.1 % pedestal damping: " + ", ".join(
+                  f"{k.upper()} {v:.2e} 1/s" for k, v in growth_damped.items()) + ".", ""]
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for name, (ev, cs) in res.items():
         ax.plot(cs["time"], np.degrees(cs["encoder_angle"]) * 1e3, label=f"{name.upper()} co-sim")

@@ -9,20 +9,22 @@ DESCRIPTIONS = {
     "acceleration_clamp": ("V", "Zener clamp of the acceleration amplifier [paper]"),
     "rate_clamp": ("V", "Rate limit at V_RL, 0.25 deg/s [paper]"),
     "tach_gain": ("V.s/rad", "Average-tachometer voltage per motor rad/s [paper]"),
-    "tach_pole": ("rad/s", "Tachometer filter pole [paper]"),
-    "comp_gain": ("1", "Lead network x compensation high-frequency gain [paper]"),
-    "comp_zero_1": ("rad/s", "Lead network zero [paper]"),
-    "comp_zero_2": ("rad/s", "Compensation amplifier zero [paper]"),
-    "comp_pole_1": ("rad/s", "Compensation amplifier pole [paper]"),
-    "comp_pole_2": ("rad/s", "Lead network pole [paper; EL 84.01]"),
-    "driver_gain": ("mA/(V.s)", "Valve driver transconductance numerator [paper]"),
-    "driver_pole": ("rad/s", "Valve driver pole [paper]"),
+    "tach_pole": ("rad/s", "Tachometer filter pole [paper: Fig. 3 464; appendix AZ 1006, EL 1163]"),
+    "comp_gain": ("1", "Lead network x compensation high-frequency gain [paper: Fig. 3 16*0.4494; "
+                       "appendix AZ 7.61, EL 7.770]"),
+    "comp_zero_1": ("rad/s", "Lead network zero [paper: 5.0]"),
+    "comp_zero_2": ("rad/s", "Compensation amplifier zero [paper: Fig. 3 4.4; appendix 4.47]"),
+    "comp_pole_1": ("rad/s", "Compensation amplifier pole [paper: Fig. 3 0.24; appendix 0.238]"),
+    "comp_pole_2": ("rad/s", "Lead network pole [paper: Fig. 3 80; appendix AZ 82.4, EL 84.01]"),
+    "driver_gain": ("mA/(V.s)", "Valve driver transconductance numerator [paper: Fig. 3 1200; appendix 1217]"),
+    "driver_pole": ("rad/s", "Valve driver pole [paper: Fig. 3 300; appendix 303]"),
     "current_limit": ("mA", "Valve current limit [assumed: rated current]"),
 }
 
 
 class AmplifierFMU(ServoSlave):
-    """Continuous block; its fast poles (520, 1006, 303 rad/s) are integrated exactly inside."""
+    """Continuous block; its fast poles (520 rad/s, the tachometer and driver poles) are integrated
+    exactly inside.  Defaults: the report's Fig. 3 simulation set (amplifier_circuit.FIG3)."""
 
     STEP_KIND = "continuous"
     STEP_PARAMETER = "max_step"

@@ -1,12 +1,29 @@
 """Rate-loop amplifier of the 70-m antenna servo (Hill 1988, Fig. 3 and appendix).
 
-Signal path (azimuth values, positive gains with an explicit negative-feedback sum):
+Signal path (positive gains with an explicit negative-feedback sum):
 
   V_RC --[rate/acceleration limiter]--> V_RL
-  omega_m --[tach network 0.04852*1006/(s+1006) V per rad/s]--> V_AT
+  omega_m --[tach network tach_gain*p_T/(s+p_T) V per rad/s]--> V_AT
   e = k_c*V_RL - V_AT,  k_c = (R65+R66)/R15 = 1.2801
-  V_RA = 7.61 (s+5.0)(s+4.47)/((s+0.238)(s+82.4)) e      (lead network x compensation)
-  i    = 1217/(s+303) V_RA   [mA],  output clamped at +-10 mA [assumed]
+  V_RA = K (s+z1)(s+z2)/((s+p1)(s+p2)) e                  (lead network x compensation)
+  i    = g_D/(s+p_D) V_RA   [mA],  output clamped at +-10 mA [assumed]
+
+Parameter sets (why each exists: docs/model.md):
+
+* FIG3 -- the report's own simulation diagram (Fig. 3): 464/(s+464),
+  16(s+5)/(s+80) x 0.4494(s+4.4)/(s+0.24), 1200/(s+300).  DC rate-loop gain
+  39.98, the report's K_DC = 40.  What the report's simulations (Fig. 9) ran:
+  the azimuth default (AZIMUTH).  464 rad/s is a different tachometer pole
+  from the appendix's 1006 rad/s, not a rounding of it.
+* APPENDIX_AZIMUTH -- derived in the appendix from the schematic's component
+  values: 1006 rad/s, 7.61(s+5)(s+4.47)/((s+0.238)(s+82.4)), 1217/(s+303).
+  DC rate-loop gain 42.26.  Kept as the named alternative (set `az_appendix`).
+* APPENDIX_ELEVATION -- the appendix formulas evaluated for the elevation
+  column (appendix_network("el"): R_M = 7.847 kOhm, PL1 = 84.01): tachometer
+  pole 1163 rad/s, compensation gain 7.770.  The report has no elevation
+  simulation diagram, so this is the elevation default (ELEVATION).
+* LINEAR_AZIMUTH -- FIG3 with the limiters and the current clamp out of reach:
+  the "linear dynamic equivalent" amplifier of the report's Fig. 9 run.
 
 Limiter (appendix V, Fig. A-4): an acceleration amplifier of gain 1001 whose
 output is clamped at +-7.5 V by zeners feeds an integrator R_IN*C24 = 1.925 s;
@@ -32,25 +49,96 @@ from lti import DiscretizationCache, discretize
 
 LINEAR, SLEW_UP, SLEW_DOWN, CLAMPED = range(4)
 
-AZIMUTH = {
+# Shared by every set [paper, appendix V and I]: limiter, V_AT calibration; clamp [assumed].
+_COMMON = {
     "k_c": 1.2801,
     "limiter_gain": 1001.0,
     "limiter_time_constant": 1.925,
     "acceleration_clamp": 7.5,
     "rate_clamp": 4.87,
     "tach_gain": 0.04852,
-    "tach_pole": 1006.0,
-    "comp_gain": 7.61,
-    "comp_zero_1": 5.0,
-    "comp_zero_2": 4.47,
-    "comp_pole_1": 0.238,
-    "comp_pole_2": 82.4,
-    "driver_gain": 1217.0,
-    "driver_pole": 303.0,
-    "current_limit": 10.0,
 }
-# Elevation: the appendix gives a lead-network pole of 84.01 rad/s for EL.
-ELEVATION = dict(AZIMUTH, comp_pole_2=84.01)
+
+# Fig. 3, the report's simulation diagram [paper].
+FIG3 = dict(
+    _COMMON,
+    tach_pole=464.0,
+    comp_gain=16.0 * 0.4494,          # lead network 16(s+5)/(s+80) x amplifier 0.4494(s+4.4)/(s+0.24)
+    comp_zero_1=5.0,
+    comp_zero_2=4.4,
+    comp_pole_1=0.24,
+    comp_pole_2=80.0,
+    driver_gain=1200.0,
+    driver_pole=300.0,
+    current_limit=10.0,
+)
+
+# The appendix's azimuth transfer functions [paper].
+APPENDIX_AZIMUTH = dict(
+    _COMMON,
+    tach_pole=1006.0,
+    comp_gain=7.61,
+    comp_zero_1=5.0,
+    comp_zero_2=4.47,
+    comp_pole_1=0.238,
+    comp_pole_2=82.4,
+    driver_gain=1217.0,
+    driver_pole=303.0,
+    current_limit=10.0,
+)
+
+# ---- the appendix's circuit formulas (sections I-II), per axis -------------------------------
+# Component values [paper, appendix and Figs. A-1, A-2]: ohm, farad.  C40 is not legible in
+# the OCR; 0.15 uF reproduces the appendix's zero Z1 = -297 exactly.
+CIRCUIT = {"R_ST": 56.2e3 + 8.25e3 / 4,   # R62 in series with the four 8.25 k tachometer resistors
+           "R63": 40.0e3, "R64": 51.1e3, "R65": 909e3, "R66": 51.1e3, "R53": 442e3,
+           "C40": 0.15e-6, "C41": 0.15e-6, "C42": 0.22e-6}
+METER_RESISTANCE = {"az": 9.73e3, "el": 7.847e3}    # R_M [paper]
+
+
+def appendix_network(axis, r_m=None, c=CIRCUIT):
+    """The appendix's tachometer-network and lead-network numbers for one axis.
+
+    r_m: equivalent meter shunt resistance R_M [ohm] (default the paper's, per axis).
+    Returns a dict (rad/s, ohm): P1, P2 (tachometer filter poles, roots of the appendix's
+    quadratic with R1 = (R_ST^-1 + R_M^-1)^-1), Z1 (its zero), PL1, ZL1 (lead pole and zero
+    with the source resistance R_s = [R_ST^-1 + R_M^-1 + (R63+R64)^-1]^-1), R_s, and
+    hf_gain = R53 / (R_s + R66), the high-frequency gain of the compensation.
+    Poles and zeros are returned as positive magnitudes (s = -value).
+    """
+    r_m = METER_RESISTANCE[axis] if r_m is None else r_m
+    r1 = 1.0 / (1.0 / c["R_ST"] + 1.0 / r_m)
+    r63, r64, c40, c41 = c["R63"], c["R64"], c["C40"], c["C41"]
+    b = (1.0 / r1 + 1.0 / r63) / c41 + (1.0 / r63 + 1.0 / r64) / c40
+    q = (r1 + r63 + r64) / (r1 * r63 * r64 * c41 * c40)
+    root = math.sqrt(b * b - 4.0 * q)
+    r_s = 1.0 / (1.0 / c["R_ST"] + 1.0 / r_m + 1.0 / (r63 + r64))
+    r65, r66, c42 = c["R65"], c["R66"], c["C42"]
+    return {"P1": (b - root) / 2.0, "P2": (b + root) / 2.0, "Z1": (1.0 / r63 + 1.0 / r64) / c40,
+            "PL1": (r_s + r65 + r66) / ((r_s + r66) * r65 * c42), "ZL1": 1.0 / (r65 * c42),
+            "R_s": r_s, "hf_gain": c["R53"] / (r_s + r66)}
+
+
+def _appendix_elevation():
+    """The appendix set for EL: the formulas' EL/AZ ratios applied to the paper's AZ numbers.
+
+    The formula's AZ gain R53/(R_s+R66) is 7.52, 1.1 % below the appendix's 7.61 (a component
+    value the OCR does not resolve), so the gain is carried over as a ratio; the tachometer pole
+    is the quadratic's root itself (1005.5 for AZ against the paper's 1006)."""
+    az, el = appendix_network("az"), appendix_network("el")
+    return dict(APPENDIX_AZIMUTH,
+                tach_pole=float(round(el["P2"])),
+                comp_gain=round(APPENDIX_AZIMUTH["comp_gain"] * el["hf_gain"] / az["hf_gain"], 3),
+                comp_pole_2=84.01)    # [paper: PL1 = -84.01 for elevation]
+
+
+APPENDIX_ELEVATION = _appendix_elevation()
+
+# Fig. 9 was run with "linear dynamic equivalents": limiters and current clamp out of reach.
+LINEAR_AZIMUTH = dict(FIG3, acceleration_clamp=1e6, rate_clamp=1e6, current_limit=1e6)
+
+AZIMUTH = FIG3                  # the report's simulations used Fig. 3
+ELEVATION = APPENDIX_ELEVATION  # the report simulates no elevation case
 
 
 class Amplifier:

@@ -12,6 +12,8 @@ DESCRIPTIONS = {
     "static_friction": ("ft.lbf", "Static friction STC, 420 psi equivalent [paper]", "nonnegative"),
     "friction_interval": ("s", "Friction block sample interval [paper: 0.005 s]", "positive"),
     "gear_ratio": ("1", "Gear ratio motor:axis [paper: 28730]", "positive"),
+    "bias_torque": ("ft.lbf", "Constant bias torque at the motor shaft, loading positive rotation "
+                              "[paper: 150 psi = 19.1 ft.lbf on DSS-14; default 0]", "finite"),
 }
 
 

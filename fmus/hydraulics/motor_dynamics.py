@@ -1,10 +1,15 @@
 """Hydraulic motor with friction (Hill 1988, Fig. 6 and Table 1).
 
     C dP/dt   = Q - V w - D P                 P: differential pressure [psi]
-    J dw/dt   = V P / 12 - T_R - T_f          w: motor shaft rate [rad/s]
+    J dw/dt   = V P / 12 - T_R - T_b - T_f    w: motor shaft rate [rad/s]
 
 V P is in in.lbf, /12 gives ft.lbf.  Q is the valve's no-load flow [in^3/s],
-T_R the structure's reaction torque at the motor shaft [ft.lbf], T_f friction.
+T_R the structure's reaction torque at the motor shaft [ft.lbf], T_f friction,
+T_b a constant bias torque at the motor shaft [ft.lbf]: 0 by default; the
+DSS-14 antenna of the report's Fig. 10 had "a small (150 psi) bias torque"
+[paper, Sec. IV], i.e. 150 psi x V / 12 = 19.1 ft.lbf (set DSS14).  The
+report gives no sign: positive T_b loads positive rotation like T_R, so the
+pressure that holds it is +150 psi.
 Values [paper]: V = 1.528 in^3/rad, C = 0.00314 in^3/psi, D/C = 0.60 1/s
 (D = 0.001884 in^3/s/psi), J = 1.00 (AZ) / 0.664 (EL) ft.lbf.s^2, gear ratio
 28730, Coulomb friction 44.57 ft.lbf (350 psi), static 53.48 ft.lbf (420 psi).
@@ -44,15 +49,19 @@ AZIMUTH = {
     "static_friction": 53.48,
     "friction_interval": 0.005,
     "gear_ratio": 28730.0,
+    "bias_torque": 0.0,
 }
 ELEVATION = dict(AZIMUTH, inertia=0.664)
+PSI_TORQUE = AZIMUTH["displacement"] / 12.0        # ft.lbf at the motor shaft per psi
+# The DSS-14 antenna of Fig. 10: azimuth with the 150 psi bias torque [paper, Sec. IV].
+DSS14 = dict(AZIMUTH, bias_torque=150.0 * PSI_TORQUE)
 
 
 class Motor:
     """State x = [P, w]; inputs u = [Q, T_R, T_f]."""
 
     def __init__(self, displacement, compressibility, leakage, inertia, coulomb_friction,
-                 static_friction, friction_interval, gear_ratio):
+                 static_friction, friction_interval, gear_ratio, bias_torque=0.0):
         if static_friction < coulomb_friction:
             raise ValueError(f"parameter 'static_friction' = {static_friction} is below "
                              f"'coulomb_friction' = {coulomb_friction}")
@@ -63,6 +72,7 @@ class Motor:
         self.frc = coulomb_friction
         self.stc = static_friction
         self.gear_ratio = gear_ratio
+        self.bias = bias_torque      # acts like load torque: added to T_R wherever T_R enters
         self.interval_ns = round(friction_interval * 1e9)
         if self.interval_ns <= 0:
             raise ValueError(f"parameter 'friction_interval' = {friction_interval} is below 1 ns")
@@ -158,6 +168,7 @@ class Motor:
 
     def step(self, flow, load_torque, h):
         """Advance by h [s] with the flow [in^3/s] and load torque [ft.lbf] held."""
+        load_torque += self.bias
         step_ns = round(h * 1e9)
         end = self.tick + step_ns
         hf = self.interval_ns
@@ -195,9 +206,10 @@ class Motor:
         return self.w
 
     def friction_torque(self, load_torque):
-        """Friction torque acting now [ft.lbf] (while stuck: what holds the shaft)."""
+        """Friction torque acting now [ft.lbf] (while stuck: what holds the shaft);
+        load_torque is T_R, without the bias."""
         if self.mode == STICK:
-            return self.applied_torque(load_torque)
+            return self.applied_torque(load_torque + self.bias)
         return self.friction
 
     def get_state(self):

@@ -11,6 +11,9 @@ SCALARS = {
     "modal_damping": ("1", "Modal damping ratio of the flexible modes [assumed 0]", "fraction"),
     "base_damping": ("1", "Damping ratio of the pedestal/alidade modes [assumed 0]", "fraction"),
     "counts_per_rev": ("count", "Encoder counts per revolution [paper: 2^20]", "positive"),
+    "axis_coulomb_friction": ("ft.lbf", "Axis-side Coulomb friction at the bull gear [paper: "
+                                        "distribution unknown, all lumped at the motor; default 0]",
+                              "nonnegative"),
 }
 ARRAYS = {
     "mode_stiffness": ("ft.lbf/rad", "Flexible-mode stiffness K_i [paper]", "positive"),

@@ -4,7 +4,7 @@ States x (17): theta_G, theta_B, w_B, theta_1..5, w_1..5, theta_P1..2, w_P1..2.
 
   theta_G' = omega_m / N                     gearbox output angle, relative to the base
   T_G      = K_G (theta_G - theta_E)         gearbox torque; theta_E = theta_B - theta_base
-  J_B w_B' = T_G - B w_B - sum_i [K_i (theta_B - theta_i) + c_i (w_B - w_i)] + T_d
+  J_B w_B' = T_G - B w_B - sum_i [K_i (theta_B - theta_i) + c_i (w_B - w_i)] + T_d - T_fa
   J_i w_i' = K_i (theta_B - theta_i) + c_i (w_B - w_i),   J_i = K_i / omega_i^2,  c_i = 2 zeta omega_i J_i
   J_Pj w_Pj' = -K_Pj theta_Pj - c_Pj w_Pj - T_G,   K_Pj = J_Pj omega_Pj^2,  c_Pj = 2 zeta_P omega_Pj J_Pj,
                                              theta_base = sum_j theta_Pj
@@ -24,6 +24,19 @@ gearbox housing riding on the base -- and the damping ratios zeta of the
 flexible modes and zeta_P of the base modes, both 0 by default (the paper's
 model has none; with zeta_P = 0 the base modes at 178 and 205 rad/s decay
 only through the axis damping, at about 0.001 1/s).
+
+Axis-side Coulomb friction T_fa (Fig. 7 has "axis damping and Coulomb
+friction"; the report lumps all friction at the motor shaft because "the actual
+distribution between motor shaft and antenna axis is unknown"): level F =
+axis_coulomb_friction [ft.lbf at the axis], 0 by default (off, the paper's
+model).  When F > 0 it is Hill's predictive rule applied to the bull gear at
+each step: the end-of-step bull-gear rate is predicted from the exact
+discretization; a moving bull gear gets sign(w_B) F unless that would reverse
+it, in which case (and while at rest) the torque that brings w_B exactly to 0
+at the end of the step is applied when it is within F, else F against the
+motion.  One level for sticking and sliding.  Splitting a fraction f of the
+motor's friction across the gearbox: motor friction x (1 - f), and
+F = f x 44.57 ft.lbf x N at the axis.
 """
 import math
 
@@ -48,6 +61,7 @@ AZIMUTH = {
     "base_inertia": [2.105e8, 1.74e8],
     "base_frequency_squared": [3.0936e4, 4.063e4],
     "counts_per_rev": float(2 ** 20),
+    "axis_coulomb_friction": 0.0,
 }
 ELEVATION = dict(
     AZIMUTH,
@@ -60,14 +74,17 @@ ELEVATION = dict(
     base_frequency_squared=[4600.0, 1026.0],
 )
 
+_WB = 2                      # state index of the bull-gear rate w_B
+
 # Output rows of the output matrix.
 BULLGEAR, ENCODER, IRA, REACTION, ENCODER_RATE = range(5)
 
 
 def state_space(gear_ratio, gear_stiffness, bullgear_inertia, axis_damping, mode_stiffness,
                 mode_frequency_squared, ira_coefficient, modal_damping, base_damping, base_inertia,
-                base_frequency_squared, counts_per_rev=None):
-    """Continuous (A, B, C): inputs [omega_m, T_d], outputs in the order of the constants above."""
+                base_frequency_squared, counts_per_rev=None, axis_coulomb_friction=0.0):
+    """Continuous (A, B, C): inputs [omega_m, T_d], outputs in the order of the constants above.
+    (Axis friction is a nonlinear torque on the T_d input: not part of the matrices.)"""
     a = np.zeros((N_STATES, N_STATES))
     b = np.zeros((N_STATES, 2))
     g, tb, wb = 0, 1, 2
@@ -130,6 +147,9 @@ class Structure:
             if len(params[name]) != N_BASE:
                 raise ValueError(f"parameter '{name}' needs {N_BASE} values")
         a, b, c = state_space(**params)
+        self.axis_friction = params.get("axis_coulomb_friction", 0.0)
+        if self.axis_friction < 0:
+            raise ValueError(f"parameter 'axis_coulomb_friction' = {self.axis_friction} is negative")
         self.cache = DiscretizationCache(a, b)
         self.c = c
         self.count_angle = 2.0 * math.pi / params["counts_per_rev"]
@@ -153,8 +173,34 @@ class Structure:
         xu = self._xu
         xu[N_STATES] = motor_rate
         xu[N_STATES + 1] = disturbance_torque
+        if self.axis_friction:
+            self._axis_friction_step()
+            return
         np.dot(self._g, xu, out=self._out)
         xu[:N_STATES] = self._out[:N_STATES]
+
+    def _axis_friction_step(self):
+        """One step with the axis-side Coulomb friction decided by prediction (see module doc)."""
+        xu, g, f = self._xu, self._g, self.axis_friction
+        row = g[_WB]
+        w = xu[_WB]
+        w_free = float(row @ xu)                  # end-of-step bull-gear rate without friction
+        gain = row[N_STATES + 1]                  # d(end rate)/d(T_d) > 0; friction enters as -T_fa
+        stop = False
+        if w != 0.0 and (w_free - gain * math.copysign(f, w)) * w > 0:
+            t_f = math.copysign(f, w)             # slides on
+        else:
+            t_f = w_free / gain                   # the torque that ends the step at rest
+            stop = abs(t_f) <= f
+            if not stop:
+                t_f = math.copysign(f, t_f)       # breaks away / goes through zero against F
+        xu[N_STATES + 1] -= t_f
+        np.dot(g, xu, out=self._out)
+        xu[:N_STATES] = self._out[:N_STATES]
+        xu[N_STATES + 1] += t_f
+        if stop:
+            xu[_WB] = 0.0
+            self.refresh_outputs()
 
     def outputs(self):
         """Outputs of the current state (after a step they are already up to date)."""
