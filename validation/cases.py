@@ -70,9 +70,10 @@ class Case:
 NO_FRICTION = {"motor": {"coulomb_friction": 0.0, "static_friction": 0.0}}
 
 
-def limit_cycle_case(stop_time=40.0, controller=None, **kw):
-    """The paper's Fig. 9 case: AZ, a 3-encoder-count position step at t = 0."""
-    return Case("limit_cycle_az", Command(step_deg=3 * COUNT_DEG), stop_time,
+def limit_cycle_case(stop_time=40.0, controller=None, axis="az", **kw):
+    """The paper's Fig. 9 case: a 3-encoder-count position step at t = 0 (AZ unless `axis`
+    names another parameter set)."""
+    return Case(f"limit_cycle_{axis}", Command(step_deg=3 * COUNT_DEG), stop_time, axis=axis,
                 controller=controller or pid_controller(), **kw)
 
 

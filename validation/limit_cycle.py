@@ -16,9 +16,12 @@ PAPER = {
 }
 
 
-def run(stop_time=40.0, h=1e-3, h_ref=1e-4, start=15.0, controller=None, overrides=None):
-    """(case, co-simulation record, reference record, their limit-cycle metrics)."""
-    case = cases.limit_cycle_case(stop_time, controller=controller, overrides=overrides or {})
+def run(stop_time=40.0, h=1e-3, h_ref=1e-4, start=15.0, controller=None, overrides=None,
+        axis="az"):
+    """(case, co-simulation record, reference record, their limit-cycle metrics); axis: the
+    parameter set (az, el, fig9, dss14, ...)."""
+    case = cases.limit_cycle_case(stop_time, controller=controller, overrides=overrides or {},
+                                  axis=axis)
     cs = cosim_loop.simulate(case, h)
     ref = reference_model.simulate(case, h_ref)
     return case, cs, ref, metrics.limit_cycle(cs, start), metrics.limit_cycle(ref, start)

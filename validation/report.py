@@ -64,6 +64,20 @@ def eigen_section(out):
               f"{m['bandwidth_first']:.2f} rad/s (hydraulic/structural antiresonance); "
               f"closed-loop DC {m['closed_loop_dc']:.4f} (deg/s)/(deg/s), peak "
               f"{m['closed_loop_peak']:.2f} x DC.", ""]
+    lines += ["### The amplifier sets (docs/model.md)", "",
+              "| set | amplifier | DC loop gain | gain margin [dB] at [rad/s] | smallest phase "
+              "margin [deg] | last crossover [rad/s] | closed-loop bandwidth [rad/s] |",
+              "|---|---|---|---|---|---|---|"]
+    labels = {"az": "Fig. 3 (the report's simulation set)", "az_appendix": "appendix, AZ",
+              "el": "appendix formulas, EL (Table 1 EL structure)"}
+    out["margins_by_set"] = {}
+    for name, p in linear_model.SPECS.items():
+        ms = linear_model.margins(p)
+        out["margins_by_set"][name] = ms
+        lines.append(f"| {name} | {labels[name]} | {ms['dc_loop_gain']:.2f} | "
+                     f"{ms['gain_margin_db']:.2f} at {ms['phase_crossover']:.1f} | "
+                     f"{ms['phase_margin']:.1f} | {ms['crossover']:.1f} | {ms['bandwidth']:.1f} |")
+    lines.append("")
     out["eigen"] = {"all_agree": bool(ok.all()), "max_abs_diff": float(np.max(np.abs(ref - lam)))}
     out["margins"] = m
     return lines
@@ -288,11 +302,94 @@ def sensitivity_section(data, out_dir):
     return lines + ["", "![sensitivity](sensitivity.png)", ""]
 
 
+def elevation_section(out, fig_dir):
+    """The EL axis as thoroughly as AZ (validation/elevation.py)."""
+    from . import elevation
+    ref, lam, ok = elevation.eigen_check()
+    m = linear_model.margins(linear_model.SPEC_EL)
+    lines = ["## 6. Elevation axis", "",
+             "Parameter set `el`: Table 1 EL values, the amplifier from the appendix formulas "
+             "for EL (tachometer pole 1163 rad/s, compensation 7.770(s+5)(s+4.47)/((s+0.238)"
+             "(s+84.01)), driver 1217/(s+303)), the AZ friction and PID equivalent.", "",
+             f"- Rate-loop eigenvalues, coupled FMUs (extrapolated as in section 1) against the "
+             f"analytic model: all {len(ref)} agree: **{bool(ok.all())}**, largest difference "
+             f"{np.max(np.abs(ref - lam)):.1e} 1/s.",
+             f"- DC loop gain {m['dc_loop_gain']:.2f}; gain margin **{m['gain_margin_db']:.2f} dB** "
+             f"at {m['phase_crossover']:.1f} rad/s; smallest phase margin {m['phase_margin']:.1f} "
+             f"deg; last crossover {m['crossover']:.1f} rad/s; closed-loop bandwidth "
+             f"{m['bandwidth']:.1f} rad/s.", ""]
+    rows = elevation.alidade_sensitivity()
+    lines += ["### Gain margin against the alidade coupling", "",
+              "The EL margin is set near the alidade modes (Table 1: 67.8 and 32.0 rad/s "
+              "alone, stiffnesses 5.5e10 and 1.13e11 ft.lbf/rad, softer than the 3.08e11 "
+              "gearbox), whose coupling to the drive is assumed (structure_dynamics). "
+              "Alidade stiffness J_A omega_A^2 scaled, inertia kept:", "",
+              "| alidade | stiffness scale mode 1 / mode 2 | gain margin [dB] | at [rad/s] | "
+              "smallest phase margin [deg] |", "|---|---|---|---|---|"]
+    for label, s1, s2, ms in rows:
+        scale = "-" if label == "rigid" else f"{s1:g} / {s2:g}"
+        lines.append(f"| {label} | {scale} | {ms['gain_margin_db']:.2f} | "
+                     f"{ms['phase_crossover']:.1f} | {ms['phase_margin']:.1f} |")
+    both = [(s1, ms["gain_margin_db"]) for label, s1, _, ms in rows if label == "both"]
+    rigid = [ms for label, _, _, ms in rows if label == "rigid"][0]
+    lines += ["", f"The margin rises monotonically with the alidade stiffness "
+              f"({both[0][1]:.2f} dB at {both[0][0]:g}x to {both[-1][1]:.2f} dB at "
+              f"{both[-1][0]:g}x) and is {rigid['gain_margin_db']:.2f} dB at "
+              f"{rigid['phase_crossover']:.1f} rad/s with a rigid alidade: the alidade, "
+              "mostly its first mode (67.8 rad/s), costs the EL loop "
+              f"{rigid['gain_margin_db'] - m['gain_margin_db']:.1f} dB. A field measurement of "
+              "the EL rate-loop gain margin therefore tests the alidade model more than the "
+              "amplifier.", ""]
+    cs, rf, sc, sr = elevation.step_runs()
+    case, lc, lr, mc, mr = elevation.limit_cycle_runs()
+    lines += ["### Position step and limit cycle (PID equivalent, friction 350/420 psi)", "",
+              "| run | co-simulation (1 ms) | reference (0.1 ms) |", "|---|---|---|",
+              f"| 0.01 deg step: overshoot [%] | {sc['overshoot_pct']:.1f} | {sr['overshoot_pct']:.1f} |",
+              f"| 0.01 deg step: settling to +-5 % [s] | {sc['settling_time']:.2f} | {sr['settling_time']:.2f} |",
+              f"| 3-count step, limit-cycle period [s] | {mc['period']:.3f} | {mr['period']:.3f} |",
+              f"| pressure max / min [psi] | {mc['pressure_max']:.0f} / {mc['pressure_min']:.0f} | "
+              f"{mr['pressure_max']:.0f} / {mr['pressure_min']:.0f} |",
+              f"| axis rate amplitude [deg/s] | {mc['axis_rate_amplitude']:.5f} | {mr['axis_rate_amplitude']:.5f} |",
+              f"| valve current amplitude [mA] | {mc['valve_current_amplitude']:.3f} | {mr['valve_current_amplitude']:.3f} |",
+              f"| encoder, counts about the target | {mc['counts_min']:+.0f} .. {mc['counts_max']:+.0f} | "
+              f"{mr['counts_min']:+.0f} .. {mr['counts_max']:+.0f} |", "",
+              f"The EL limit cycle is sustained ({mc['cycles']} cycles in 15-40 s) and passes "
+              f"the static-friction level both ways: **{limit_cycle.passes_static_friction(mc)}**. "
+              "The report shows no EL limit cycle to compare with.", ""]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5))
+    axes[0].plot([r[1] for r in rows if r[0] == "both"],
+                 [r[3]["gain_margin_db"] for r in rows if r[0] == "both"], "o-", label="both modes")
+    axes[0].axhline(rigid["gain_margin_db"], color="k", ls="--", lw=0.8, label="rigid alidade")
+    axes[0].set_xscale("log")
+    axes[0].set_xlabel("alidade stiffness scale")
+    axes[0].set_ylabel("EL gain margin [dB]")
+    axes[0].legend(fontsize=7)
+    axes[1].plot(cs["time"], np.degrees(cs["encoder_angle"]) * 1e3, label="co-simulation")
+    axes[1].plot(rf["time"], np.degrees(rf["encoder_angle"]) * 1e3, ls="--", label="reference")
+    axes[1].set_ylabel("EL encoder [mdeg]")
+    axes[1].set_xlabel("time [s]")
+    axes[1].legend(fontsize=7)
+    axes[2].plot(lc["time"], lc["pressure"], lw=0.8, label="co-simulation")
+    axes[2].plot(lr["time"], lr["pressure"], lw=0.8, ls="--", label="reference")
+    axes[2].set_ylabel("EL pressure [psi]")
+    axes[2].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "elevation.png", dpi=110)
+    plt.close(fig)
+    lines += ["![elevation](elevation.png)", ""]
+    out["elevation"] = {"eigen_agree": bool(ok.all()), "margins": m,
+                        "alidade": [(r[0], r[1], r[2], r[3]["gain_margin_db"]) for r in rows],
+                        "step": {"cosim": sc, "reference": sr},
+                        "limit_cycle": {"cosim": mc, "reference": mr}}
+    return lines
+
+
 SECTIONS = {"eigen_section": "rate-loop eigenvalues (analytic model against the FMUs)",
             "controller_section": "controller design and performance",
             "limit_cycle_section": "limit cycle (co-simulation, reference, orchestrator)",
             "convergence_section": "convergence as the step shrinks",
-            "sensitivity_section": "sensitivity study on Dask"}
+            "sensitivity_section": "sensitivity study on Dask",
+            "elevation_section": "elevation axis (eigenvalues, margins, alidade, step, limit cycle)"}
 
 
 def write(out_dir, log=None):
@@ -304,7 +401,7 @@ def write(out_dir, log=None):
     data = {}
     lines = ["# Validation report: 70-m antenna axis servo co-simulation (Hill 1988)", ""]
     sections = (eigen_section, controller_section, limit_cycle_section, convergence_section,
-                sensitivity_section)
+                sensitivity_section, elevation_section)
     for i, section in enumerate(sections, 1):
         args = (data,) if section is eigen_section else (data, out_dir)
         if log:
