@@ -73,13 +73,13 @@ class RateLoopFmus:
         return np.concatenate([st["amplifier"]["model"]["z"], [st["valve"]["model"]["lagged"]],
                                st["motor"]["model"]["x"], st["structure"]["model"]["x"]])
 
-    def step(self, h_ns, t_ns=T0_NS):
-        """One Gauss-Seidel step of the rate loop (rate command 0), as cosim_loop orders it."""
+    def step(self, h_ns, t_ns=T0_NS, v_rc=0.0):
+        """One Gauss-Seidel step of the rate loop (rate command v_rc [V]), as cosim_loop orders it."""
         a, v, m, s = (self.b[k].fmu for k in RATE_LOOP)
         t, h = t_ns * 1e-9, h_ns * 1e-9
         r = self.vr
         t_r = s.getReal(r["s_out"])[0]
-        a.setReal(r["a_in"], [0.0, m.getReal(r["m_out"])[0]])
+        a.setReal(r["a_in"], [v_rc, m.getReal(r["m_out"])[0]])
         a.doStep(t, h)
         v.setReal(r["v_in"], a.getReal(r["a_out"]))
         v.doStep(t, h)
@@ -103,6 +103,17 @@ class RateLoopFmus:
                 cols.append(self.get_x())
             phi[:, j] = (cols[0] - cols[1]) / (2 * scale[j])
         return phi
+
+
+    def input_map(self, h, delta=1e-6):
+        """Gamma_h (n): the state after one coupled step from X = 0 per volt of rate command."""
+        h_ns = round(h * 1e9)
+        cols = []
+        for sign in (1.0, -1.0):
+            self.set_x(np.zeros(self.n))
+            self.step(h_ns, v_rc=sign * delta)
+            cols.append(self.get_x())
+        return (cols[0] - cols[1]) / (2 * delta)
 
 
 def _match(ref, lam):

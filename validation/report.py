@@ -64,6 +64,7 @@ def eigen_section(out):
               f"{m['bandwidth_first']:.2f} rad/s (hydraulic/structural antiresonance); "
               f"closed-loop DC {m['closed_loop_dc']:.4f} (deg/s)/(deg/s), peak "
               f"{m['closed_loop_peak']:.2f} x DC.", ""]
+    lines += zeros_lines(out)
     lines += ["### The amplifier sets (docs/model.md)", "",
               "| set | amplifier | DC loop gain | gain margin [dB] at [rad/s] | smallest phase "
               "margin [deg] | last crossover [rad/s] | closed-loop bandwidth [rad/s] |",
@@ -80,6 +81,51 @@ def eigen_section(out):
     lines.append("")
     out["eigen"] = {"all_agree": bool(ok.all()), "max_abs_diff": float(np.max(np.abs(ref - lam)))}
     out["margins"] = m
+    return lines
+
+
+def zeros_lines(out):
+    """The report's second cross-check: rate-loop transfer-function zeros (validation/zeros.py)."""
+    from . import zeros
+    z = zeros.all_zeros()
+    lines = ["### Rate-loop transfer-function zeros (the report's second cross-check)", "",
+             "Input: rate command V_RC; outputs motor rate and encoder (axis) rate. *Analytic*: "
+             "the model above, as assembled (structure in axis units: inertias ~1e8, stiffnesses "
+             "~1e11, gear ratio 28730 in the couplings) and *scaled* (structural inertias, "
+             "stiffnesses and damping divided by N^2, N = 1: referred to the motor shaft, as Hill "
+             "did). *FMUs*: continuous (A, B) of the coupled FMUs from the log of their augmented "
+             f"one-step map at h = {zeros.H0 * 1e3:g} ms and {zeros.LEVELS - 1} halvings, "
+             "Richardson-extrapolated; scaled by multiplying the structure's angles and rates by "
+             "N. Zeros: finite generalized eigenvalues of the Rosenbrock pencil (QZ).", ""]
+    out["zeros"] = {}
+    for output in zeros.OUTPUTS:
+        ref = zeros.in_band(z["analytic", True][output])
+        lines += [f"**{output.replace('_', ' ')}**: {len(ref)} zeros below "
+                  f"{zeros.BAND:g} rad/s (analytic, scaled) and how far each variant's are:", "",
+                  "| variant | finite zeros (all) | below the band | largest difference in band [1/s] | "
+                  "outside the band |", "|---|---|---|---|---|"]
+        res = {}
+        for key in (("analytic", True), ("analytic", False), ("fmus", True), ("fmus", False)):
+            zz = z[key][output]
+            band = zeros.in_band(zz)
+            diff = (float(np.max(np.abs(linearize_fmus._match(ref, band) - ref)))
+                    if len(band) == len(ref) else None)
+            far = zz[np.abs(zz) >= zeros.BAND]
+            res[f"{key[0]}_{'scaled' if key[1] else 'unscaled'}"] = {
+                "zeros": zz, "in_band_difference": diff}
+            lines.append(f"| {key[0]}, {'scaled' if key[1] else 'not scaled'} | {len(zz)} | "
+                         f"{len(band)} | {'-' if diff is None else f'{diff:.1e}'} | "
+                         + (", ".join(f"{abs(x):.3g}" for x in far[::1]) or "none") + " |")
+        lines += ["", "Zeros (analytic, scaled): " + ", ".join(_c(x) for x in ref) + ".", ""]
+        out["zeros"][output] = res
+    extra = {o: len(z["analytic", False][o]) - len(z["analytic", True][o]) for o in zeros.OUTPUTS}
+    lines += ["Without scaling, the analytic system gains " + ", ".join(
+                  f"{n} zeros ({o.replace('_', ' ')})" for o, n in extra.items()) +
+              " far outside the band, which the scaled one does not have (its in-band zeros "
+              "stay right): the conditioning problem Hill met, in a milder form. The FMU-derived systems carry spurious "
+              "zeros above the band from the extrapolation's residue (a high relative degree makes "
+              "the far zeros hinge on tiny Markov parameters). Inside the band both sources agree; "
+              "the zero at 0 is the position mode, which no rate sees.", ""]
     return lines
 
 
