@@ -430,12 +430,61 @@ def elevation_section(out, fig_dir):
     return lines
 
 
+def named_cases_section(out, fig_dir):
+    """fig9 and dss14 (validation/named_cases.py), with the friction split."""
+    from . import named_cases
+    runs = {"az": named_cases.run("az", reference=False),
+            "fig9": named_cases.run("fig9"),
+            "dss14": named_cases.run("dss14"),
+            "dss14, f = 0.5": named_cases.run("dss14", reference=False,
+                                              overrides=named_cases.split_overrides(0.5))}
+    lines = ["## 7. The report's configurations: `fig9` and `dss14`", "",
+             "3-count AZ step, 40 s, metrics over 15-40 s; co-simulation at 1 ms (reference at "
+             "0.1 ms where it has the model). `fig9`: the report's Fig. 9 run, PID equivalent, "
+             "linear amplifier (limiters and current clamp out of reach), linear valve. `dss14`: "
+             "the DSS-14 antenna of Fig. 10 with the 150 psi bias torque (motor.bias_torque = "
+             "19.1 ft.lbf); `f = 0.5`: half of the Coulomb and static friction moved to the axis "
+             "side of the gearbox (structure.axis_coulomb_friction), FMUs only.", "",
+             "| case | period [s] | pressure max / min [psi] | axis rate max / min [deg/s] | "
+             "valve current max / min [mA] | counts | reference period / pressure max / min |",
+             "|---|---|---|---|---|---|---|"]
+    for name, (cs, mc, mr) in runs.items():
+        ref = "-" if mr is None else (f"{mr['period']:.3f} / {mr['pressure_max']:.0f} / "
+                                      f"{mr['pressure_min']:.0f}")
+        lines.append(f"| {name} | {mc['period']:.3f} | {mc['pressure_max']:.0f} / "
+                     f"{mc['pressure_min']:.0f} | {mc['axis_rate_max']:.5f} / "
+                     f"{mc['axis_rate_min']:.5f} | {mc['valve_current_max']:.3f} / "
+                     f"{mc['valve_current_min']:.3f} | {mc['counts_min']:+.0f} .. "
+                     f"{mc['counts_max']:+.0f} | {ref} |")
+    d = runs["dss14"][1]
+    both = d["pressure_max"] > 420 + 150 and d["pressure_min"] < -420 + 150
+    lines += ["", f"The bias moves the pressure cycle's middle to "
+              f"{(d['pressure_max'] + d['pressure_min']) / 2:.0f} psi (the 150 psi it stands for); "
+              f"the cycle is sustained ({d['cycles']} cycles) and passes the static-friction "
+              f"level on both sides of the bias (+570 / -270 psi): **{both}**. Fig. 10's DSS-14 trace shows the asymmetry this produces; its curves "
+              "are not in the OCR, so the comparison stays qualitative.", ""]
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.0 * len(runs)), sharex=True)
+    for ax, (name, (cs, _, _)) in zip(axes, runs.items()):
+        ax.plot(cs["time"], cs["pressure"], lw=0.8)
+        ax.axhline(420, color="r", lw=0.5)
+        ax.axhline(-420, color="r", lw=0.5)
+        ax.set_ylabel(f"{name}\npressure [psi]", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "named_cases.png", dpi=110)
+    plt.close(fig)
+    lines += ["![named cases](named_cases.png)", ""]
+    out["named_cases"] = {k: {"cosim": v[1], "reference": v[2]} for k, v in runs.items()}
+    return lines
+
+
 SECTIONS = {"eigen_section": "rate-loop eigenvalues (analytic model against the FMUs)",
             "controller_section": "controller design and performance",
             "limit_cycle_section": "limit cycle (co-simulation, reference, orchestrator)",
             "convergence_section": "convergence as the step shrinks",
             "sensitivity_section": "sensitivity study on Dask",
-            "elevation_section": "elevation axis (eigenvalues, margins, alidade, step, limit cycle)"}
+            "elevation_section": "elevation axis (eigenvalues, margins, alidade, step, limit cycle)",
+            "named_cases_section": "the report's configurations fig9 and dss14"}
 
 
 def write(out_dir, log=None):
@@ -447,7 +496,7 @@ def write(out_dir, log=None):
     data = {}
     lines = ["# Validation report: 70-m antenna axis servo co-simulation (Hill 1988)", ""]
     sections = (eigen_section, controller_section, limit_cycle_section, convergence_section,
-                sensitivity_section, elevation_section)
+                sensitivity_section, elevation_section, named_cases_section)
     for i, section in enumerate(sections, 1):
         args = (data,) if section is eigen_section else (data, out_dir)
         if log:
