@@ -81,6 +81,8 @@ def build_parser(prog="python -m orchestrator"):
     # Listed for --help; `sweep` arguments are parsed by the studies tool (see main()).
     sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask "
                                  "(python -m orchestrator sweep --help)", add_help=False)
+    sub.add_parser("diagnose", help="estimate out-of-tolerance hardware parameters from a measured "
+                                    "trace (python -m orchestrator diagnose --help)", add_help=False)
 
     p = sub.add_parser("plan", help="print the negotiated schedule (each block, its constraint, its step)",
                        description="Print the negotiated schedule: each block, its declared step "
@@ -377,6 +379,9 @@ def main(argv=None, out=None, prog="python -m orchestrator"):
         # Studies are a client of the orchestrator; imported only when asked for.
         from studies.cli import main as sweep_main
         return sweep_main(argv[1:], prog=f"{prog} sweep")
+    if argv[:1] == ["diagnose"]:
+        from studies.diagnose import main as diagnose_main
+        return diagnose_main(argv[1:], prog=f"{prog} diagnose")
     parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:

@@ -366,9 +366,12 @@ def elevation_section(out, fig_dir):
              f"{m['bandwidth']:.1f} rad/s.", ""]
     rows = elevation.alidade_sensitivity()
     lines += ["### Gain margin against the alidade coupling", "",
-              "The EL margin is set near the alidade modes (Table 1: 67.8 and 32.0 rad/s "
-              "alone, stiffnesses 5.5e10 and 1.13e11 ft.lbf/rad, softer than the 3.08e11 "
-              "gearbox), whose coupling to the drive is assumed (structure_dynamics). "
+              "The EL margin is set near the alidade modes (Table 1: " + " and ".join(
+                  f"{w2 ** 0.5:.1f}" for w2 in linear_model.SPEC_EL["w2_P"]) + " rad/s alone, "
+              "stiffnesses " + " and ".join(f"{j * w2:.3g}" for j, w2 in zip(
+                  linear_model.SPEC_EL["J_P"], linear_model.SPEC_EL["w2_P"])) +
+              f" ft.lbf/rad, softer than the {linear_model.SPEC_EL['K_G']:.3g} gearbox), whose "
+              "coupling to the drive is assumed (structure_dynamics). "
               "Alidade stiffness J_A omega_A^2 scaled, inertia kept:", "",
               "| alidade | stiffness scale mode 1 / mode 2 | gain margin [dB] | at [rad/s] | "
               "smallest phase margin [deg] |", "|---|---|---|---|---|"]
@@ -378,7 +381,8 @@ def elevation_section(out, fig_dir):
                      f"{ms['phase_crossover']:.1f} | {ms['phase_margin']:.1f} |")
     both = [(s1, ms["gain_margin_db"]) for label, s1, _, ms in rows if label == "both"]
     rigid = [ms for label, _, _, ms in rows if label == "rigid"][0]
-    lines += ["", f"The margin rises monotonically with the alidade stiffness "
+    mono = all(b[1] > a[1] for a, b in zip(both, both[1:]))
+    lines += ["", f"The margin rises {'monotonically ' if mono else ''}with the alidade stiffness "
               f"({both[0][1]:.2f} dB at {both[0][0]:g}x to {both[-1][1]:.2f} dB at "
               f"{both[-1][0]:g}x) and is {rigid['gain_margin_db']:.2f} dB at "
               f"{rigid['phase_crossover']:.1f} rad/s with a rigid alidade: the alidade, "
