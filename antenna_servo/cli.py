@@ -57,6 +57,8 @@ COMMANDS = {
     "compare": ("overlay two or more results with their differences and limit-cycle figures",
                 _orchestrator("compare")),
     "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _orchestrator("sweep")),
+    "diagnose": ("estimate out-of-tolerance hardware parameters from a measured trace",
+                 _orchestrator("diagnose")),
     "validate": ("cross-checks and controller design: results/validation/report.md",
                  _validate),
     "bench": ("benchmarks: FMU step cost, engines, studies", _bench),
