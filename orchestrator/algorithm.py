@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass
 
 from .errors import AlgebraicLoopError, FmuError, NonFiniteError
+from .holds import SOH_CURVATURE
 
 
 class SimulationEnded(Exception):
@@ -60,6 +61,7 @@ class Link:
     factor: float = 1.0
     offset: float = 0.0
     type: str = "Real"        # Integer, Boolean and Enumeration links carry values as they are
+    hold: int = 0          # 0 zero-order, 1 first-order, 2 second-order (see holds.py)
 
 
 class Engine:
@@ -105,6 +107,8 @@ class Engine:
         self.defect = [0.0] * len(links)
         self.peak = [0.0] * len(links)
         self.used = [0.0] * len(links)
+        # extrapolating holds: each link's last two exchanged source values (q, r)
+        self.hist = ([0.0] * len(links), [0.0] * len(links))
         self.timing = timing
         self.fmu_time = [0.0]
         self.stimuli = stimuli
@@ -166,7 +170,9 @@ class Engine:
         self._compile()
 
     # ------------------------------------------------------------------ code generation
-    def _transfer_code(self, dst, ind):
+    def _transfer_code(self, dst, ind, foh="0.5"):
+        """Lines that give component `dst` its inputs; `foh` is the first-order hold's
+        coefficient on the last difference (0.5: the midpoint of a step equal to the last)."""
         lines = []
         n = self.idx[dst]
         for l in self.links:
@@ -194,9 +200,18 @@ class Engine:
                       f"    if d != d or d == INF: nan({li}, t)",
                       f"    m{li} = d",
                       f"if v > p{li}: p{li} = v",
-                      f"elif -v > p{li}: p{li} = -v",
-                      f"u{li} = v",
-                      f"I{n}[{j}] = v"]
+                      f"elif -v > p{li}: p{li} = -v"]
+            if l.hold == 0:
+                lines += [f"u{li} = v", f"I{n}[{j}] = v"]
+                continue
+            # extrapolating hold: the FMU takes a constant input over its step, so it gets the
+            # extrapolant's average over the step (= its midpoint value for first order)
+            if l.hold == 1:
+                lines.append(f"w = v + (v - q{li}) * {foh}")
+            else:
+                lines += [f"w = v + (v - q{li}) * 0.5 + (v - q{li} - q{li} + r{li}) * {SOH_CURVATURE!r}",
+                          f"r{li} = q{li}"]
+            lines += [f"q{li} = v", f"u{li} = w", f"I{n}[{j}] = w"]
         return [ind + x for x in lines]
 
     def _call(self, ind, n, fn, what):
@@ -216,13 +231,13 @@ class Engine:
         n = self.idx[comp]
         return self._call(ind, n, f"GR{n}(C{n}, OV{n}, NO{n}, O{n})", "fmi2GetReal")
 
-    def _comm_code(self, due, ind):
+    def _comm_code(self, due, ind, foh="0.5"):
         """Communication point for the due components."""
         code = []
         seq = [c for c in self.order if c in due] if self.algorithm == "gauss-seidel" else \
             [c for c in self.names if c in due]
         for c in seq:
-            code += self._transfer_code(c, ind)
+            code += self._transfer_code(c, ind, foh)
             if self.typed_in[c]:
                 code.append(ind + f"typed({self.idx[c]}, t)")
             code += self._set_code(c, ind)
@@ -230,11 +245,14 @@ class Engine:
                 code += self._get_code(c, ind)
         return code
 
-    def _step_code(self, due, ind, tail):
+    def _step_code(self, due, ind, tail, variable=()):
+        """doStep of the due components (those in `variable` by the step `hm`, a c_double)."""
         code = []
         for c in [c for c in self.names if c in due]:
             n = self.idx[c]
             h = f"dbl((min({self.plan.blocks[c].factor}, KN - k) * NUM) / DEN)" if tail else f"H{n}"
+            if c in variable:
+                h = "hm"
             code += self._call(ind, n, f"DS{n}(C{n}, ct, {h}, TRUE)", "fmi2DoStep")
         for c in [c for c in self.names if c in due]:
             if self.post_read[c]:
@@ -283,11 +301,13 @@ class Engine:
         consts = [ind + f"S{i} = SS[{i}]" for i in range(len(self.stim_names))]
         consts += [ind + f"A{l.index} = FA[{l.index}]" for l in self.links if l.factor != 1.0]
         consts += [ind + f"B{l.index} = FB[{l.index}]" for l in self.links if l.offset != 0.0]
+        consts += [ind + f"q{l.index} = Q[{l.index}]; r{l.index} = QR[{l.index}]" for l in self.links if l.hold]
         return consts + [ind + "ft = FT[0]"] + [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
                 for l in self.links]
 
     def _monitor_epilogue(self, ind):
-        return [ind + "FT[0] = ft"] + [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
+        hist = [ind + f"Q[{l.index}] = q{l.index}; QR[{l.index}] = r{l.index}" for l in self.links if l.hold]
+        return [ind + "FT[0] = ft"] + hist + [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
                 for l in self.links] or [ind + "pass"]
 
     def _final_source(self):
@@ -315,6 +335,31 @@ class Engine:
         code += self._monitor_epilogue(ind)
         code.append("    return 0")
         return "\n".join(code)
+
+    def adaptive_source(self, variable):
+        """Two functions for a variable communication step (adaptive.py): at tick k, the
+        components in `variable` step by `hm` (c_double, s) with first-order-hold coefficient
+        `c`; `afull` also steps every other component (a sample instant of the sampled ones),
+        `apart` only the variable ones.  `rec`: record the row at k."""
+        variable = frozenset(variable)
+        t_expr = "(k * NUM) / DEN" if self.start == 0.0 else "T0 + (k * NUM) / DEN"
+        out = []
+        for name, due in (("afull", frozenset(self.names)), ("apart", variable)):
+            ind = "        "
+            code = [f"def {name}(k, hm, c, rec):"] + self._monitor_prologue("    ") + [
+                "    try:", "        if True:", f"            t = {t_expr}", "            ct = dbl(t)"]
+            ind = "            "
+            code += self._comm_code(due, ind, foh="c")
+            code.append(ind + "if rec: record(k, t)")
+            code += self._step_code(due, ind, False, variable)
+            code += ["    finally:"] + self._monitor_epilogue("        ") + ["    return 0"]
+            out.append("\n".join(code))
+        return "\n\n".join(out)
+
+    def compile_adaptive(self, variable):
+        """(afull, apart) of `adaptive_source`, compiled in the run's namespace."""
+        exec(compile(self.adaptive_source(variable), f"<adaptive {self.algorithm}>", "exec"), self._ns)
+        return self._ns["afull"], self._ns["apart"]
 
     def source(self):
         """The generated per-tick code (for inspection and tests)."""
@@ -344,7 +389,8 @@ class Engine:
                                                 / base.denominator)})
         ns.update({"SS": [self.stimuli[name] for name in self.stim_names],
                    "FA": [float(l.factor) for l in self.links],
-                   "FB": [float(l.offset) for l in self.links]})
+                   "FB": [float(l.offset) for l in self.links], "Q": self.hist[0],
+                   "QR": self.hist[1]})
         exec(compile(self.source(), f"<schedule {self.algorithm}>", "exec"), ns)
         self._ns = ns
         self._loop, self._tail, self._final, self._sweep = ns["loop"], ns["tail"], ns["final"], ns["sweep"]
@@ -451,6 +497,7 @@ class Engine:
             v = self.I[l.dst][self.in_vars[l.dst].index(l.dst_var)]
             self.used[l.index] = v
             self.peak[l.index] = abs(v)
+            self.hist[0][l.index] = self.hist[1][l.index] = v   # no slope before the first step
 
     def run(self, k0=0, k1=None):
         """Step ticks k0..k1-1 (k1 default: the end) and, at the end, evaluate and record t_end."""

@@ -67,6 +67,10 @@ def _add_system_args(p):
                    help="force the base step in s (refused if it breaks a block's constraint)")
     p.add_argument("--uniform", action="store_true",
                    help="step every block at the base step (no multi-rate)")
+    p.add_argument("--hold", action="append", default=[], metavar="HOLD|COMP.INPUT=HOLD",
+                   help="hold on continuous-to-continuous connections: zoh (default), foh or soh "
+                        "(extrapolated; the plan allows the step the hold keeps accurate); "
+                        "COMP.INPUT=HOLD for one connection (repeatable)")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
@@ -155,6 +159,10 @@ def build_parser(prog="python -m orchestrator"):
                    help="memory the rows kept for the summary and plot may take (default 1024 "
                         "MiB); a longer run keeps the last rows that fit if it writes --csv, "
                         "else it is refused before it starts")
+    p.add_argument("--error-control", action="append", default=[], metavar="COMP.INPUT=TOL",
+                   help="error-controlled step: the master picks the continuous blocks' step so "
+                        "that the held input's estimated error on this connection stays within "
+                        "TOL (the input's unit, or with a unit); repeatable, one per connection")
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
@@ -163,6 +171,15 @@ def build_parser(prog="python -m orchestrator"):
                         "FMUs' and the master's warnings), info or debug (also every other "
                         "message an FMU logged)")
     return parser
+
+
+def _hold(args):
+    """--hold values as System.plan/run take them."""
+    spec = {}
+    for h in args.hold:
+        k, v = _key_value(h, "--hold") if "=" in h else ("*", h)
+        spec[k] = v
+    return spec or None
 
 
 def _load(args):
@@ -176,7 +193,7 @@ def _load(args):
 
 def cmd_plan(args, out):
     system = _load(args)
-    plan = system.plan(step=args.step, uniform=args.uniform)
+    plan = system.plan(step=args.step, uniform=args.uniform, hold=_hold(args))
     print(f"system '{system.name}': {args.ssp}", file=out)
     print(plan.describe(), file=out)
     if system.delayed_links:
@@ -275,6 +292,8 @@ def _summary(system, result, args, out):
         print(f"  largest coupling defect (continuous-to-continuous): {worst.label} "
               f"{worst.max_defect:.3g} {worst.unit} ({100 * worst.relative:.2g}% of its peak; "
               f"tolerance {100 * result.coupling_tolerance:.2g}%)", file=out)
+    if result.step_stats is not None:
+        print(f"  {result.step_stats.describe()}", file=out)
     if result.step_check:
         sc = result.step_check
         items = [(n, e, sc["range"].get(n, 0.0)) for n, e in sc["error"].items()]
@@ -339,7 +358,9 @@ def cmd_run(args, out):
                              coupling_tolerance=args.coupling_tolerance, check_step=args.check_step,
                              real_time=args.real_time, progress=progress, timing=args.profile,
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
-                             on_hang=on_hang)
+                             on_hang=on_hang, hold=_hold(args),
+                             error_control=dict(_key_value(e, "--error-control")
+                                                for e in args.error_control) or None)
     except OrchestratorError as exc:
         if exc.result is not None:
             _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))

@@ -165,7 +165,12 @@ class Raw:
         self.do_step = fmu.dll["fmi2DoStep"]
         self.get_real = fmu.dll["fmi2GetReal"]
         self.set_real = fmu.dll["fmi2SetReal"]
-        for f in (self.do_step, self.get_real, self.set_real):
+        # state save/restore for the error-controlled step (adaptive.py)
+        self.get_state = fmu.dll["fmi2GetFMUstate"]
+        self.set_state = fmu.dll["fmi2SetFMUstate"]
+        self.free_state = fmu.dll["fmi2FreeFMUstate"]
+        for f in (self.do_step, self.get_real, self.set_real, self.get_state, self.set_state,
+                  self.free_state):
             f.restype = ctypes.c_int
 
 

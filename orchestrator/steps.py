@@ -104,6 +104,8 @@ class Plan:
     uniform: bool = False
     hyperperiod: int = 1             # lcm of the factors (ticks)
     sources: dict = field(default_factory=dict)   # memoryless rate rule input
+    holds: dict = field(default_factory=dict)     # link index -> hold order (0 zoh, 1 foh, 2 soh)
+    hold_lines: list = field(default_factory=list)  # what the hold negotiation says (describe)
 
     @property
     def base_step(self):
@@ -122,7 +124,7 @@ class Plan:
                          f"{fmt_time(self.base * b.factor):>10}  {b.factor}")
         lines.append(f"  schedule repeats every {self.hyperperiod} base steps "
                      f"({fmt_time(self.base * self.hyperperiod)})")
-        return "\n".join(lines)
+        return "\n".join(lines + self.hold_lines)
 
 
 def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
@@ -231,4 +233,4 @@ def halve(plan):
                 b.factor = math.gcd(*(blocks[s].factor for s in srcs))
     hyper = math.lcm(*(b.factor for b in blocks.values())) if blocks else 1
     return Plan(plan.base / 2, blocks, "half of " + plan.reason, plan.forced, plan.uniform, hyper,
-                plan.sources)
+                plan.sources, dict(plan.holds))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import holds as holds_mod
 from . import ssp, steps
 from .algorithm import Engine, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
@@ -72,6 +73,7 @@ class Result:
     warnings: list = field(default_factory=list)
     messages: dict = field(default_factory=dict)  # component -> [(status, message)]
     step_check: object = None
+    step_stats: object = None    # adaptive.StepStats of an error-controlled run, else None
     overruns: int = 0
     max_lateness: float = 0.0
     complete: bool = False
@@ -432,14 +434,99 @@ class System:
         return (c.kind, value, c.parameter)
 
     # ------------------------------------------------------------------ planning
-    def plan(self, step=None, uniform=False):
-        """The negotiated schedule (steps.Plan); `step` forces the base step (s)."""
+    def hold_eligible(self, link):
+        """None if `link` may take an extrapolating hold, else why it stays zero-order."""
+        if link.src is None:
+            return "fed by a system input"
+        if getattr(link, "type", "Real") != "Real":
+            return f"it carries {link.type} values"
+        for comp, var in ((link.src, link.src_var), (link.dst, link.dst_var)):
+            kind = self.constraints[comp][0]
+            if kind != "continuous":
+                return f"{comp} is {kind} (its signal is the model's own hold)"
+            if self.infos[comp].variables[var].variability != "continuous":
+                return f"{comp}.{var} is {self.infos[comp].variables[var].variability}"
+        return None
+
+    def holds(self, hold=None):
+        """{link index: hold order} for `hold`: None or 'zoh'/'foh'/'soh' for every eligible
+        link, or {destination 'comp.input' or '*': hold name} per link."""
+        spec = {"*": hold} if hold is None or isinstance(hold, str) else dict(hold)
+        by_dst = {f"{l.dst}.{l.dst_var}": l for l in self.links}
+        out = {l.index: 0 for l in self.links}
+        default = holds_mod.parse(spec.pop("*", None) or "zoh", "--hold")
+        for l in self.links:
+            if default and self.hold_eligible(l) is None:
+                out[l.index] = default
+        for dst, name in spec.items():
+            order = holds_mod.parse(name, f"--hold {dst}={name}")
+            if dst not in by_dst:
+                raise UnknownReferenceError(f"--hold {dst}={name}: no connection into '{dst}' "
+                                            f"(connected inputs: {', '.join(by_dst)})")
+            why = self.hold_eligible(by_dst[dst])
+            if order and why:
+                raise MismatchError(f"--hold {dst}={name}: connection {by_dst[dst].label} must "
+                                    f"stay zero-order: {why}")
+            out[by_dst[dst].index] = order
+        return out
+
+    def plan(self, step=None, uniform=False, hold=None):
+        """The negotiated schedule (steps.Plan); `step` forces the base step (s); `hold` as
+        in `holds` (a continuous block whose coupled inputs all take a higher-order hold is
+        allowed the larger step that hold keeps within the zero-order hold's error)."""
         sources = {n: set() for n in self.components}
         for l in self.links:
             sources[l.dst].add(l.src or "")
         fallback = min([i.default_step for i in self.infos.values() if i.default_step] or [None]) \
             if any(i.default_step for i in self.infos.values()) else None
-        return steps.negotiate(self.constraints, sources, step, uniform, fallback)
+        orders = self.holds(hold)
+        constraints = dict(self.constraints)
+        notes = []
+        # every continuous block takes the step of the lowest-order hold among the coupled
+        # connections: a block's input is only as good as its source's step
+        coupled = [orders[l.index] for l in self.links if self.hold_eligible(l) is None]
+        for n, (kind, value, param) in self.constraints.items():
+            if kind == "continuous" and value and coupled and min(coupled) > 0:
+                ratio = holds_mod.allowed_ratio(min(coupled))
+                constraints[n] = (kind, value * ratio, f"{param or 'declared'} "
+                                  f"{steps.fmt_time(value)} x {ratio:.3g}, {holds_mod.NAMES[min(coupled)]}")
+        plan = steps.negotiate(constraints, sources, step, uniform, fallback)
+        # a hold extrapolates only what its source renews at least as often as it is sampled
+        for l in self.links:
+            if orders[l.index] and plan.blocks[l.dst].factor % plan.blocks[l.src].factor:
+                notes.append(f"{l.label}: zero-order ({l.src} steps every "
+                             f"{steps.fmt_time(plan.base * plan.blocks[l.src].factor)}, "
+                             f"{l.dst} every {steps.fmt_time(plan.base * plan.blocks[l.dst].factor)})")
+                orders[l.index] = 0
+        plan.holds = orders
+        plan.hold_lines = self._hold_lines(plan, orders, notes)
+        plan.limits = {n: v for n, (k, v, _) in constraints.items() if k == "continuous"}
+        return plan
+
+    def _hold_lines(self, plan, orders, notes):
+        """What `plan` prints about holds: each hold's allowed step and why, and each link's."""
+        b = math.radians(holds_mod.PHASE_BUDGET_DEG)
+        limits = {n: v for n, (k, v, _) in self.constraints.items() if k == "continuous" and v}
+        lines = [f"holds (Jacobs' first criterion: coupling error |H(jwh) - 1| of the held input "
+                 f"within the zero-order hold's at each block's max_step, at the mode "
+                 f"w = 2 * {holds_mod.PHASE_BUDGET_DEG:g} deg / max_step; FMUs take one constant "
+                 "input per step, so foh/soh give the extrapolant's step average)"]
+        for order in (0, 1, 2):
+            ratio = holds_mod.allowed_ratio(order)
+            allowed = ", ".join(f"{n} {steps.fmt_time(v * ratio)}" for n, v in limits.items())
+            lines.append(f"  {holds_mod.NAMES[order]}  {holds_mod.SERIES[order]}: step <= "
+                         f"{ratio:.3g} x max_step: {allowed or 'no continuous block'}")
+        if limits:
+            n, v = min(limits.items(), key=lambda kv: kv[1])
+            lines.append(f"  (at {n}'s max_step {steps.fmt_time(v)}: w = {2 * b / v:.3g} rad/s, "
+                         f"error budget {holds_mod.error(0, 2 * b):.3g})")
+        for l in self.links:
+            if l.src is None:
+                continue
+            why = self.hold_eligible(l)
+            lines.append(f"  {l.label}: {holds_mod.NAMES[orders[l.index]]}"
+                         + (f" ({why})" if why else ""))
+        return lines + [f"  {x}" for x in notes]
 
     def describe(self):
         lines = [f"system '{self.name}' ({self.spec.source or self.spec.ssd_file})"]
@@ -480,6 +567,10 @@ class System:
         a run would (unknown input, unit that cannot be converted, unreadable CSV)."""
         self._stimuli(inputs, float(start_time), self.plan(step=step).base)
 
+    def _converter(self, counts=2**20):
+        return Converter(lambda name: self.spec.units.get(name) or next(
+            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None), counts)
+
     def _stimuli(self, inputs, start, base):
         """{system input: TickStimulus on the grid start + k base}, and extra links for
         component inputs."""
@@ -491,8 +582,7 @@ class System:
             v = self.infos[n].variables.get("counts_per_rev")
             if v is not None and v.start is not None:
                 counts = float(v.start)
-        conv = Converter(lambda name: self.spec.units.get(name) or next(
-            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None), counts)
+        conv = self._converter(counts)
         out, extra_links = {}, []
         items = []
         for name, spec in (inputs or {}).items():
@@ -535,7 +625,7 @@ class System:
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
-            on_hang=None):
+            on_hang=None, hold=None, error_control=None, observe_steps=None):
         """Simulate and return a Result.
 
         stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
@@ -561,6 +651,15 @@ class System:
             starts (LimitError, with the estimate).
         on_hang: called from a timer thread if the run is stuck in one FMU call well past
             `timeout` (see guard.py).
+        hold: 'zoh' (default), 'foh' or 'soh' on every continuous-to-continuous connection, or
+            {destination 'comp.input' or '*': hold} (see holds.py; the plan allows the step
+            the hold keeps accurate).
+        error_control: {destination 'comp.input': tolerance (number in the input's unit, or
+            text with a unit)} of continuous-to-continuous connections: the master chooses the
+            continuous blocks' step (adaptive.py), from a quarter of the negotiated base step up
+            to the output interval, within the sample grid; None: fixed steps.
+        observe_steps: with error_control, f(event, tick, {component: Instance}) called with
+            'saved' before each step and 'restored' after a rejected step was undone.
         """
         if algorithm not in ALGORITHMS:
             raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
@@ -571,7 +670,13 @@ class System:
         _check_options(output_interval=output_interval, keep=keep, check_step=check_step,
                        real_time=real_time, coupling_tolerance=coupling_tolerance,
                        timeout=timeout, max_memory=max_memory)
-        plan = self.plan(step, uniform)
+        plan = self.plan(step, uniform, hold)
+        if error_control:
+            if real_time or check_step or uniform:
+                raise UnsupportedError("error_control: not with real-time pacing, --check-step or "
+                                       "--uniform")
+            # ticks from the zero-order plan: a higher-order hold's larger step is no floor
+            plan = self._tick_plan(plan, self.plan(step, uniform).base)
         start = start_time if start_time is not None else (self.spec.start_time or 0.0)
         start_f = steps.to_fraction(start, "start time")
         start = float(start_f)
@@ -607,9 +712,12 @@ class System:
             links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
         # system-input links without a stimulus keep the FMU start values
         links = [l for l in links if l.src is not None or l.src_var in stimuli]
+        links = [dataclasses.replace(l, hold=plan.holds.get(l.index, 0) if l.src is not None else 0)
+                 for l in links]
         # Real links first: the compiled schedule and its monitor index them 0..n-1
         links = sorted(links, key=lambda l: l.type != "Real")
         links = [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
+        parameters = self._step_parameters(plan)
 
         n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
         row_dt = every * float(plan.base)
@@ -658,7 +766,7 @@ class System:
             for n in self.components:
                 guard.check(start)
                 instances[n] = Instance(self.infos[n], n)
-                instances[n].setup(start, stop, self.parameters[n])
+                instances[n].setup(start, stop, parameters[n])
             extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
             engine = Engine(instances, self.order, plan, links, self.feedthrough, algorithm, start,
                             n_ticks, every, columns, stimuli, on_record, real_time, extra_out,
@@ -672,8 +780,16 @@ class System:
             engine.poll = guard.check
             guard.check(start)
             wall0 = time.perf_counter()
+            controller = self._step_controller(engine, plan, links, error_control, every) \
+                if error_control else None
+            if controller is not None and observe_steps is not None:
+                controller.observe = lambda ev, k, names: observe_steps(
+                    ev, k, {n: instances[n] for n in names})
             try:
-                engine.run()
+                if controller is None:
+                    engine.run()
+                else:
+                    result.step_stats = controller.run()
             except SimulationEnded as end:
                 result.warnings.append(f"{end.component} ended the simulation at "
                                        f"t={end.time:.6g} s (fmi2Terminated)")
@@ -712,6 +828,71 @@ class System:
                 result.warnings.append(f"real-time pacing: {result.overruns} overruns, worst "
                                        f"{result.max_lateness * 1e3:.3g} ms late")
         return result
+
+    TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
+
+    def _tick_plan(self, plan, zoh_base):
+        """The plan on a tick of base / TICKS_PER_BASE: sampled blocks at their periods,
+        memoryless ones with their sources, continuous ones at the tick (the step controller
+        decides their actual steps)."""
+        tick = zoh_base / self.TICKS_PER_BASE
+        blocks = {}
+        for n, b in plan.blocks.items():
+            f = int(b.factor * plan.base / tick) if b.kind in ("sampled", "memoryless") else 1
+            blocks[n] = steps.BlockPlan(n, b.kind, b.value, b.parameter, f,
+                                        b.note if b.kind == "memoryless" else "error-controlled")
+        hyper = math.lcm(*(b.factor for b in blocks.values()))
+        out = steps.Plan(tick, blocks, f"error-controlled steps of whole {steps.fmt_time(tick)} "
+                         f"ticks (a quarter of the zero-order hold's {steps.fmt_time(zoh_base)})",
+                         plan.forced, False, hyper, plan.sources, dict(plan.holds),
+                         list(plan.hold_lines))
+        # the step controller, not the fixed criterion, bounds the steps: up to a sample period
+        frames = [b.factor for b in blocks.values() if b.kind != "continuous"]
+        longest = tick * (math.lcm(*frames) if frames else 1)
+        out.limits = {n: max(v, float(longest)) for n, v in getattr(plan, "limits", {}).items()}
+        return out
+
+    def _step_controller(self, engine, plan, links, error_control, every):
+        from .adaptive import StepController
+        by_dst = {f"{l.dst}.{l.dst_var}": l for l in links}
+        tolerances = {}
+        conv = self._converter()
+        for dst, tol in error_control.items():
+            l = by_dst.get(dst)
+            if l is None:
+                raise UnknownReferenceError(f"--error-control {dst}: no connection into '{dst}' "
+                                            f"(connected inputs: {', '.join(by_dst)})")
+            if l.src is None or self.hold_eligible(l) is not None:
+                raise MismatchError(f"--error-control {dst}: connection {l.label} is not between "
+                                    "two continuous blocks (its hold is exact)")
+            v = self.infos[l.dst].variables[l.dst_var]
+            value = tol if isinstance(tol, (int, float)) else conv.quantity(
+                str(tol), self._unit(l.dst, v.unit), f"--error-control {dst}={tol}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise StimulusError(f"--error-control {dst}={tol}: the tolerance must be a "
+                                    "positive finite number")
+            tolerances[l.index] = float(value)
+        if any(l.hold > 1 for l in links):
+            raise UnsupportedError("error_control: soh is not supported with a variable step "
+                                   "(use zoh or foh)")
+        frames = [b.factor for b in plan.blocks.values() if b.kind != "continuous"]
+        frame = math.lcm(*frames) if frames else engine.n_ticks or 1
+        boundary = math.gcd(frame, every)
+        variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
+        return StepController(engine, variable, tolerances, frame, boundary, min_ticks=1,
+                              first_ticks=self.TICKS_PER_BASE)
+
+    def _step_parameters(self, plan):
+        """Parameters per component, with a continuous block's step parameter raised to what
+        the plan's hold allows (the block's own value is the zero-order hold's limit)."""
+        out = {}
+        for n in self.components:
+            out[n] = self.parameters[n]
+            kind, value, param = self.constraints[n]
+            limit = getattr(plan, "limits", {}).get(n)
+            if kind == "continuous" and param and limit and value and limit > value:
+                out[n] = dict(self.parameters[n], **{param: float(limit)})
+        return out
 
     def _coupling(self, engine, links):
         out = []

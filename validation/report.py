@@ -250,11 +250,41 @@ def convergence_section(out, fig_dir):
     return lines
 
 
+def accuracy_section(out, fig_dir):
+    """Holds and the error-controlled step of the project's master (hold_study.py)."""
+    from . import hold_study
+    lines = ["## 5. Accuracy per cost: holds and the error-controlled step", ""]
+    if not hold_study.SSP.is_file():
+        return lines + [f"Not run: {hold_study.SSP} is not built (`make ssp`).", ""]
+    rows, mr = hold_study.study()
+    out["accuracy"] = {"rows": rows, "reference": mr}
+    best = min((r for r in rows if r["config"] in ("foh", "soh")), key=lambda r: r["max_dp"])
+    zoh1 = next(r for r in rows if r["config"] == "zoh" and r["step"] == "1 ms")
+    lines += ["The 40 s AZ limit cycle (3-count step) through the orchestrator at fixed steps "
+              "with each hold, and with the error-controlled step, against the monolithic "
+              f"reference at 0.1 ms (its period {mr['period']:.4f} s, pressure amplitude "
+              f"{mr['pressure_amplitude']:.2f} psi after 20 s). FMUs take one constant input "
+              "per step, so foh and soh give the extrapolant's average over the step "
+              "(orchestrator/holds.py); both are second order.", "",
+              *hold_study.table_lines(rows), "",
+              f"Best fixed-step hold by max |dp|: {best['config']} at {best['step']}, "
+              f"{best['max_dp']:.3g} psi with {best['fmu_steps']} FMU steps, against zoh at 1 ms: "
+              f"{zoh1['max_dp']:.3g} psi with {zoh1['fmu_steps']}. The pointwise error over 40 s "
+              "is dominated by the period error (a phase drift) and, where an encoder count is "
+              "crossed at a slightly different time near a 50 ms sample, by one rate-command "
+              "count (tens of psi); the amplitude and period errors are the limit cycle's own. "
+              "The error-controlled step pays its state saves (fmi2GetFMUstate of every FMU "
+              "before each step) and does not beat a fixed higher-order hold here: the "
+              "coupling signals change fast after every 50 ms DAC step and at every stick and "
+              "slip, so its steps stay short.", ""]
+    return lines
+
+
 def sensitivity_section(data, out_dir):
     """The limit cycle's sensitivity, run as a study on the Dask tool (studies/)."""
     from . import physics, sensitivity
     package = physics.BUILD / "antenna_servo.ssp"
-    lines = ["## 5. Sensitivity of the limit cycle", ""]
+    lines = ["## 6. Sensitivity of the limit cycle", ""]
     if not package.is_file():
         return lines + [f"Not run: {package} is not built (`make ssp`).", ""]
     rows = sensitivity.run_study(package, out_dir)
@@ -279,6 +309,7 @@ SECTIONS = {"eigen_section": "rate-loop eigenvalues (analytic model against the 
             "controller_section": "controller design and performance",
             "limit_cycle_section": "limit cycle (co-simulation, reference, orchestrator)",
             "convergence_section": "convergence as the step shrinks",
+            "accuracy_section": "accuracy per cost of the holds and the error-controlled step",
             "sensitivity_section": "sensitivity study on Dask"}
 
 
@@ -291,7 +322,7 @@ def write(out_dir, log=None):
     data = {}
     lines = ["# Validation report: 70-m antenna axis servo co-simulation (Hill 1988)", ""]
     sections = (eigen_section, controller_section, limit_cycle_section, convergence_section,
-                sensitivity_section)
+                accuracy_section, sensitivity_section)
     for i, section in enumerate(sections, 1):
         args = (data,) if section is eigen_section else (data, out_dir)
         if log:

@@ -141,6 +141,7 @@ class Structure:
         self.y = self._out[N_STATES:]
         self._h = None
         self._g = None
+        self._g_by_h = {}      # a few step lengths (a master with a variable step reuses them)
 
     def _step_matrix(self, h):
         ad, bd = self.cache.get(h)
@@ -149,7 +150,12 @@ class Structure:
 
     def step(self, motor_rate, disturbance_torque, h):
         if h != self._h:
-            self._g, self._h = self._step_matrix(h), h
+            g = self._g_by_h.get(h)
+            if g is None:
+                if len(self._g_by_h) >= 8:
+                    self._g_by_h.clear()
+                g = self._g_by_h[h] = self._step_matrix(h)
+            self._g, self._h = g, h
         xu = self._xu
         xu[N_STATES] = motor_rate
         xu[N_STATES + 1] = disturbance_torque
