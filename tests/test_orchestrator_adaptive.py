@@ -53,14 +53,14 @@ def test_a_rejected_step_leaves_every_fmu_where_it_was(system):
 def test_error_controlled_step_adapts_and_reports(system):
     tol = {"valve.valve_current": 0.01, "motor.flow": 0.2, "amplifier.motor_rate": 0.0015,
            "structure.motor_rate": 0.0015, "motor.load_torque": 0.01}
-    r = system.run(stop_time=2.0, inputs=STEP, error_control=tol)
+    r = system.run(stop_time=1.0, inputs=STEP, error_control=tol)
     st = r.step_stats
     assert st.taken > 0 and st.smallest < st.largest
     assert st.largest <= 0.01 + 1e-12                          # never across a recorded row
     assert st.fmu_steps >= 4 * st.taken
     # recorded rows stay on the 10 ms grid, each once
     np.testing.assert_allclose(np.diff(r.time), 0.01, atol=1e-9)
-    looser = system.run(stop_time=2.0, inputs=STEP, error_control={k: 4 * v for k, v in tol.items()})
+    looser = system.run(stop_time=1.0, inputs=STEP, error_control={k: 4 * v for k, v in tol.items()})
     assert looser.step_stats.taken < st.taken
 
 

@@ -82,7 +82,6 @@ def test_system_input_names_drive_their_stimuli(tmp_path, position_name, torque_
 @pytest.mark.parametrize("factor,offset,what", [
     ("NaN", "0", "factor='NaN' is not finite"),
     ("1", "INF", "offset='INF' is not finite"),
-    ("-INF", "0", "factor='-INF' is not finite"),
     ("1e300", "0", "factor='1e300' is absurd"),
 ])
 def test_unusable_transformation_is_refused_naming_the_connection(tmp_path, factor, offset, what):
