@@ -968,7 +968,7 @@ def _check_options(**options):
     # name: (lowest, lowest allowed?, highest); every value must be a number, not NaN
     rules = {"output_interval": (0.0, True, S), "keep": (0.0, False, S),
              "check_step": (0.0, False, S), "real_time": (1e-6, True, 1e6),
-             "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, math.inf),
+             "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, S),
              "max_memory": (0.0, False, math.inf)}
     for name, value in options.items():
         if value is None:

@@ -31,7 +31,7 @@ from fmus_for_tests.ssp_text import ssd_text, ssv_text, write_package  # noqa: E
 ORCHESTRATOR_CODES = {0, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}
 #: the studies tool's (docs/studies.md); 3 is "unexpected"
 STUDY_CODES = {0, 2}
-CASE_LIMIT_S = 30
+CASE_LIMIT_S = 60          # per case: far above any case's time, even on a loaded machine
 
 HOSTILE_TEXT = ["", " ", "a b", "x-y", "p[0]", "a.b", "'", '"', "\\", "__import__('os')",
                 "x\"); import os; os.system('touch PWNED'); (\"", "${HOME}", "../../x",
@@ -41,8 +41,8 @@ HOSTILE_NUMBERS = ["nan", "NaN", "inf", "-inf", "INF", "1e300", "-1e300", "1e-30
                    "-1", "1e6", "4.9e-324", "1.7976931348623157e308", "", "abc", "1e", "0x1p3"]
 
 
-class Hang(Exception):
-    pass
+class Hang(BaseException):
+    """Raised by the per-case alarm; a BaseException so no handler under test swallows it."""
 
 
 def _alarm(signum, frame):
@@ -63,6 +63,8 @@ def call(main, argv, cwd):
                 code = main(argv)
             except SystemExit as exc:          # argparse usage errors
                 code = exc.code if isinstance(exc.code, int) else 2
+            except Hang:
+                code = f"hang (over {CASE_LIMIT_S} s)"
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, prev)

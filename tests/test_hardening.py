@@ -98,7 +98,8 @@ def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
     ("--check-step", "inf", 2, "--check-step"), ("--check-step", "-0", 2, "--check-step"),
     ("--coupling-tolerance", "nan", 2, "--coupling-tolerance"),
     ("--real-time", "1e-300", 2, "--real-time"), ("--real-time", "nan", 2, "--real-time"),
-    ("--timeout", "0", 2, "--timeout"), ("--max-memory", "nan", 2, "--max-memory"),
+    ("--timeout", "0", 2, "--timeout"), ("--timeout", "inf", 2, "--timeout"),
+    ("--max-memory", "nan", 2, "--max-memory"),
 ])
 def test_bad_numbers_in_run_options(package, tmp_path, option, value, code, words):
     from orchestrator.cli import main
