@@ -5,7 +5,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py) validation/controller_gains.json
+FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py fmus/native/*.c fmus/native/*.h fmus/native/fmi2/*.h) \
+               validation/controller_gains.json
 BLOCKS := controller dac amplifier valve motor structure
 FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
 SSP := build/antenna_servo.ssp

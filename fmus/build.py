@@ -7,7 +7,12 @@ module name, so a shared name would let one FMU (or a hardware variant) run
 another's copy.  The archive is written with sorted entries and fixed
 timestamps so that building twice gives the same bytes.
 
-Usage: python -m fmus.build [--out build/fmus] [block ...]
+Binary (--binary): `native` (default) puts our own FMI 2.0 layer, compiled here from
+fmus/native/ with gcc, in binaries/linux64/ with python.cfg beside it (the Python runtime it
+was built against: see fmus/native/python_runtime.c); `stock` keeps the binary pythonfmu ships,
+for comparison.
+
+Usage: python -m fmus.build [--out build/fmus] [--binary native|stock] [block ...]
 """
 import argparse
 import re
@@ -17,6 +22,8 @@ import zipfile
 from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
+
+from fmus.native.compile import CompileError, compile_library, runtime_file
 
 ROOT = Path(__file__).resolve().parent
 COMMON = ("fmu_glue", "lti")
@@ -65,11 +72,19 @@ def stage(prefix, script, modules, stage_dir):
     return stage_dir / script.name, extras
 
 
-def normalize_zip(path):
-    """Rewrite an archive with sorted entries and a fixed timestamp."""
+def normalize_zip(path, native=None):
+    """Rewrite an archive with sorted entries and a fixed timestamp; with `native` (library
+    path, runtime file text) its binaries are replaced by our own native layer."""
     with zipfile.ZipFile(path) as zin:
-        entries = sorted((info.filename, zin.read(info)) for info in zin.infolist()
-                         if not info.filename.endswith("/"))
+        entries = [(info.filename, zin.read(info)) for info in zin.infolist()
+                   if not info.filename.endswith("/")]
+    if native is not None:
+        library, runtime = native
+        stock = [n for n, _ in entries if n.startswith("binaries/linux64/") and n.endswith(".so")]
+        entries = [(n, d) for n, d in entries if not n.startswith("binaries/")]
+        entries += [(stock[0], Path(library).read_bytes()),
+                    ("binaries/linux64/python.cfg", runtime.encode())]
+    entries.sort()
     tmp = path.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for name, data in entries:
@@ -80,8 +95,20 @@ def normalize_zip(path):
     tmp.replace(path)
 
 
-def build_fmu(script, modules, out_file, prefix=None):
-    """Build one FMU from a script and its modules (paths), vendoring the shared glue."""
+_NATIVE = {}
+
+
+def native_binary():
+    """(library, runtime file text) of our native layer, compiled once per process."""
+    if not _NATIVE:
+        out = Path(tempfile.mkdtemp(prefix="fmi2_native_"))
+        _NATIVE["lib"] = (compile_library(out), runtime_file())
+    return _NATIVE["lib"]
+
+
+def build_fmu(script, modules, out_file, prefix=None, binary="native"):
+    """Build one FMU from a script and its modules (paths), vendoring the shared glue;
+    `binary` is "native" (our layer) or "stock" (pythonfmu's)."""
     script, modules = Path(script), [Path(m) for m in modules]
     prefix = prefix or script.stem
     out_file = Path(out_file)
@@ -92,20 +119,26 @@ def build_fmu(script, modules, out_file, prefix=None):
                              needsExecutionTool="false", canGetAndSetFMUstate="true",
                              canSerializeFMUstate="true")
         sys.path[:] = [p for p in sys.path if not p.startswith(tmp)]
-    normalize_zip(out_file)
+    normalize_zip(out_file, native_binary() if binary == "native" else None)
     return out_file
 
 
 def main(argv=None, prog=None):
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="build/fmus", help="output folder")
+    parser.add_argument("--binary", choices=("native", "stock"), default="native",
+                        help="FMI layer: our native library (default) or pythonfmu's stock binary")
     parser.add_argument("blocks", nargs="*", choices=[[], *BLOCKS, *VARIANTS],
                         help="blocks or variants to build (all)")
     args = parser.parse_args(argv)
     for name in args.blocks or [*BLOCKS, *VARIANTS]:
         script, modules = BLOCKS.get(name) or VARIANTS[name]
         out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
-        path = build_fmu(ROOT / script, [ROOT / m for m in modules], out)
+        try:
+            path = build_fmu(ROOT / script, [ROOT / m for m in modules], out, binary=args.binary)
+        except CompileError as exc:
+            print(f"fmus.build: the native layer did not compile: {exc}", file=sys.stderr)
+            return 2
         print(f"built {path}")
     return 0
 

@@ -1,8 +1,8 @@
 """Bad parameter values are refused at initialization with a logged reason, not a crash.
 
-pythonfmu reports any exception from exitInitializationMode as fmi2Fatal.  FMI 2.0 allows no
-further call on an instance after fmi2Fatal (cppfmu has already torn it down; freeing it
-again corrupts the heap), so these tests, like the orchestrator, leave such instances alone.
+The native layer reports the refusal as fmi2Error (fmi2Fatal is left for a broken runtime);
+the instance is then in FMI's error state, where freeing it is allowed, and these tests free
+every refused instance: a heap error would show as a crash of the test process.
 """
 import gc
 import math
@@ -29,11 +29,16 @@ CASES = [
 @pytest.mark.parametrize("block,params,name", CASES)
 def test_refused_at_initialization_with_the_parameter_named(fmu_paths, block, params, name):
     runner = FmuRunner(fmu_paths[block], block)
-    with pytest.raises(FMICallException, match="status 4"):
+    with pytest.raises(FMICallException, match=r"fmi2ExitInitializationMode failed with status 3"):
         runner.initialize(0.0, params)
     errors = [m for status, m in runner.log if status >= 3]
     assert any(f"'{name}'" in m for m in errors), runner.log
     assert all("\n" not in m.strip() for m in errors if f"'{name}'" in m)
+    # in the error state: doStep is refused with a message, freeing is fine
+    with pytest.raises(FMICallException, match="status 3"):
+        runner.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    assert "fmi2DoStep is not allowed in state 'error'" in runner.log[-1][1]
+    runner.free()
 
 
 def test_fmpy_simulate_fmu_reports_the_refusal_and_the_host_survives(fmu_paths):

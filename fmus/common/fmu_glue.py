@@ -10,8 +10,12 @@ pythonfmu leaves out and third-party tools rely on:
 * parameter checks at exitInitializationMode with a one-line logged reason;
 * a doStep guard: the start time must be the block's current time, h > 0,
   and outputs must stay finite;
-* getFMUstate/setFMUstate over the complete internal state, returned as
-  fresh JSON-friendly copies (pythonfmu keeps the object it is given).
+* getFMUstate/setFMUstate over the complete state (parameters, time, inputs,
+  the model's internal state), returned as fresh JSON-friendly copies; a state
+  can be set into an instance that is not yet initialized (the model is built
+  from the state's parameters) and into another instance of the same FMU;
+* which outputs are computed on demand from the inputs (on_demand_outputs),
+  so the native layer refreshes only those after a set.
 
 The build vendors this file into every FMU under a block-specific module
 name, so two FMUs in one process never share (or shadow) its code.
@@ -77,7 +81,9 @@ CHECKS = {
 
 
 class ParameterError(ValueError):
-    """A parameter value the block cannot simulate with."""
+    """A parameter value the block cannot simulate with (already logged by fail())."""
+
+    logged = True
 
 
 class _VariableTable(dict):
@@ -120,6 +126,7 @@ class ServoSlave(Fmi2Slave):
         self._outputs = []
         self._output_attributes = []    # outputs held as attributes (summed in one C-level pass)
         self._output_getters = []       # outputs computed on demand
+        self._on_demand = []            # their names
         self._bad_input = None          # value reference of a non-finite input, set by set_real
         self.time = 0.0
         self.model = None
@@ -178,6 +185,7 @@ class ServoSlave(Fmi2Slave):
             self._output_attributes.append(name)
         else:
             self._output_getters.append(getter)
+            self._on_demand.append(name)
         self._outputs.append((name, getter))
         self._dependencies[name] = tuple(depends_on)
         if boolean:
@@ -279,6 +287,11 @@ class ServoSlave(Fmi2Slave):
                 self._bad_input = vr
             setters[vr](value)
 
+    def on_demand_outputs(self):
+        """Names of the outputs computed from the inputs when read (the others are held
+        attributes, updated by doStep and initialization only)."""
+        return list(self._on_demand)
+
     # ------------------------------------------------------------ hooks
     def build_model(self):
         raise NotImplementedError
@@ -297,20 +310,47 @@ class ServoSlave(Fmi2Slave):
         self.model.set_state(state)
 
     # ------------------------------------------------------------ FMU state
+    STATE_VERSION = 2
+
     def _get_fmu_state(self):
+        """Everything that determines the block's future: parameters, start time, time,
+        inputs, the pending input refusal, the step warning, and the model's own state."""
         return {
+            "version": self.STATE_VERSION,
+            "block": type(self).__name__,
+            "params": dict(self.params),
+            "start_time": self.start_time,
             "time": self.time,
             "inputs": {name: getattr(self, name) for name in self._inputs},
+            "bad_input": self._bad_input,
+            "step_limit": None if math.isinf(self._step_limit) else self._step_limit,
             "model": None if self.model is None else self.get_model_state(),
         }
 
     def _set_fmu_state(self, state):
-        self.time = state["time"]
+        """Restore a state from _get_fmu_state (of this instance or another of the same block),
+        whether or not this instance is initialized."""
+        if not isinstance(state, dict) or state.get("version") != self.STATE_VERSION or \
+                state.get("block") != type(self).__name__:
+            raise ValueError(f"not a saved state of block {type(self).__name__} "
+                             f"(state version {self.STATE_VERSION})")
+        unknown = set(state["params"]) - set(self.params)
+        if unknown:
+            raise ValueError(f"saved state has unknown parameters {sorted(unknown)}")
+        self.params.update(state["params"])
+        self.start_time = state["start_time"]
         for name, value in state["inputs"].items():
             setattr(self, name, value)
-        if state["model"] is not None:
+        self._bad_input = state["bad_input"]
+        self._step_limit = math.inf if state["step_limit"] is None else state["step_limit"]
+        if state["model"] is None:
+            self.model = None
+        else:
+            # a fresh model from the saved parameters, then its saved internal state
+            self.model = self.build_model()
             self.set_model_state(state["model"])
             self.update_outputs()
+        self.time = state["time"]
 
     # ------------------------------------------------------ model description
     def step_constraint(self):

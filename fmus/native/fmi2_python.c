@@ -1,0 +1,691 @@
+/* FMI 2.0 co-simulation functions over the Python core (fmu_python.h).
+ *
+ * State machine: each function has a mask of the states it may be called in (after the FMI
+ * 2.0 standard, section 4.2.4, as the Modelica Reference FMUs check it); a call outside its
+ * mask returns fmi2Error with a message and changes nothing.  Get/Set of Real, Integer and
+ * Boolean values read and write the adapter's buffer without calling Python; doStep is one
+ * Python call; outputs computed from the inputs (feed-through) are refreshed by one Python
+ * call before a get that follows a set.  Python exceptions give fmi2Error with their one-line
+ * reason; fmi2Fatal is left for a runtime that cannot be called any more.
+ */
+#include "fmu_python.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+enum {
+    StartAndEnd = 1 << 0,
+    Instantiated = 1 << 1,
+    InitializationMode = 1 << 2,
+    StepComplete = 1 << 3,
+    StepFailed = 1 << 4,
+    StepCanceled = 1 << 5,
+    Terminated = 1 << 6,
+    Error = 1 << 7,
+    Fatal = 1 << 8,
+};
+
+#define ANY_INSTANCE (Instantiated | InitializationMode | StepComplete | StepFailed | \
+                      StepCanceled | Terminated | Error)
+#define MASK_SetDebugLogging   ANY_INSTANCE
+#define MASK_SetupExperiment   Instantiated
+#define MASK_EnterInit         Instantiated
+#define MASK_ExitInit          InitializationMode
+#define MASK_Terminate         (StepComplete | StepFailed)
+#define MASK_Reset             ANY_INSTANCE
+#define MASK_Get               (InitializationMode | StepComplete | StepFailed | StepCanceled | \
+                                Terminated | Error)
+#define MASK_Set               (Instantiated | InitializationMode | StepComplete)
+#define MASK_State             ANY_INSTANCE
+#define MASK_DoStep            StepComplete
+#define MASK_Status            (StepComplete | StepFailed | StepCanceled | Terminated)
+
+typedef struct {
+    FmuCore core;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    int state;
+    int visible;
+    double time;                   /* last successful communication point */
+} Instance;
+
+#define STATE_MAGIC 0x46535450u    /* "PTSF" */
+typedef struct {
+    uint32_t magic;
+    PyObject *object;              /* the adapter's state object */
+    int machine;                   /* the instance's FMI state when it was saved */
+    double time;
+    unsigned char *bytes;          /* serialized form, made on first request */
+    size_t size;
+} State;
+
+static const char *state_name(int s)
+{
+    switch (s) {
+    case StartAndEnd: return "start";
+    case Instantiated: return "instantiated";
+    case InitializationMode: return "initialization mode";
+    case StepComplete: return "step complete";
+    case StepFailed: return "step failed";
+    case StepCanceled: return "step canceled";
+    case Terminated: return "terminated";
+    case Error: return "error";
+    case Fatal: return "fatal";
+    default: return "unknown";
+    }
+}
+
+static void host_log(void *host, int status, const char *category, const char *message)
+{
+    Instance *inst = host;
+    if (!inst->logger) return;
+    /* the message is a printf format (FMI 2.0, 2.1.5); hosts that do not format (fmpy) show
+     * it as it is, so it goes as the format, '%' escaped, without arguments */
+    char text[4096], *o = text;
+    for (const char *p = message; *p && o < text + sizeof text - 2; p++) {
+        if (*p == '%') *o++ = '%';
+        *o++ = *p;
+    }
+    *o = 0;
+    inst->logger(inst->env, inst->core.name, (fmi2Status)status, category, text);
+}
+
+/* The instance, if `c` is one in a state of `mask`; otherwise log and return NULL. */
+static Instance *enter(fmi2Component c, int mask, const char *fn)
+{
+    Instance *inst = c;
+    if (!inst) return NULL;
+    if (!(inst->state & mask)) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError",
+                 "%s: %s is not allowed in state '%s'", inst->core.name, fn, state_name(inst->state));
+        return NULL;
+    }
+    return inst;
+}
+
+static fmi2Status settle(Instance *inst, int status, int on_error)
+{
+    if (status == LOG_FATAL) inst->state = Fatal;
+    else if (status == LOG_ERROR && on_error) inst->state = on_error;
+    return (fmi2Status)status;
+}
+
+/* ---------------------------------------------------------------- common functions */
+FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                                           const fmi2String categories[])
+{
+    (void)on; (void)n; (void)categories;
+    /* warnings and errors are always forwarded: they are all the blocks log */
+    return enter(c, MASK_SetDebugLogging, "fmi2SetDebugLogging") ? fmi2OK : fmi2Error;
+}
+
+static char *copy(const char *s) { return strdup(s ? s : ""); }
+
+/* File system path of a file: URI (file:///p, file:/p, file://localhost/p), %-decoded. */
+static char *uri_to_path(const char *uri)
+{
+    if (!uri) return NULL;
+    const char *p = uri;
+    if (!strncmp(p, "file://localhost/", 17)) p += 16;
+    else if (!strncmp(p, "file:///", 8)) p += 7;
+    else if (!strncmp(p, "file:/", 6)) p += 5;
+    else if (strstr(p, "://")) return NULL;
+    char *out = malloc(strlen(p) + 1), *o = out;
+    for (; *p; p++) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            *o++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = 0;
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/') out[--n] = 0;
+    return out;
+}
+
+static void free_instance(Instance *inst)
+{
+    core_destroy(&inst->core);
+    free(inst->core.name);
+    free(inst->core.guid);
+    free(inst->core.resources);
+    free(inst);
+}
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
+                                          fmi2String resources, const fmi2CallbackFunctions *cb,
+                                          fmi2Boolean visible, fmi2Boolean logging_on)
+{
+    (void)logging_on;
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst) return NULL;
+    inst->core.name = copy(name);
+    inst->core.guid = copy(guid);
+    inst->core.log = host_log;
+    inst->core.host = inst;
+    inst->logger = cb ? cb->logger : NULL;
+    inst->env = cb ? cb->componentEnvironment : NULL;
+    inst->visible = visible;
+    inst->state = Instantiated;
+    if (type != fmi2CoSimulation) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError",
+                 "%s: this FMU supports co-simulation only (fmi2Instantiate type %d)",
+                 inst->core.name, (int)type);
+        free_instance(inst);
+        return NULL;
+    }
+    inst->core.resources = uri_to_path(resources);
+    if (!inst->core.resources) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError",
+                 "%s: fmuResourceLocation '%s' is not a file URI", inst->core.name,
+                 resources ? resources : "(null)");
+        free_instance(inst);
+        return NULL;
+    }
+    char why[1200];
+    if (runtime_start(why, sizeof why)) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: %s", inst->core.name, why);
+        free_instance(inst);
+        return NULL;
+    }
+    if (core_create(&inst->core, visible) != LOG_OK) {
+        free_instance(inst);
+        return NULL;
+    }
+    return inst;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c)
+{
+    if (c) free_instance(c);
+}
+
+/* Call an adapter method without arguments or with a tuple built under the GIL. */
+static int call_simple(Instance *inst, const char *method)
+{
+    Gil gil;
+    gil_take(&gil);
+    int status = core_call(&inst->core, method, NULL, NULL);
+    inst->core.stale = 1;          /* the call may have changed on-demand outputs */
+    gil_give(&gil);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_defined,
+                                           fmi2Real tolerance, fmi2Real start,
+                                           fmi2Boolean stop_defined, fmi2Real stop)
+{
+    Instance *inst = enter(c, MASK_SetupExperiment, "fmi2SetupExperiment");
+    if (!inst) return fmi2Error;
+    Gil gil;
+    gil_take(&gil);
+    PyObject *args = PY.f_PyTuple_New(3);
+    PY.f_PyTuple_SetItem(args, 0, PY.f_PyFloat_FromDouble(start));
+    PyObject *s = stop_defined ? PY.f_PyFloat_FromDouble(stop) : (PY.f_Py_IncRef(PY.none), PY.none);
+    PY.f_PyTuple_SetItem(args, 1, s);
+    PyObject *t = tolerance_defined ? PY.f_PyFloat_FromDouble(tolerance) : (PY.f_Py_IncRef(PY.none), PY.none);
+    PY.f_PyTuple_SetItem(args, 2, t);
+    int status = core_call(&inst->core, "setup_experiment", args, NULL);
+    gil_give(&gil);
+    if (status < LOG_ERROR) inst->time = start;
+    return settle(inst, status, Error);
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    Instance *inst = enter(c, MASK_EnterInit, "fmi2EnterInitializationMode");
+    if (!inst) return fmi2Error;
+    int status = call_simple(inst, "enter_initialization_mode");
+    if (status < LOG_ERROR) inst->state = InitializationMode;
+    return settle(inst, status, Error);
+}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    Instance *inst = enter(c, MASK_ExitInit, "fmi2ExitInitializationMode");
+    if (!inst) return fmi2Error;
+    int status = call_simple(inst, "exit_initialization_mode");
+    if (status < LOG_ERROR) inst->state = StepComplete;
+    return settle(inst, status, Error);
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
+{
+    Instance *inst = enter(c, MASK_Terminate, "fmi2Terminate");
+    if (!inst) return fmi2Error;
+    int status = call_simple(inst, "terminate");
+    if (status < LOG_ERROR) inst->state = Terminated;
+    return settle(inst, status, Error);
+}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
+{
+    Instance *inst = enter(c, MASK_Reset, "fmi2Reset");
+    if (!inst) return fmi2Error;
+    core_destroy(&inst->core);
+    if (core_create(&inst->core, inst->visible) != LOG_OK) {
+        inst->state = Error;
+        return fmi2Error;
+    }
+    inst->state = Instantiated;
+    inst->time = 0.0;
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------- values */
+static int check_vr(Instance *inst, fmi2ValueReference vr, int type, const char *fn)
+{
+    static const char *types[] = {"?", "Real", "Integer", "Boolean", "String"};
+    if (vr >= inst->core.count || (inst->core.flags[vr] & VAR_TYPE) != type) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError",
+                 "%s: %s: valueReference %u is not a %s variable", inst->core.name, fn,
+                 (unsigned)vr, types[type]);
+        return -1;
+    }
+    return 0;
+}
+
+static fmi2Status get_values(fmi2Component c, const fmi2ValueReference vr[], size_t n, int type,
+                             const char *fn, void *out)
+{
+    Instance *inst = enter(c, MASK_Get, fn);
+    if (!inst) return fmi2Error;
+    FmuCore *core = &inst->core;
+    if (core->stale) {
+        for (size_t i = 0; i < n; i++) {
+            if (vr[i] < core->count && (core->flags[vr[i]] & VAR_REFRESH)) {
+                int status = core_refresh(core);
+                if (status >= LOG_ERROR) return settle(inst, status, 0);
+                break;
+            }
+        }
+    }
+    for (size_t i = 0; i < n; i++) {
+        if (check_vr(inst, vr[i], type, fn)) return fmi2Error;
+        double v = core->values[vr[i]];
+        if (type == VAR_REAL) ((fmi2Real *)out)[i] = v;
+        else if (type == VAR_INTEGER) ((fmi2Integer *)out)[i] = (fmi2Integer)v;
+        else ((fmi2Boolean *)out)[i] = v != 0.0 ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+static fmi2Status set_values(fmi2Component c, const fmi2ValueReference vr[], size_t n, int type,
+                             const char *fn, const void *in)
+{
+    Instance *inst = enter(c, MASK_Set, fn);
+    if (!inst) return fmi2Error;
+    FmuCore *core = &inst->core;
+    int need = inst->state == StepComplete ? VAR_SET_STEP : VAR_SET_INIT;
+    for (size_t i = 0; i < n; i++) {
+        if (check_vr(inst, vr[i], type, fn)) return fmi2Error;
+        if (!(core->flags[vr[i]] & need)) {
+            core_log(core, LOG_ERROR, "logStatusError", "%s: %s: valueReference %u cannot be "
+                     "set in state '%s'%s", core->name, fn, (unsigned)vr[i],
+                     state_name(inst->state), need == VAR_SET_STEP ?
+                     " (only inputs and tunable parameters can)" : " (not an input or parameter)");
+            return fmi2Error;
+        }
+    }
+    for (size_t i = 0; i < n; i++) {
+        double v;
+        if (type == VAR_REAL) v = ((const fmi2Real *)in)[i];
+        else if (type == VAR_INTEGER) v = ((const fmi2Integer *)in)[i];
+        else v = ((const fmi2Boolean *)in)[i] ? 1.0 : 0.0;
+        core->values[vr[i]] = v;
+        core_mark(core, vr[i]);
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{ return get_values(c, vr, n, VAR_REAL, "fmi2GetReal", v); }
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
+{ return get_values(c, vr, n, VAR_INTEGER, "fmi2GetInteger", v); }
+FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
+{ return get_values(c, vr, n, VAR_BOOLEAN, "fmi2GetBoolean", v); }
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{ return set_values(c, vr, n, VAR_REAL, "fmi2SetReal", v); }
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
+{ return set_values(c, vr, n, VAR_INTEGER, "fmi2SetInteger", v); }
+FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
+{ return set_values(c, vr, n, VAR_BOOLEAN, "fmi2SetBoolean", v); }
+
+/* Strings go through Python (the blocks have none; kept for completeness).  The returned
+ * pointers stay valid until the next fmi2GetString on the instance. */
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
+{
+    static __thread char **kept;
+    static __thread size_t nkept;
+    Instance *inst = enter(c, MASK_Get, "fmi2GetString");
+    if (!inst) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (check_vr(inst, vr[i], VAR_STRING, "fmi2GetString")) return fmi2Error;
+    Gil gil;
+    gil_take(&gil);
+    PyObject *list = PY.f_PyList_New((Py_ssize_t)n), *result = NULL;
+    for (size_t i = 0; i < n; i++) PY.f_PyList_SetItem(list, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
+    PyObject *args = PY.f_PyTuple_New(1);
+    PY.f_PyTuple_SetItem(args, 0, list);
+    int status = core_call(&inst->core, "get_string", args, &result);
+    if (status < LOG_ERROR && result) {
+        for (size_t i = 0; i < nkept; i++) free(kept[i]);
+        free(kept);
+        kept = calloc(n ? n : 1, sizeof *kept);
+        nkept = n;
+        for (size_t i = 0; i < n; i++) {
+            const char *s = PY.f_PyUnicode_AsUTF8(PY.f_PyList_GetItem(result, (Py_ssize_t)i));
+            kept[i] = copy(s);
+            v[i] = kept[i];
+        }
+        PY.f_PyErr_Clear();
+    }
+    if (result) PY.f_Py_DecRef(result);
+    gil_give(&gil);
+    return settle(inst, status, 0);
+}
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    Instance *inst = enter(c, MASK_Set, "fmi2SetString");
+    if (!inst) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (check_vr(inst, vr[i], VAR_STRING, "fmi2SetString")) return fmi2Error;
+    Gil gil;
+    gil_take(&gil);
+    PyObject *vrs = PY.f_PyList_New((Py_ssize_t)n), *vals = PY.f_PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; i < n; i++) {
+        PY.f_PyList_SetItem(vrs, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
+        PY.f_PyList_SetItem(vals, (Py_ssize_t)i, PY.f_PyUnicode_FromString(v[i] ? v[i] : ""));
+    }
+    PyObject *args = PY.f_PyTuple_New(2);
+    PY.f_PyTuple_SetItem(args, 0, vrs);
+    PY.f_PyTuple_SetItem(args, 1, vals);
+    int status = core_call(&inst->core, "set_string", args, NULL);
+    gil_give(&gil);
+    return settle(inst, status, 0);
+}
+
+/* ---------------------------------------------------------------- FMU state */
+static State *as_state(Instance *inst, fmi2FMUstate s, const char *fn)
+{
+    State *st = s;
+    if (!st || st->magic != STATE_MAGIC) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: %s: not an FMU state of this FMU",
+                 inst->core.name, fn);
+        return NULL;
+    }
+    return st;
+}
+
+static void drop_state(State *st)
+{
+    if (st->object && runtime_alive()) {
+        Gil gil;
+        gil_take(&gil);
+        PY.f_Py_DecRef(st->object);
+        gil_give(&gil);
+    }
+    st->object = NULL;
+    free(st->bytes);
+    st->bytes = NULL;
+    st->size = 0;
+}
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2GetFMUstate");
+    if (!inst || !out) return fmi2Error;
+    Gil gil;
+    gil_take(&gil);
+    PyObject *obj = NULL;
+    int status = core_call(&inst->core, "get_state", NULL, &obj);
+    gil_give(&gil);
+    if (status >= LOG_ERROR) {
+        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
+        return settle(inst, status, 0);
+    }
+    State *st = *out;
+    if (st && st->magic == STATE_MAGIC) drop_state(st);       /* reuse the host's state */
+    else st = calloc(1, sizeof *st);
+    st->magic = STATE_MAGIC;
+    st->object = obj;
+    st->machine = inst->state;
+    st->time = inst->time;
+    *out = st;
+    return (fmi2Status)status;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2SetFMUstate");
+    if (!inst) return fmi2Error;
+    State *st = as_state(inst, s, "fmi2SetFMUstate");
+    if (!st) return fmi2Error;
+    Gil gil;
+    gil_take(&gil);
+    PY.f_Py_IncRef(st->object);
+    PyObject *args = PY.f_PyTuple_New(1);
+    PY.f_PyTuple_SetItem(args, 0, st->object);
+    FmuCore *core = &inst->core;
+    for (uint32_t i = 1; i <= core->dirty[0]; i++) core->marked[core->dirty[i]] = 0;
+    int status = core_call(core, "set_state", args, NULL);
+    core->stale = 0;
+    gil_give(&gil);
+    if (status < LOG_ERROR) {
+        /* the instance continues from where the state was saved, initialized or not */
+        inst->state = st->machine;
+        inst->time = st->time;
+    }
+    return settle(inst, status, 0);
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2FreeFMUstate");
+    if (!inst) return fmi2Error;
+    if (!s || !*s) return fmi2OK;
+    State *st = as_state(inst, *s, "fmi2FreeFMUstate");
+    if (!st) return fmi2Error;
+    drop_state(st);
+    st->magic = 0;
+    free(st);
+    *s = NULL;
+    return fmi2OK;
+}
+
+static int serialize(Instance *inst, State *st)
+{
+    if (st->bytes) return LOG_OK;
+    Gil gil;
+    gil_take(&gil);
+    PY.f_Py_IncRef(st->object);
+    PyObject *args = PY.f_PyTuple_New(1), *blob = NULL;
+    PY.f_PyTuple_SetItem(args, 0, st->object);
+    int status = core_call(&inst->core, "serialize", args, &blob);
+    char *data = NULL;
+    Py_ssize_t n = 0;
+    if (status < LOG_ERROR && blob && PY.f_PyBytes_AsStringAndSize(blob, &data, &n) == 0) {
+        st->size = frame_size(inst->core.guid, (size_t)n);
+        st->bytes = malloc(st->size);
+        frame_write(st->bytes, inst->core.guid, (uint32_t)st->machine, st->time,
+                    (const unsigned char *)data, (size_t)n);
+    } else if (status < LOG_ERROR) {
+        PY.f_PyErr_Clear();
+        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: the state did not serialize to bytes",
+                 inst->core.name);
+        status = LOG_ERROR;
+    }
+    if (blob) PY.f_Py_DecRef(blob);
+    gil_give(&gil);
+    return status;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2SerializedFMUstateSize");
+    if (!inst || !size) return fmi2Error;
+    State *st = as_state(inst, s, "fmi2SerializedFMUstateSize");
+    if (!st) return fmi2Error;
+    int status = serialize(inst, st);
+    if (status >= LOG_ERROR) return settle(inst, status, 0);
+    *size = st->size;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte out[], size_t size)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2SerializeFMUstate");
+    if (!inst || !out) return fmi2Error;
+    State *st = as_state(inst, s, "fmi2SerializeFMUstate");
+    if (!st) return fmi2Error;
+    int status = serialize(inst, st);
+    if (status >= LOG_ERROR) return settle(inst, status, 0);
+    if (size < st->size) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: fmi2SerializeFMUstate: buffer of "
+                 "%zu bytes, the state needs %zu", inst->core.name, size, st->size);
+        return fmi2Error;
+    }
+    memcpy(out, st->bytes, st->size);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte in[], size_t size,
+                                               fmi2FMUstate *out)
+{
+    Instance *inst = enter(c, MASK_State, "fmi2DeSerializeFMUstate");
+    if (!inst || !out) return fmi2Error;
+    const unsigned char *payload;
+    size_t n;
+    uint32_t machine;
+    double time;
+    const char *why = "";
+    if (frame_read((const unsigned char *)in, size, inst->core.guid, &payload, &n, &machine,
+                   &time, &why) ||
+        !(machine & (Instantiated | InitializationMode | StepComplete | StepFailed |
+                     StepCanceled | Terminated))) {
+        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: fmi2DeSerializeFMUstate: %s",
+                 inst->core.name, *why ? why : "saved in an unusable state");
+        return fmi2Error;
+    }
+    Gil gil;
+    gil_take(&gil);
+    PyObject *args = PY.f_PyTuple_New(1), *obj = NULL;
+    PY.f_PyTuple_SetItem(args, 0, PY.f_PyBytes_FromStringAndSize((const char *)payload, (Py_ssize_t)n));
+    int status = core_call(&inst->core, "deserialize", args, &obj);
+    gil_give(&gil);
+    if (status >= LOG_ERROR) {
+        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
+        return settle(inst, status, 0);
+    }
+    State *st = calloc(1, sizeof *st);
+    st->magic = STATE_MAGIC;
+    st->object = obj;
+    st->machine = (int)machine;
+    st->time = time;
+    *out = st;
+    return (fmi2Status)status;
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
+                                                    size_t nu, const fmi2ValueReference z[], size_t nz,
+                                                    const fmi2Real dv[], fmi2Real dz[])
+{
+    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    Instance *inst = enter(c, ANY_INSTANCE, "fmi2GetDirectionalDerivative");
+    if (inst) core_log(&inst->core, LOG_ERROR, "logStatusError",
+                       "%s: directional derivatives are not provided", inst->core.name);
+    return fmi2Error;
+}
+
+/* ---------------------------------------------------------------- co-simulation */
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t n, const fmi2Integer order[], const fmi2Real v[])
+{
+    (void)vr; (void)n; (void)order; (void)v;
+    Instance *inst = enter(c, ANY_INSTANCE, "fmi2SetRealInputDerivatives");
+    if (inst) core_log(&inst->core, LOG_ERROR, "logStatusError",
+                       "%s: input derivatives are not supported (canInterpolateInputs=false)",
+                       inst->core.name);
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                    size_t n, const fmi2Integer order[], fmi2Real v[])
+{
+    (void)vr; (void)n; (void)order; (void)v;
+    Instance *inst = enter(c, ANY_INSTANCE, "fmi2GetRealOutputDerivatives");
+    if (inst) core_log(&inst->core, LOG_ERROR, "logStatusError",
+                       "%s: output derivatives are not provided (maxOutputDerivativeOrder=0)",
+                       inst->core.name);
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior)
+{
+    (void)no_prior;
+    Instance *inst = enter(c, MASK_DoStep, "fmi2DoStep");
+    if (!inst) return fmi2Error;
+    int status = core_do_step(&inst->core, t, h);
+    if (status <= LOG_WARNING) inst->time = t + h;
+    else if (status == LOG_DISCARD) inst->state = StepFailed;
+    return settle(inst, status, Error);
+}
+
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    Instance *inst = enter(c, ANY_INSTANCE, "fmi2CancelStep");
+    if (inst) core_log(&inst->core, LOG_ERROR, "logStatusError",
+                       "%s: fmi2CancelStep: no step is in progress (doStep is synchronous)",
+                       inst->core.name);
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value)
+{
+    Instance *inst = enter(c, MASK_Status, "fmi2GetStatus");
+    if (!inst || !value) return fmi2Error;
+    if (kind != fmi2DoStepStatus) return fmi2Discard;
+    *value = inst->state == StepFailed ? fmi2Discard : fmi2OK;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value)
+{
+    Instance *inst = enter(c, MASK_Status, "fmi2GetRealStatus");
+    if (!inst || !value) return fmi2Error;
+    if (kind != fmi2LastSuccessfulTime) return fmi2Discard;
+    *value = inst->time;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value)
+{
+    (void)kind; (void)value;
+    return enter(c, MASK_Status, "fmi2GetIntegerStatus") ? fmi2Discard : fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value)
+{
+    Instance *inst = enter(c, MASK_Status, "fmi2GetBooleanStatus");
+    if (!inst || !value) return fmi2Error;
+    if (kind != fmi2Terminated) return fmi2Discard;
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value)
+{
+    (void)kind; (void)value;
+    return enter(c, MASK_Status, "fmi2GetStringStatus") ? fmi2Discard : fmi2Error;
+}

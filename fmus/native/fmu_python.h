@@ -1,0 +1,167 @@
+/* Native FMI layer under pythonfmu blocks: the parts that do not depend on the FMI version.
+ *
+ *   python_runtime.c  finds, loads and starts a Python runtime; the GIL per call
+ *   fmu_core.c        one Python Adapter per instance (fmi2_adapter.py, embedded), its
+ *                     value buffer, messages, and the framed (versioned, checked) state bytes
+ *   fmi2_python.c     the FMI 2.0 co-simulation functions and their state machine
+ *
+ * An FMI 3.0 layer would add fmi3_python.c on the same core (FmuCore, core_*), with its own
+ * state machine and types.
+ *
+ * Python's C API is never linked: every function is resolved at run time (PY.f_<name>) from
+ * the host's interpreter or from the libpython recorded at build time, so that one binary
+ * runs in Python hosts (fmpy, libcosimpy, ecospy) and in hosts that have no Python at all.
+ * Python.h is included for its types only.
+ */
+#ifndef FMU_PYTHON_H
+#define FMU_PYTHON_H
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define HIDDEN __attribute__((visibility("hidden")))
+
+/* ------------------------------------------------------------------ Python runtime */
+#define PY_FUNCTIONS(X) \
+    X(int, Py_IsInitialized, (void)) \
+    X(const char *, Py_GetVersion, (void)) \
+    X(int, _Py_IsFinalizing, (void)) \
+    X(PyGILState_STATE, PyGILState_Ensure, (void)) \
+    X(void, PyGILState_Release, (PyGILState_STATE)) \
+    X(PyThreadState *, PyGILState_GetThisThreadState, (void)) \
+    X(PyThreadState *, PyEval_SaveThread, (void)) \
+    X(void, Py_IncRef, (PyObject *)) \
+    X(void, Py_DecRef, (PyObject *)) \
+    X(PyObject *, PyImport_ImportModule, (const char *)) \
+    X(PyObject *, PyObject_GetAttrString, (PyObject *, const char *)) \
+    X(PyObject *, PyObject_CallObject, (PyObject *, PyObject *)) \
+    X(PyObject *, PyObject_CallNoArgs, (PyObject *)) \
+    X(PyObject *, PyObject_CallOneArg, (PyObject *, PyObject *)) \
+    X(PyObject *, PyObject_Vectorcall, (PyObject *, PyObject *const *, size_t, PyObject *)) \
+    X(PyObject *, PyObject_Str, (PyObject *)) \
+    X(int, PyObject_GetBuffer, (PyObject *, Py_buffer *, int)) \
+    X(void, PyBuffer_Release, (Py_buffer *)) \
+    X(PyObject *, PyFloat_FromDouble, (double)) \
+    X(PyObject *, PyLong_FromLong, (long)) \
+    X(long, PyLong_AsLong, (PyObject *)) \
+    X(PyObject *, PyUnicode_FromString, (const char *)) \
+    X(const char *, PyUnicode_AsUTF8, (PyObject *)) \
+    X(PyObject *, PyBytes_FromStringAndSize, (const char *, Py_ssize_t)) \
+    X(int, PyBytes_AsStringAndSize, (PyObject *, char **, Py_ssize_t *)) \
+    X(PyObject *, PyTuple_New, (Py_ssize_t)) \
+    X(int, PyTuple_SetItem, (PyObject *, Py_ssize_t, PyObject *)) \
+    X(PyObject *, PyTuple_GetItem, (PyObject *, Py_ssize_t)) \
+    X(PyObject *, PyList_New, (Py_ssize_t)) \
+    X(int, PyList_SetItem, (PyObject *, Py_ssize_t, PyObject *)) \
+    X(PyObject *, PyList_GetItem, (PyObject *, Py_ssize_t)) \
+    X(Py_ssize_t, PyList_Size, (PyObject *)) \
+    X(PyObject *, PyDict_New, (void)) \
+    X(int, PyDict_SetItemString, (PyObject *, const char *, PyObject *)) \
+    X(PyObject *, PyDict_GetItemString, (PyObject *, const char *)) \
+    X(PyObject *, PyEval_GetBuiltins, (void)) \
+    X(PyObject *, Py_CompileString, (const char *, const char *, int)) \
+    X(PyObject *, PyEval_EvalCode, (PyObject *, PyObject *, PyObject *)) \
+    X(PyObject *, PyErr_Occurred, (void)) \
+    X(void, PyErr_Fetch, (PyObject **, PyObject **, PyObject **)) \
+    X(void, PyErr_NormalizeException, (PyObject **, PyObject **, PyObject **)) \
+    X(void, PyErr_Clear, (void)) \
+    X(void, PyPreConfig_InitIsolatedConfig, (PyPreConfig *)) \
+    X(PyStatus, Py_PreInitialize, (const PyPreConfig *)) \
+    X(void, PyConfig_InitIsolatedConfig, (PyConfig *)) \
+    X(PyStatus, PyConfig_SetBytesString, (PyConfig *, wchar_t **, const char *)) \
+    X(PyStatus, PyWideStringList_Append, (PyWideStringList *, const wchar_t *)) \
+    X(PyStatus, Py_InitializeFromConfig, (const PyConfig *)) \
+    X(void, PyConfig_Clear, (PyConfig *)) \
+    X(int, PyStatus_Exception, (PyStatus)) \
+    X(wchar_t *, Py_DecodeLocale, (const char *, size_t *)) \
+    X(void, PyMem_RawFree, (void *))
+
+#define PY_MEMBER(ret, name, args) ret (*f_##name) args;
+typedef struct {
+    PY_FUNCTIONS(PY_MEMBER)
+    PyObject *none;                 /* Py_None */
+} PyApi;
+#undef PY_MEMBER
+
+extern PyApi PY HIDDEN;
+
+/* Start (once) or join a Python runtime.  0 on success; otherwise -1 and a one-line reason
+ * in `why`.  Never finalizes anything. */
+HIDDEN int runtime_start(char *why, size_t size);
+/* The module folders recorded at build time (a host's own interpreter may lack them). */
+HIDDEN const char *const *runtime_search_path(void);
+/* Whether Python may still be called (not finalizing): checked before releasing objects
+ * from fmi2FreeInstance, which a host may call at process exit. */
+HIDDEN int runtime_alive(void);
+
+typedef struct { PyGILState_STATE state; } Gil;
+HIDDEN void gil_take(Gil *gil);
+HIDDEN void gil_give(Gil *gil);
+
+/* ------------------------------------------------------------------ instance core */
+enum { LOG_OK = 0, LOG_WARNING, LOG_DISCARD, LOG_ERROR, LOG_FATAL };
+
+/* Flags per value reference, set by the adapter (fmi2_adapter.py). */
+enum {
+    VAR_TYPE = 7, VAR_REAL = 1, VAR_INTEGER = 2, VAR_BOOLEAN = 3, VAR_STRING = 4,
+    VAR_SET_INIT = 8, VAR_SET_STEP = 16, VAR_REFRESH = 32, VAR_GET = 64
+};
+
+typedef void (*CoreLogger)(void *host, int status, const char *category, const char *message);
+
+typedef struct {
+    char *name;
+    char *guid;
+    char *resources;                /* file system path of the resources folder */
+    CoreLogger log;
+    void *host;                     /* passed back to `log` */
+    PyObject *adapter;
+    PyObject *m_do_step, *m_refresh; /* bound methods of the hot path */
+    Py_buffer values_view, dirty_view;
+    double *values;                 /* indexed by value reference */
+    uint32_t *dirty;                /* [count, vr, ...] set since the last call into Python */
+    uint8_t *marked;                /* whether a vr is in `dirty` */
+    uint8_t *flags;
+    size_t count;                   /* number of value references */
+    int stale;                      /* an input changed since the on-demand outputs were computed */
+} FmuCore;
+
+/* Log through the host (printf-style, one line). */
+HIDDEN void core_log(FmuCore *core, int status, const char *category, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+/* Create the Python side of an instance; 0 or an FMI status (>= LOG_ERROR) after logging why. */
+HIDDEN int core_create(FmuCore *core, int visible);
+/* Release the Python side (safe if never created, and when Python is finalizing). */
+HIDDEN void core_destroy(FmuCore *core);
+/* Call adapter.<method>(*args) (the caller holds the GIL; `args` is a tuple or NULL, and is
+ * consumed); returns its FMI status after forwarding
+ * the slave's messages.  `result`, if given, receives the second item of a (status, value)
+ * reply (a new reference, or NULL). */
+HIDDEN int core_call(FmuCore *core, const char *method, PyObject *args, PyObject **result);
+/* doStep: one Python call (takes the GIL itself, like core_refresh). */
+HIDDEN int core_do_step(FmuCore *core, double t, double h);
+/* Recompute on-demand outputs if an input changed since they were last computed. */
+HIDDEN int core_refresh(FmuCore *core);
+/* Record that vr was set (the value is already in core->values). */
+static inline void core_mark(FmuCore *core, uint32_t vr)
+{
+    if (!core->marked[vr]) {
+        core->marked[vr] = 1;
+        core->dirty[++core->dirty[0]] = vr;
+    }
+    core->stale = 1;
+}
+
+/* Serialized state: a frame around the adapter's bytes. */
+HIDDEN size_t frame_size(const char *guid, size_t payload);
+HIDDEN void frame_write(unsigned char *out, const char *guid, uint32_t machine_state,
+                        double time, const unsigned char *payload, size_t payload_size);
+/* 0 and (payload, size, machine state) if `data` is a well-formed frame of this FMU;
+ * otherwise -1 and a reason. */
+HIDDEN int frame_read(const unsigned char *data, size_t size, const char *guid,
+                      const unsigned char **payload, size_t *payload_size,
+                      uint32_t *machine_state, double *time, const char **why);
+
+#endif
