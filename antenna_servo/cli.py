@@ -101,6 +101,4 @@ def run():
         if isinstance(exc.code, str):
             print(exc.code, file=sys.stderr)
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    # pythonfmu's native destructors can crash at interpreter exit (orchestrator/process.py)
-    from orchestrator.process import exit_now
-    exit_now(code)
+    sys.exit(code)

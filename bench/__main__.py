@@ -1,5 +1,6 @@
 """`make bench`: every benchmark of the project, one after another (figures, not assertions)."""
 import argparse
+import sys
 
 from bench import accuracy, engines, fmu_step_cost, sweep
 
@@ -31,5 +32,4 @@ def main(argv=None, prog="python -m bench"):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now
-    exit_now(main())
+    sys.exit(main())

@@ -112,7 +112,7 @@ def run_case(code, ssp, stop, csv=None, timeout=1800):
     """(result dict or None, error text) of one case in a fresh interpreter."""
     script = PRELUDE + f"SSP = {str(ssp)!r}\nSTOP = {stop!r}\nSTEP_RAD = {STEP_RAD!r}\n" \
         f"CSV = {csv!r}\n" + textwrap.dedent(code) + \
-        "\nimport os; sys.stdout.flush(); os._exit(0)\n"
+        "\nsys.stdout.flush()\n"
     try:
         proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                               timeout=timeout, cwd=Path(__file__).resolve().parents[1])
@@ -166,5 +166,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now   # see there: pythonfmu at interpreter exit
-    exit_now(main())
+    sys.exit(main())

@@ -6,6 +6,7 @@ sampling all take their usual paths), best of several repeats to shed machine no
 
 Usage: python -m bench.fmu_step_cost [--steps N] [--repeats R]
 """
+import sys
 import argparse
 import ctypes
 import math
@@ -77,5 +78,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now   # see there: pythonfmu at interpreter exit
-    exit_now(main())
+    sys.exit(main())

@@ -106,5 +106,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now   # see there: pythonfmu at interpreter exit
-    exit_now(main())
+    sys.exit(main())

@@ -1,5 +1,6 @@
 """python -m orchestrator: see cli.py."""
-from .cli import main
-from .process import exit_now
+import sys
 
-exit_now(main())
+from .cli import main
+
+sys.exit(main())

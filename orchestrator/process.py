@@ -1,17 +1,15 @@
-"""Leaving a process that has run pythonfmu FMUs.
+"""Leaving a process at once, when a thread is stuck in an FMU call that never returns.
 
-pythonfmu's binaries keep interpreter state in static C++ objects whose destructors run after
-Python has finalized; at normal interpreter exit that occasionally corrupts the heap ("corrupted
-double-linked list") after all the work is done and reported, turning a good run into a crash
-and a non-zero exit code.  Programs that loaded FMUs therefore flush their output and leave with
-os._exit, which skips those destructors (files written with `with` blocks are already closed).
+A normal exit would wait for that thread; os._exit ends the process with `code` after flushing
+stdout/stderr (files written with `with` blocks are already closed).  Programs that finish
+normally leave with sys.exit: the FMUs' native layer makes interpreter exit safe.
 """
 import os
 import sys
 
 
 def exit_now(code):
-    """Flush stdout/stderr and end the process with `code`, skipping native destructors."""
+    """Flush stdout/stderr and end the process with `code` immediately."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

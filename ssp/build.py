@@ -9,7 +9,6 @@ against the SSP 1.0 schemas before it is written.  Entries are sorted and
 timestamps fixed, so building twice gives the same bytes.
 """
 import argparse
-import os
 import sys
 import zipfile
 from pathlib import Path
@@ -75,9 +74,4 @@ def main(argv=None, prog=None):
 
 
 if __name__ == "__main__":
-    # Reading the FMUs' defaults instantiated them: pythonfmu's native destructors can corrupt
-    # the heap at interpreter exit, so flush and leave without running them.
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    sys.exit(main())

@@ -36,12 +36,6 @@ DEFAULT_RECORD = tuple(dict.fromkeys(
     + ["structure.encoder_counts", "motor.motor_rate", "dac.voltage"]))
 
 
-# Engines are never torn down in this process: they dlclose pythonfmu FMU libraries
-# whose code the live interpreter still refers to, which can corrupt the heap at
-# exit.  The CLI writes its results, then leaves with os._exit.
-_KEEP = []
-
-
 class EngineError(RuntimeError):
     """The engine refused the package or a call (one-line reason)."""
 
@@ -132,7 +126,6 @@ def run_libcosim(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD):
             raise EngineError(f"libcosim: cannot set '{name}': {get_last_error_message()}")
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    _KEEP.extend([ex, obs])
     where = [ref(n) for n in record]
     times, rows = [], []
     for _ in range(n_steps):
@@ -158,8 +151,6 @@ def run_ecos(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD, set_name=None):
         sim = EcosSimulation(ssp_path=str(ssd_dir), step_size=h)
     except Exception as exc:          # ecospy raises bare Exception with the engine's text
         raise EngineError(f"ecos refused {ssd_dir}: {exc}") from None
-    _KEEP.append(sim)
-    # no `with sim:`: its exit frees the FMUs (see _KEEP)
     ids = {n: "::".join(_split(n)) for n in [*inputs, *record]}
     for name, value in inputs.items():
         try:
@@ -173,6 +164,7 @@ def run_ecos(ssd_dir, n_steps, inputs, record=DEFAULT_RECORD, set_name=None):
         times.append(sim.get_time())
         rows.append([sim.get_real(ids[n]) for n in record])
     sim.terminate()
+    sim.free()
     return times, dict(zip(record, map(list, zip(*rows))))
 
 
@@ -226,7 +218,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    sys.exit(main())

@@ -39,17 +39,3 @@ def load(fmu_paths):
     for r in opened:
         r.close()
 
-
-# pythonfmu's native destructors can corrupt the heap at interpreter exit, after every test has
-# run and been reported (see orchestrator/process.py): end the test process with its own status.
-_EXIT = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT["status"] = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    if "status" in _EXIT and not hasattr(config, "workerinput"):
-        from orchestrator.process import exit_now
-        exit_now(_EXIT["status"])

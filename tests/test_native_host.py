@@ -81,6 +81,7 @@ def fmpy_outputs(fmus, block, steps):
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
+    fmu.setReal([vr for vr, _ in ins], [0.5 * a for _, a in ins])
     fmu.exitInitializationMode()
     rows = []
     for k in range(steps):

@@ -15,5 +15,4 @@ def main(argv=None, prog="python -m validation"):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now
-    exit_now(main())
+    sys.exit(main())

@@ -478,7 +478,6 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
     PyObject *args = PY.f_PyTuple_New(1);
     PY.f_PyTuple_SetItem(args, 0, st->object);
     FmuCore *core = &inst->core;
-    for (uint32_t i = 1; i <= core->dirty[0]; i++) core->marked[core->dirty[i]] = 0;
     int status = core_call(core, "set_state", args, NULL);
     core->stale = 0;
     gil_give(&gil);

@@ -97,8 +97,15 @@ static int reply(FmuCore *core, const char *method, PyObject *r, PyObject **resu
     return (int)(status & 7);
 }
 
+/* The adapter consumes the dirty list on every call: clear the marks that kept it unique. */
+static void unmark(FmuCore *core)
+{
+    for (uint32_t i = 1; i <= core->dirty[0]; i++) core->marked[core->dirty[i]] = 0;
+}
+
 int core_call(FmuCore *core, const char *method, PyObject *args, PyObject **result)
 {
+    unmark(core);
     PyObject *fn = PY.f_PyObject_GetAttrString(core->adapter, method);
     PyObject *r = NULL;
     if (fn) {
@@ -113,7 +120,7 @@ int core_do_step(FmuCore *core, double t, double h)
 {
     Gil gil;
     gil_take(&gil);
-    for (uint32_t i = 1; i <= core->dirty[0]; i++) core->marked[core->dirty[i]] = 0;
+    unmark(core);
     PyObject *args[2] = {PY.f_PyFloat_FromDouble(t), PY.f_PyFloat_FromDouble(h)};
     PyObject *r = PY.f_PyObject_Vectorcall(core->m_do_step, args, 2, NULL);
     PY.f_Py_DecRef(args[0]);
@@ -129,7 +136,7 @@ int core_refresh(FmuCore *core)
     if (!core->stale) return LOG_OK;
     Gil gil;
     gil_take(&gil);
-    for (uint32_t i = 1; i <= core->dirty[0]; i++) core->marked[core->dirty[i]] = 0;
+    unmark(core);
     int status = reply(core, "refresh", PY.f_PyObject_CallNoArgs(core->m_refresh), NULL);
     core->stale = 0;
     gil_give(&gil);

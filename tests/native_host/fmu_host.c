@@ -104,6 +104,9 @@ static void initialize(fmi2Component c)
 {
     EXPECT(F.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK, "setupExperiment");
     EXPECT(F.EnterInitializationMode(c) == fmi2OK, "enterInitializationMode");
+    double u[MAXV];     /* initial inputs, half the amplitude */
+    for (int i = 0; i < n_in; i++) u[i] = 0.5 * in_amp[i];
+    EXPECT(F.SetReal(c, in_vr, n_in, u) == fmi2OK, "setReal in initialization mode");
     EXPECT(F.ExitInitializationMode(c) <= fmi2Warning, "exitInitializationMode");
 }
 
