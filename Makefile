@@ -1,5 +1,6 @@
-# Every target sets up what it needs: a fresh clone needs only python3 (3.11 or newer) and make;
-# everything else, the third-party engines' native libraries included, comes from PyPI into .venv/.
+# Every target sets up what it needs: a fresh clone needs only python3 (3.11 or newer), make and
+# gcc; everything else, the third-party engines' native libraries included, comes from PyPI into
+# .venv/, and `make test` has .ci/tools.sh install valgrind, Java 17 and Maven (as root).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -29,6 +30,7 @@ $(FMUS) &: $(FMU_SOURCES) $(STAMP)
 	$(PY) -m fmus.build --out build/fmus
 
 test: fmus $(SSP)
+	.ci/tools.sh
 	$(PY) -m pytest -q
 
 clean:

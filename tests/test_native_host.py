@@ -13,28 +13,19 @@ Python's allocator runs with its debug hooks, PYTHONMALLOC=malloc_debug, so fres
 memory is filled and misuse of the allocator, e.g. without the GIL, aborts).
 """
 import math
-import os
 import shutil
 import subprocess
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
+
+from host_reference import FMUS, H, describe, fmpy_replay, parse_lines, sine_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST_SRC = ROOT / "tests" / "native_host" / "fmu_host.c"
 SUPP = ROOT / "tests" / "native_host" / "valgrind.supp"
-FMUS = {b: ROOT / "build" / "fmus" / f"{b}.fmu"
-        for b in ("controller", "dac", "amplifier", "valve", "motor", "structure")}
-FMUS["valve_measured"] = ROOT / "build" / "fmus" / "variants" / "valve_measured.fmu"
-# input amplitudes: u_k(t) = amplitude * sin((k + 1) 7 t), enough to move every block
-AMPLITUDE = {"encoder_counts": 3.0, "position_command": 5e-5, "rate_command": 0.01,
-             "rate_command_voltage": 0.1, "motor_rate": 20.0, "valve_current": 3.0,
-             "flow": 40.0, "load_torque": 5.0, "disturbance_torque": 1e4}
-H = 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -51,17 +42,7 @@ def host(tmp_path_factory):
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     """block -> (folder, model identifier, guid, inputs [(vr, amplitude)], Real output vrs)."""
-    out = {}
-    for block, path in FMUS.items():
-        folder = tmp_path_factory.mktemp(block)
-        zipfile.ZipFile(path).extractall(folder)
-        md = read_model_description(str(path))
-        ins = [(v.valueReference, AMPLITUDE[v.name]) for v in md.modelVariables
-               if v.causality == "input"]
-        outs = [v.valueReference for v in md.modelVariables
-                if v.causality == "output" and v.type == "Real"]
-        out[block] = (folder, md.coSimulation.modelIdentifier, md.guid, ins, outs)
-    return out
+    return {b: describe(p, tmp_path_factory.mktemp(b)) for b, p in FMUS.items()}
 
 
 def host_args(fmus, blocks, steps):
@@ -71,37 +52,6 @@ def host_args(fmus, blocks, steps):
         args += [str(folder), ident, guid, ",".join(f"{vr}:{a!r}" for vr, a in ins),
                  ",".join(map(str, outs))]
     return args
-
-
-def fmpy_outputs(fmus, block, steps):
-    """The same input sequence through fmpy in this process: rows of outputs after each step."""
-    folder, ident, guid, ins, outs = fmus[block]
-    fmu = FMU2Slave(guid=guid, unzipDirectory=str(folder), modelIdentifier=ident,
-                    instanceName=f"ref_{block}")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.setReal([vr for vr, _ in ins], [0.5 * a for _, a in ins])
-    fmu.exitInitializationMode()
-    rows = []
-    for k in range(steps):
-        t = k * H
-        fmu.setReal([vr for vr, _ in ins], [a * math.sin((i + 1) * 7.0 * t)
-                                            for i, (_, a) in enumerate(ins)])
-        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
-        rows.append([t + H] + fmu.getReal(outs))
-    fmu.terminate()
-    fmu.fmi2FreeInstance(fmu.component)
-    return np.array(rows)
-
-
-def parse(stdout):
-    rows = {}
-    for line in stdout.splitlines():
-        if line.startswith("OUT "):
-            _, ident, *values = line.split()
-            rows.setdefault(ident, []).append([float(v) for v in values])
-    return {k: np.array(v) for k, v in rows.items()}
 
 
 def test_every_fmu_replays_bit_identically_in_a_host_without_python(host, fmus):
@@ -115,10 +65,10 @@ def test_every_fmu_replays_bit_identically_in_a_host_without_python(host, fmus):
     # the calls out of order were refused with a message naming the state
     assert "fmi2DoStep is not allowed in state 'instantiated'" in proc.stderr
     assert "corrupted serialized state (check failed)" in proc.stderr
-    rows = parse(proc.stdout)
+    rows = parse_lines(proc.stdout, "OUT")
     for b in FMUS:
         ours = rows[fmus[b][1]]
-        ref = fmpy_outputs(fmus, b, steps)
+        ref = fmpy_replay(*fmus[b], sine_inputs(fmus[b][3], steps))
         assert ours.shape == ref.shape
         assert np.any(ref[:, 1:] != ref[0, 1:]), f"{b}: the excitation did not move the outputs"
         assert np.array_equal(ours, ref), f"{b}: C host and fmpy differ"
