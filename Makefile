@@ -50,7 +50,13 @@ run: $(SSP)
 	    --input position_command=step:3counts@0 \
 	    --csv results/limit_cycle_az.csv --plot results/limit_cycle_az.png --summary
 
-bench: $(SSP)
+# the same FMUs and package on pythonfmu's stock binary: the benchmarks' baseline
+STOCK_SSP := build/antenna_servo_stock.ssp
+$(STOCK_SSP): $(FMU_SOURCES) $(SSP_SOURCES) $(STAMP)
+	$(PY) -m fmus.build --binary stock --out build/fmus_stock
+	$(PY) -m ssp.build --fmus build/fmus_stock --out $@
+
+bench: $(SSP) $(STOCK_SSP)
 	$(PY) -m bench
 
 # many more mutated inputs than the test suite runs (SEED=n CASES=n to vary)

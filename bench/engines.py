@@ -5,6 +5,8 @@ state, and a crash must not take the benchmark down), best wall time of `--repea
 process's peak RSS.  Cases:
 
 * ours, negotiated: Gauss-Seidel, controller and DAC every 50 ms, the plant every 1 ms;
+  the same with the FMUs built on pythonfmu's stock binary (`--stock-ssp`), for comparison
+  with our native layer;
 * ours, Jacobi, same schedule as the engines: what libcosim and ecos do with the package's
   step hints (controller 50 ms, everything else 1 ms);
 * ours, Jacobi, every block at 1 ms;
@@ -45,6 +47,13 @@ r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, timing=
 t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 wall = time.perf_counter() - t
 report(wall, overhead=r.master_overhead)
+""",
+    "ours, negotiated, stock pythonfmu binary": """
+import orchestrator
+s = orchestrator.load(SSP_STOCK)
+s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
+t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
+report(time.perf_counter() - t)
 """,
     "ours, Jacobi, engines' schedule": """
 import orchestrator
@@ -108,9 +117,10 @@ report(time.perf_counter() - t)
 """
 
 
-def run_case(code, ssp, stop, csv=None, timeout=1800):
+def run_case(code, ssp, stop, csv=None, timeout=1800, stock=None):
     """(result dict or None, error text) of one case in a fresh interpreter."""
-    script = PRELUDE + f"SSP = {str(ssp)!r}\nSTOP = {stop!r}\nSTEP_RAD = {STEP_RAD!r}\n" \
+    script = PRELUDE + f"SSP = {str(ssp)!r}\nSSP_STOCK = {str(stock)!r}\nSTOP = {stop!r}\n" \
+        f"STEP_RAD = {STEP_RAD!r}\n" \
         f"CSV = {csv!r}\n" + textwrap.dedent(code) + \
         "\nsys.stdout.flush()\n"
     try:
@@ -128,6 +138,8 @@ def run_case(code, ssp, stop, csv=None, timeout=1800):
 def main(argv=None):
     parser = argparse.ArgumentParser(description="Orchestrator against libcosim, ecos and fmpy")
     parser.add_argument("--ssp", default="build/antenna_servo.ssp")
+    parser.add_argument("--stock-ssp", default="build/antenna_servo_stock.ssp",
+                        help="the same package with pythonfmu's stock binary in the FMUs")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--long", type=float, default=3600.0,
                         help="simulated s of the memory run (default 3600)")
@@ -139,7 +151,7 @@ def main(argv=None):
     for name, code in CASES.items():
         best, error = None, ""
         for _ in range(args.repeats):
-            res, error = run_case(code, ssp, STOP)
+            res, error = run_case(code, ssp, STOP, stock=Path(args.stock_ssp).resolve())
             if res is not None and (best is None or res["wall"] < best["wall"]):
                 best = res
         results[name] = best
