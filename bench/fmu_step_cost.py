@@ -174,7 +174,7 @@ def instructions(code, timeout=3600):
         cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
                "-c", code]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
-                              env={"PYTHONMALLOC": "malloc", "OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
+                              env={"OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
         if "RESULT" not in proc.stdout:
             raise RuntimeError((proc.stderr.strip().splitlines() or ["callgrind failed"])[-1])
         counts = {}

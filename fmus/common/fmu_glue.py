@@ -26,6 +26,7 @@ import math
 import uuid
 from functools import partial
 from itertools import repeat
+from operator import attrgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer, Boolean
@@ -229,29 +230,78 @@ class ServoSlave(Fmi2Slave):
     start_time = 0.0
 
     def do_step(self, current_time, step_size):
-        if self.model is None:
-            self.log(f"{self.instance_name}: doStep before initialization", Fmi2Status.error)
+        if not self._advance_checked(current_time, step_size):
             return False
-        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
-            self.log(f"{self.instance_name}: doStep start time {current_time!r} is not the "
-                     f"block's current time {self.time!r}", Fmi2Status.error)
-            return False
-        if not step_size > 0:
-            self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
-                     Fmi2Status.error)
-            return False
-        if self._bad_input is not None:
-            return self._refuse_input(current_time)
-        if step_size > self._step_limit:
-            self._warn_step(step_size)
-        self.advance(current_time, step_size)
-        self.time = current_time + step_size
-        self.update_outputs()
         # One sum tells whether any output is NaN or infinite (x - x is then NaN).
         names = self._output_attributes
         total = sum(map(getattr, repeat(self, len(names)), names))
         for getter in self._output_getters:
             total += getter()
+        if total - total != 0.0:
+            return self._refuse_output()
+        return True
+
+    def _advance_checked(self, current_time, step_size):
+        """Check the step's start and size and the inputs, then advance; False if refused."""
+        t0 = self.time
+        # one test on the hot path (no builtin calls); the reason is found in _refuse_step
+        if (self.model is None or not step_size > 0 or self._bad_input is not None
+                or not -1e-9 <= (current_time - t0) / (t0 if t0 > 1.0 else -t0 if t0 < -1.0
+                                                        else 1.0) <= 1e-9):
+            return self._refuse_step(current_time, step_size)
+        if step_size > self._step_limit:
+            self._warn_step(step_size)
+        self.advance(current_time, step_size)
+        self.time = current_time + step_size
+        self.update_outputs()
+        return True
+
+    def _refuse_step(self, current_time, step_size):
+        if self.model is None:
+            self.log(f"{self.instance_name}: doStep before initialization", Fmi2Status.error)
+        elif abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            self.log(f"{self.instance_name}: doStep start time {current_time!r} is not the "
+                     f"block's current time {self.time!r}", Fmi2Status.error)
+        elif not step_size > 0:
+            self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
+                     Fmi2Status.error)
+        else:
+            return self._refuse_input(current_time)
+        return False
+
+    # ------------------------------------------------- native layer fast path
+    def native_bind(self, values):
+        """Take the native layer's value buffer (array('d') indexed by value reference, see
+        fmus/native/fmi2_adapter.py): native_step reads the inputs from it and writes every
+        output into it, so a step is one Python call and get/set never enter Python."""
+        vr = {v.name: r for r, v in self.vars.items()}
+        self._native_buffer = values
+        self._native_inputs = {vr[n]: n for n in self._inputs}
+        held = self._output_attributes
+        self._native_held_vrs = [vr[n] for n in held]
+        self._native_held = (attrgetter(*held) if len(held) > 1 else
+                      (lambda s, g=attrgetter(held[0]): (g(s),)) if held else (lambda s: ()))
+        self._native_demand = [(vr[n], g) for n, g in self._outputs if n in self._on_demand]
+
+    def native_step(self, t, h, changed):
+        """doStep for the native layer: `changed` holds the value references of the inputs set
+        since the last call (their values are in the buffer); the outputs go to the buffer.
+        Same checks and result as do_step."""
+        values, inputs = self._native_buffer, self._native_inputs
+        for vr in changed:
+            x = values[vr]
+            if x - x != 0.0:           # NaN or infinite: refused below
+                self._bad_input = vr
+            setattr(self, inputs[vr], x)
+        if not self._advance_checked(t, h):
+            return False
+        held = self._native_held(self)
+        total = sum(held)
+        for vr, x in zip(self._native_held_vrs, held):
+            values[vr] = x
+        for vr, getter in self._native_demand:
+            x = values[vr] = getter()
+            total += x
         if total - total != 0.0:
             return self._refuse_output()
         return True

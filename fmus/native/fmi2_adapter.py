@@ -96,6 +96,14 @@ class Adapter:
                         self._refresh_getters.append((vr, var.getter))
             flags[vr] = f
         self.flags = bytes(flags)
+        # A block that offers native_step (the servo blocks' glue) steps from the buffer in
+        # one call (between steps only inputs can be set: the glue declares no tunable
+        # parameters).
+        bind = getattr(slave, "native_bind", None)
+        self._native_step = None
+        if bind is not None:
+            bind(self.values)
+            self._native_step = slave.native_step
         self._push(self._getters)
 
     # ------------------------------------------------------------ buffer
@@ -181,12 +189,22 @@ class Adapter:
 
     def do_step(self, t, h):
         try:
-            self._pull()
-            ok = self.slave.do_step(t, h)
-            self._push(self._output_getters)
+            native_step = self._native_step
+            if native_step is not None:
+                dirty = self.dirty
+                n = dirty[0]
+                changed = dirty[1:n + 1] if n else ()
+                dirty[0] = 0
+                ok = native_step(t, h, changed)
+            else:
+                self._pull()
+                ok = self.slave.do_step(t, h)
+                self._push(self._output_getters)
         except Exception as exc:
             return self._failed(exc)
-        return self._status(OK if ok or ok is None else ERROR)
+        if self.slave.log_queue:
+            return (OK if ok or ok is None else ERROR) | LOG_PENDING
+        return OK if ok or ok is None else ERROR
 
     def terminate(self):
         try:
