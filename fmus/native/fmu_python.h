@@ -27,7 +27,6 @@
 #define PY_FUNCTIONS(X) \
     X(int, Py_IsInitialized, (void)) \
     X(const char *, Py_GetVersion, (void)) \
-    X(int, _Py_IsFinalizing, (void)) \
     X(PyGILState_STATE, PyGILState_Ensure, (void)) \
     X(void, PyGILState_Release, (PyGILState_STATE)) \
     X(PyThreadState *, PyGILState_GetThisThreadState, (void)) \
@@ -82,6 +81,7 @@
 typedef struct {
     PY_FUNCTIONS(PY_MEMBER)
     PyObject *none;                 /* Py_None */
+    int (*is_finalizing)(void);     /* Py_IsFinalizing (3.13+) or _Py_IsFinalizing */
 } PyApi;
 #undef PY_MEMBER
 

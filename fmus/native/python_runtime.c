@@ -108,6 +108,9 @@ static int resolve(void *handle, char *why, size_t size, const char *where)
     PY.f_##name = (ret (*) args)sym;
     PY_FUNCTIONS(PY_RESOLVE)
 #undef PY_RESOLVE
+    PY.is_finalizing = (int (*)(void))dlsym(handle, "Py_IsFinalizing");
+    if (!PY.is_finalizing) PY.is_finalizing = (int (*)(void))dlsym(handle, "_Py_IsFinalizing");
+    if (!PY.is_finalizing) { snprintf(why, size, "%s lacks Py_IsFinalizing", where); return -1; }
     PY.none = (PyObject *)dlsym(handle, "_Py_NoneStruct");
     if (!PY.none) { snprintf(why, size, "%s lacks _Py_NoneStruct", where); return -1; }
     return 0;
@@ -234,7 +237,7 @@ int runtime_start(char *why, size_t size)
 
 int runtime_alive(void)
 {
-    return started && PY.f_Py_IsInitialized() && !PY.f__Py_IsFinalizing();
+    return started && PY.f_Py_IsInitialized() && !PY.is_finalizing();
 }
 
 void gil_take(Gil *gil)
