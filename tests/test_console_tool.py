@@ -4,15 +4,18 @@ folder, its dispatch to the modules, and --log-level showing the FMUs' own messa
 The installed-tool test builds a wheel of the checkout, installs it (no dependencies) into a new
 venv that reuses the project venv's pinned packages, and runs the console script from an empty
 folder: nothing may come from the checkout.  FMUs and package built there must be byte-identical
-to the checkout's build (both builders are deterministic) and the run must give the same CSV as
-the checkout's `python -m orchestrator run`.
+to the checkout's build (both builders are deterministic) except for the runtime file each FMU's
+native layer carries (binaries/linux64/python.cfg), which names the Python that built it: there,
+the fresh venv.  The run must give the same CSV as the checkout's `python -m orchestrator run`.
 """
 import os
 import shutil
 import subprocess
 import sys
 import sysconfig
+import io
 import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -54,6 +57,28 @@ def installed(tmp_path_factory, fmu_paths):
     return venv / "bin" / "antenna-servo", py, work
 
 
+RUNTIME_FILE = "binaries/linux64/python.cfg"
+
+
+def _members(data):
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        return {i.filename: z.read(i) for i in z.infolist()}
+
+
+def _same_build(ours, theirs, python):
+    """Archives (an FMU, or a package of FMUs) equal member by member, but for the FMUs'
+    runtime files, which must name `python` (ours) and differ only there."""
+    a, b = _members(ours), _members(theirs)
+    assert sorted(a) == sorted(b)
+    for name in a:
+        if name.endswith(".fmu"):
+            _same_build(a[name], b[name], python)
+        elif name == RUNTIME_FILE:
+            assert f"executable={python}" in a[name].decode(), a[name].decode()
+        else:
+            assert a[name] == b[name], name
+
+
 def _run(cmd, cwd, *args):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "ANTENNA_SERVO_BUILD")}
     p = subprocess.run([str(cmd), *map(str, args)], cwd=cwd, capture_output=True, text=True,
@@ -73,11 +98,12 @@ def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path)
     code, out, err = _run(tool, work, "build-fmus")
     assert code == 0, err
     for block in BLOCKS:
-        assert (work / "build/fmus" / f"{block}.fmu").read_bytes() == (FMU_DIR / f"{block}.fmu").read_bytes()
+        _same_build((work / "build/fmus" / f"{block}.fmu").read_bytes(),
+                    (FMU_DIR / f"{block}.fmu").read_bytes(), py)
     code, out, err = _run(tool, work, "build-ssp")
     assert code == 0, err
     built = work / "build/antenna_servo.ssp"
-    assert built.read_bytes() == (ROOT / "build/antenna_servo.ssp").read_bytes()
+    _same_build(built.read_bytes(), (ROOT / "build/antenna_servo.ssp").read_bytes(), py)
 
     code, out, err = _run(tool, work, "run", built, *RUN, "--csv", "out.csv", "--summary")
     assert code == 0, err
