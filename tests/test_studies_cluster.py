@@ -113,7 +113,7 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
         assert int(row["dac.bits"]) == run.values["dac.bits"]
         if run.values["motor.coulomb_friction"] == 60.0:
             assert row["status"] == "failed"
-            assert "motor" in row["message"] and "fatal" in row["message"]
+            assert "motor" in row["message"] and "returned error" in row["message"]
             assert all(math.isnan(float(row[f.name])) for f in study.figures)
             continue
         assert row["status"] == "ok" and row["message"] == ""
@@ -145,7 +145,7 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
     assert p.returncode == 1, p.stderr
     assert "6 runs: 6 already done, 0 run now" in p.stdout
     assert p.stderr.startswith("error: 2 of the runs already done had failed (first: FmuError: motor "
-                             "(motor.fmu): fmi2ExitInitializationMode returned fatal")
+                             "(motor.fmu): fmi2ExitInitializationMode returned error")
     assert "--retry-failed" in p.stderr and p.stderr.count("\n") == 1
 
 

@@ -18,6 +18,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from fmus.native import state_frame
+
 from . import physics
 
 BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
@@ -80,14 +82,15 @@ class Block:
         self.fmu.exitInitializationMode()
 
     def get_state(self):
-        """The FMU's serialized state as a dict ({"time", "inputs", "model"})."""
+        """The FMU's serialized state as a dict ({"time", "inputs", "model", ...})."""
         st = self.fmu.getFMUstate()
         data = self.fmu.serializeFMUstate(st)
         self.fmu.freeFMUstate(st)
-        return json.loads(bytes(data))
+        self._frame, payload = state_frame.unpack(data)    # the native layer's versioned frame
+        return json.loads(payload)
 
     def set_state(self, state):
-        st = self.fmu.deSerializeFMUstate(json.dumps(state).encode())
+        st = self.fmu.deSerializeFMUstate(state_frame.pack(self._frame, json.dumps(state).encode()))
         self.fmu.setFMUstate(st)
         self.fmu.freeFMUstate(st)
 

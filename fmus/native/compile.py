@@ -19,7 +19,8 @@ CFLAGS = ("-std=c11", "-O2", "-g0", "-fPIC", "-fvisibility=hidden", "-Wall", "-W
           "-Wno-unused-parameter", "-Wno-missing-field-initializers", "-Wno-format-truncation", "-Werror")
 # no Python symbol may be linked (every one is resolved at run time), and the library stays
 # mapped after dlclose: a host thread or Python object may still point into it
-LDFLAGS = ("-shared", "-Wl,--no-undefined", "-Wl,-z,nodelete", "-ldl", "-lpthread", "-lm")
+# (stripped, sources named relative to this folder: the same bytes wherever it is built)
+LDFLAGS = ("-shared", "-s", "-Wl,--no-undefined", "-Wl,-z,nodelete", "-ldl", "-lpthread", "-lm")
 
 
 class CompileError(RuntimeError):
@@ -78,10 +79,9 @@ def compile_library(out_dir):
     adapter_header(out_dir / "adapter_source.h")
     out = out_dir / "fmi2_python.so"
     cc = shlex.split(os.environ.get("CC", "gcc"))
-    cmd = [*cc, *CFLAGS, f"-I{HERE}", f"-I{HERE / 'fmi2'}", f"-I{out_dir}",
-           f"-I{sysconfig.get_paths()['include']}", *[str(HERE / s) for s in SOURCES],
-           "-o", str(out), *LDFLAGS]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    cmd = [*cc, *CFLAGS, "-I.", "-Ifmi2", f"-I{out_dir.resolve()}",
+           f"-I{sysconfig.get_paths()['include']}", *SOURCES, "-o", str(out.resolve()), *LDFLAGS]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=HERE)
     if proc.returncode != 0:
         raise CompileError(f"{' '.join(cmd)}\n{proc.stderr.strip()}")
     return out
