@@ -29,5 +29,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now
-    exit_now(main())
+    sys.exit(main())

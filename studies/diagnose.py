@@ -428,5 +428,4 @@ def main(argv=None, prog="python -m studies.diagnose"):
 
 
 if __name__ == "__main__":
-    from orchestrator.process import exit_now
-    exit_now(main())
+    sys.exit(main())
