@@ -5,7 +5,6 @@ is `python -m orchestrator run --help`); nothing is parsed twice.  Exit codes ar
 own (docs/orchestrator.md; 2 for a usage error everywhere).
 """
 import argparse
-import logging
 import os
 import sys
 from pathlib import Path
@@ -75,8 +74,8 @@ def build_parser():
                     "(Hill 1988, TDA 42-95).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     p.add_argument("--log-level", choices=LOG_LEVELS, default="warning",
-                   help="messages shown, the FMUs' own included: error, warning (default), "
-                        "info (every message an FMU logs), debug")
+                   help="messages `run` prints after the run, the FMUs' own included: error "
+                        "(none), warning (default), info or debug (every message an FMU logged)")
     p.add_argument("command", choices=COMMANDS, metavar="COMMAND", help="one of the commands below")
     p.add_argument("args", nargs=argparse.REMAINDER, help="the command's own arguments")
     return p
@@ -85,7 +84,6 @@ def build_parser():
 def main(argv=None):
     """Exit code of one command (argparse exits 2 itself on a usage error)."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
-    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s: %(name)s: %(message)s")
     rest = list(args.args)
     if args.command == "run" and "--log-level" not in rest:
         rest = ["--log-level", args.log_level, *rest]
