@@ -312,6 +312,18 @@ def _summary(system, result, args, out):
         print("  wrote " + ", ".join(files), file=out)
 
 
+def _plot_title(system, result, args):
+    """The run in one line: system, parameter set, stimuli, swaps, algorithm and step."""
+    parts = [f"{system.name}" + (f" [{args.parameter_set}]" if args.parameter_set else "")]
+    if args.input:
+        parts.append(", ".join(args.input))
+    if args.swap:
+        parts.append("swapped " + ", ".join(f"{c}={Path(f).name}" for c, f in
+                                             (s.split("=", 1) for s in args.swap)))
+    parts.append(f"{result.algorithm}, base step {result.plan.base_step * 1e3:g} ms")
+    return "; ".join(parts[:-1]) + "\n" + parts[-1]
+
+
 def _meta(system, result, inputs, status="complete", message=""):
     from .results import metadata
     return metadata(system, result, inputs, status, message)
@@ -386,8 +398,7 @@ def cmd_run(args, out):
                     print(f"info: {component}: {text}", file=sys.stderr)
     if args.plot:
         from .plot import figure_9
-        figure_9(result, args.plot, title=f"{system.name}: co-simulated response "
-                 f"({result.algorithm}, base step {result.plan.base_step * 1e3:g} ms)")
+        figure_9(result, args.plot, title=_plot_title(system, result, args))
     if args.summary or not (args.csv or args.plot or args.parquet or args.mat):
         _summary(system, result, args, out)            # a bare run still reports what it did
     return 0
