@@ -6,8 +6,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-FMU_SOURCES := $(wildcard fmus/*.py fmus/*/*.py fmus/native/*.c fmus/native/*.h fmus/native/fmi2/*.h) \
-               validation/controller_gains.json
+PKG := antenna_servo
+FMU_SOURCES := $(wildcard $(PKG)/fmus/*.py $(PKG)/fmus/*/*.py $(PKG)/fmus/native/*.c \
+                          $(PKG)/fmus/native/*.h $(PKG)/fmus/native/fmi2/*.h) \
+               $(PKG)/validation/controller_gains.json
 BLOCKS := controller dac amplifier valve motor structure
 FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
 SSP := build/antenna_servo.ssp
@@ -27,7 +29,7 @@ venv: $(STAMP)
 fmus: $(STAMP) $(FMUS)
 
 $(FMUS) &: $(FMU_SOURCES) $(STAMP)
-	$(PY) -m fmus.build --out build/fmus
+	$(PY) -m antenna_servo.fmus.build --out build/fmus
 
 test: fmus $(SSP)
 	.ci/tools.sh
@@ -37,27 +39,28 @@ clean:
 	rm -rf build results
 
 # ---- system package (ssp/) -------------------------------------------------
-SSP_SOURCES := $(wildcard ssp/*.py ssp/*.xml ssp/*.ssv ssp/*.ssd) validation/controller_gains.json
+SSP_SOURCES := $(wildcard $(PKG)/ssp/*.py $(PKG)/ssp/*.xml $(PKG)/ssp/*.ssv $(PKG)/ssp/*.ssd) \
+               $(PKG)/validation/controller_gains.json
 
 ssp: $(SSP)
 
 $(SSP): $(FMUS) $(SSP_SOURCES)
-	$(PY) -m ssp.build --fmus build/fmus --out $(SSP)
+	$(PY) -m antenna_servo.ssp.build --fmus build/fmus --out $(SSP)
 
 # ---- the paper's limit-cycle case (orchestrator/) ---------------------------
 run: $(SSP)
-	$(PY) -m orchestrator run $(SSP) --parameter-set az --stop-time 40 \
+	$(PY) -m antenna_servo.orchestrator run $(SSP) --parameter-set az --stop-time 40 \
 	    --input position_command=step:3counts@0 \
 	    --csv results/limit_cycle_az.csv --plot results/limit_cycle_az.png --summary
 
 # the same FMUs and package on pythonfmu's stock binary: the benchmarks' baseline
 STOCK_SSP := build/antenna_servo_stock.ssp
 $(STOCK_SSP): $(FMU_SOURCES) $(SSP_SOURCES) $(STAMP)
-	$(PY) -m fmus.build --binary stock --out build/fmus_stock
-	$(PY) -m ssp.build --fmus build/fmus_stock --out $@
+	$(PY) -m antenna_servo.fmus.build --binary stock --out build/fmus_stock
+	$(PY) -m antenna_servo.ssp.build --fmus build/fmus_stock --out $@
 
 bench: $(SSP) $(STOCK_SSP)
-	$(PY) -m bench
+	$(PY) -m antenna_servo.bench
 
 # many more mutated inputs than the test suite runs (SEED=n CASES=n to vary)
 fuzz: fmus
@@ -65,4 +68,4 @@ fuzz: fmus
 
 # ---- validation (validation/): cross-checks, controller design, report -------
 validate: $(SSP)
-	$(PY) -m validation --out results/validation
+	$(PY) -m antenna_servo.validation --out results/validation

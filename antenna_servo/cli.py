@@ -1,7 +1,7 @@
 """`antenna-servo [--version] [--log-level LEVEL] COMMAND [ARGS]`: dispatch to the modules.
 
 Each subcommand's arguments are parsed by the module that owns them (`antenna-servo run --help`
-is `python -m orchestrator run --help`); nothing is parsed twice.  Exit codes are the modules'
+is `python -m antenna_servo.orchestrator run --help`); nothing is parsed twice.  Exit codes are the modules'
 own (docs/orchestrator.md; 2 for a usage error everywhere).
 """
 import argparse
@@ -16,18 +16,18 @@ LOG_LEVELS = ("error", "warning", "info", "debug")
 
 
 def _fmus(argv):
-    from fmus.build import main
+    from antenna_servo.fmus.build import main
     return main(argv, prog=f"{PROG} build-fmus")
 
 
 def _ssp(argv):
-    from ssp.build import main
+    from antenna_servo.ssp.build import main
     return main(argv, prog=f"{PROG} build-ssp")
 
 
 def _orchestrator(command):
     def go(argv):
-        from orchestrator.cli import main
+        from antenna_servo.orchestrator.cli import main
         return main([command, *argv], prog=PROG)
     return go
 
@@ -35,12 +35,12 @@ def _orchestrator(command):
 def _validate(argv):
     # validation finds the built FMUs and package under ./build, as the other commands do
     os.environ.setdefault("ANTENNA_SERVO_BUILD", str(Path("build").resolve()))
-    from validation.__main__ import main
+    from antenna_servo.validation.__main__ import main
     return main(argv, prog=f"{PROG} validate")
 
 
 def _bench(argv):
-    from bench.__main__ import main
+    from antenna_servo.bench.__main__ import main
     return main(argv, prog=f"{PROG} bench")
 
 

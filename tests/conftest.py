@@ -7,7 +7,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = ROOT / "build" / "fmus"
 for sub in ("common", "controller", "amplifier", "hydraulics", "structure"):
-    sys.path.insert(0, str(ROOT / "fmus" / sub))
+    sys.path.insert(0, str(ROOT / "antenna_servo" / "fmus" / sub))
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 

@@ -267,7 +267,7 @@ class Campaign:
         return d
 
     def ssd_case(self):
-        from orchestrator.cli import main
+        from antenna_servo.orchestrator.cli import main
         text = mutate_xml(self.rng, self.ssd)
         d = self._fresh_dir()
         (self.pkg / "SystemStructure.ssd").write_bytes(text)
@@ -277,7 +277,7 @@ class Campaign:
             (self.pkg / "SystemStructure.ssd").write_text(self.ssd)
 
     def ssv_case(self):
-        from orchestrator.cli import main
+        from antenna_servo.orchestrator.cli import main
         text = mutate_xml(self.rng, self.ssv)
         d = self._fresh_dir()
         (self.pkg / "resources" / "az.ssv").write_bytes(text)
@@ -288,7 +288,7 @@ class Campaign:
             (self.pkg / "resources" / "az.ssv").write_text(self.ssv)
 
     def study_case(self):
-        from studies.cli import main
+        from antenna_servo.studies.cli import main
         d = self._fresh_dir()
         f = d / "study.toml"
         f.write_text(mutate_study(self.rng, STUDY), encoding="utf-8")
@@ -296,7 +296,7 @@ class Campaign:
                    STUDY_CODES, d)
 
     def stimulus_case(self):
-        from orchestrator.cli import main
+        from antenna_servo.orchestrator.cli import main
         d = self._fresh_dir()
         if self.rng.random() < 0.5:
             spec = mutate_stimulus(self.rng)
@@ -310,7 +310,7 @@ class Campaign:
                    ORCHESTRATOR_CODES, d)
 
     def options_case(self):
-        from orchestrator.cli import main
+        from antenna_servo.orchestrator.cli import main
         d = self._fresh_dir()
         argv = ["run", str(self.pkg), "--stop-time", "0.05", "--quiet", "--csv", "out.csv"]
         for _ in range(self.rng.randint(1, 2)):

@@ -6,7 +6,7 @@ venv that reuses the project venv's pinned packages, and runs the console script
 folder: nothing may come from the checkout.  FMUs and package built there must be byte-identical
 to the checkout's build (both builders are deterministic) except for the runtime file each FMU's
 native layer carries (binaries/linux64/python.cfg), which names the Python that built it: there,
-the fresh venv.  The run must give the same CSV as the checkout's `python -m orchestrator run`.
+the fresh venv.  The run must give the same CSV as the checkout's `python -m antenna_servo.orchestrator run`.
 """
 import os
 import shutil
@@ -88,7 +88,7 @@ def _run(cmd, cwd, *args):
 
 def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path):
     tool, py, work = installed
-    code, out, err = _run(py, work, "-c", "import orchestrator, fmus, ssp, validation; "
+    code, out, err = _run(py, work, "-c", "from antenna_servo import orchestrator, fmus, ssp, validation; "
                           "print(orchestrator.__file__, fmus.__file__, ssp.__file__)")
     assert code == 0, err
     assert str(ROOT) not in out and out.count(str(py.parents[1])) == 3
@@ -109,7 +109,7 @@ def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path)
     assert code == 0, err
     assert "step chosen: base 1 ms" in out and "peak-to-peak" in out
     ref = tmp_path / "ref.csv"
-    p = subprocess.run([sys.executable, "-m", "orchestrator", "run", built, *RUN, "--csv", ref,
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", "run", built, *RUN, "--csv", ref,
                         "--quiet"], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     rows = (work / "out.csv").read_text().splitlines()
@@ -160,16 +160,16 @@ def test_log_level_shows_the_fmus_own_messages(tmp_path, nan_source_fmu, level, 
 
 
 # ------------------------------------------------------------------ small usability points
-def _cli(*args, module="orchestrator"):
+def _cli(*args, module="antenna_servo.orchestrator"):
     p = subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     return p.returncode, p.stdout, p.stderr
 
 
 def test_bench_help_prints_help_without_benchmarking():
-    code, out, err = _cli("--help", module="bench")
+    code, out, err = _cli("--help", module="antenna_servo.bench")
     assert code == 0, err
-    assert out.startswith("usage: python -m bench") and "--only" in out and "==" not in out
+    assert out.startswith("usage: python -m antenna_servo.bench") and "--only" in out and "==" not in out
 
 
 def test_a_bare_run_prints_its_summary():
@@ -200,6 +200,6 @@ def test_messages_name_the_package_member_not_its_temporary_copy(tmp_path):
     code, _, err = _cli("check", bad)
     assert code == 4
     assert err.startswith(f"error: resources/valve.fmu in {bad}: not a valid zip archive")
-    from orchestrator.archive import cache_root
+    from antenna_servo.orchestrator.archive import cache_root
     assert str(cache_root()) not in err and "/tmp/" not in err.replace(str(tmp_path), "")
     assert err.count("\n") == 1

@@ -93,7 +93,7 @@ def test_default_gains_are_the_bundled_design(fmu_paths):
     import json
     from pathlib import Path
     from fmpy import read_model_description
-    gains = json.loads((Path(__file__).resolve().parents[1] / "validation" /
+    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "validation" /
                         "controller_gains.json").read_text())
     start = {v.name: v.start for v in read_model_description(str(fmu_paths["controller"])).modelVariables}
     assert float(start["kp"]) == gains["pid"]["kp"] and float(start["ki"]) == gains["pid"]["ki"]
@@ -128,7 +128,7 @@ def _lqg_params():
     """The designed LQG law as FMU parameters, and its Phi, Gamma, H, K, L, N."""
     import json
     from pathlib import Path
-    gains = json.loads((Path(__file__).resolve().parents[1] / "validation" /
+    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "validation" /
                         "controller_gains.json").read_text())["state_space"]
     params = {"mode": 1}
     for name in ("A", "B", "C", "D", "G", "F"):

@@ -12,8 +12,8 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
-import orchestrator
-from orchestrator.cli import main
+from antenna_servo import orchestrator
+from antenna_servo.orchestrator.cli import main
 from foreign_fmus.build import build_all
 from foreign_fmus.systems import GAIN, INTEGRATOR, package, ssd
 from fmus_for_tests.fixtures import FMU_DIR

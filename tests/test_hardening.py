@@ -21,7 +21,7 @@ PY = sys.executable
 
 
 def cli(*args, env=None, cwd=ROOT, timeout=300):
-    p = subprocess.run([PY, "-m", "orchestrator", *map(str, args)], cwd=cwd, capture_output=True,
+    p = subprocess.run([PY, "-m", "antenna_servo.orchestrator", *map(str, args)], cwd=cwd, capture_output=True,
                        text=True, env=env, timeout=timeout)
     return p.returncode, p.stdout, p.stderr
 
@@ -44,7 +44,7 @@ def test_no_command_leaves_anything_in_the_temp_directory(ssp_file, tmp_path):
                 cli("check", tmp_path / "missing.ssp", env=env)]
     assert [c for c, _, _ in outcomes] == [0, 0, 0, 10, 3]
     # a killed run
-    p = subprocess.Popen([PY, "-m", "orchestrator", "run", ssp_file, "--stop-time", "100",
+    p = subprocess.Popen([PY, "-m", "antenna_servo.orchestrator", "run", ssp_file, "--stop-time", "100",
                           "--quiet", "--csv", tmp_path / "k.csv"], cwd=ROOT, env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _wait_for_rows(tmp_path / "k.csv.partial")
@@ -69,7 +69,7 @@ def _wait_for_rows(path, rows=3, limit=120):
 
 
 def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
-    from orchestrator import archive
+    from antenna_servo.orchestrator import archive
     monkeypatch.setattr(archive, "_ROOT", tmp_path)
     monkeypatch.setattr(archive, "_CACHE", {})
     monkeypatch.setenv("ANTENNA_SERVO_CACHE_MAX_MB", "1")
@@ -102,7 +102,7 @@ def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
     ("--max-memory", "nan", 2, "--max-memory"),
 ])
 def test_bad_numbers_in_run_options(package, tmp_path, option, value, code, words):
-    from orchestrator.cli import main
+    from antenna_servo.orchestrator.cli import main
     import contextlib
     import io
     err = io.StringIO()
@@ -124,7 +124,7 @@ def test_bad_step_constraints_are_refused_by_name(package, param, value, code):
 
 
 def test_plan_is_bounded_for_huge_limits():
-    from orchestrator import steps
+    from antenna_servo.orchestrator import steps
     t0 = time.process_time()
     plan = steps.negotiate({"c": ("sampled", 0.05, "p"), "s": ("continuous", 1e6, "m")})
     assert plan.blocks["s"].factor == 1 and time.process_time() - t0 < 1.0
@@ -147,7 +147,7 @@ def test_a_long_run_without_a_file_is_refused_up_front_with_an_estimate(package)
 
 
 def test_rows_kept_in_memory_stay_within_the_limit(package, tmp_path):
-    import orchestrator
+    from antenna_servo import orchestrator
     system = orchestrator.load(package, parameter_set="az")
     # a 3 s run at 1 ms rows needs ~3000 rows; a 0.05 MiB limit keeps only the last ones
     result = system.run(stop_time=3.0, output_interval=0.001, csv=tmp_path / "all.csv",
@@ -164,7 +164,7 @@ def test_rows_kept_in_memory_stay_within_the_limit(package, tmp_path):
 
 
 def test_row_buffer_grows_and_rings():
-    from orchestrator.observers import RowBuffer
+    from antenna_servo.orchestrator.observers import RowBuffer
     b = RowBuffer(2)
     for i in range(10000):
         b.append(i * 0.1, [i, -i])
@@ -180,7 +180,7 @@ def test_row_buffer_grows_and_rings():
 # ---------------------------------------------------------------------- outputs
 def test_two_runs_never_splice_one_csv(package, tmp_path):
     out = tmp_path / "same.csv"
-    first = subprocess.Popen([PY, "-m", "orchestrator", "run", package, "--stop-time", "30",
+    first = subprocess.Popen([PY, "-m", "antenna_servo.orchestrator", "run", package, "--stop-time", "30",
                               "--quiet", "--csv", out], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(out.with_name("same.csv.partial"))
     code, _, err = cli("run", package, "--stop-time", "1", "--quiet", "--csv", out)
@@ -208,7 +208,7 @@ def test_bad_output_paths_are_refused_before_the_run(package, tmp_path, option, 
 
 def test_ctrl_c_keeps_the_csv_blames_nobody_and_exits_130(package, tmp_path):
     out = tmp_path / "i.csv"
-    p = subprocess.Popen([PY, "-m", "orchestrator", "run", package, "--stop-time", "100",
+    p = subprocess.Popen([PY, "-m", "antenna_servo.orchestrator", "run", package, "--stop-time", "100",
                           "--quiet", "--csv", out], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(out.with_name("i.csv.partial"), rows=50)
     p.send_signal(signal.SIGINT)
@@ -229,7 +229,7 @@ def test_timeout_stops_the_run_and_keeps_its_rows(package, tmp_path):
 
 
 def test_guard_gives_up_on_a_call_that_never_returns():
-    from orchestrator import guard
+    from antenna_servo.orchestrator import guard
     hung = []
     g = guard.RunGuard(timeout=0.2, on_hang=hung.append)
     old = guard.HANG_GRACE_S
@@ -251,7 +251,7 @@ def _zip(path, entries, method=zipfile.ZIP_DEFLATED):
 
 
 def test_zip_bombs_bad_names_and_methods_are_refused(tmp_path):
-    from orchestrator import archive, errors
+    from antenna_servo.orchestrator import archive, errors
     bomb = _zip(tmp_path / "bomb.ssp", {"SystemStructure.ssd": b"\0" * (50 << 20)})
     with pytest.raises(errors.UnsafeArchiveError, match="zip bomb"):
         archive.safe_extract(bomb, tmp_path / "b")
@@ -330,7 +330,7 @@ stop_time = 0.1
 def test_study_files_are_bounded_and_names_stay_inside(package, tmp_path, name, bits, mc, words):
     f = _study(tmp_path, STUDY.format(name=name, bits=bits, mc=mc))
     t0 = time.perf_counter()
-    p = subprocess.run([PY, "-m", "studies", package, "--study", f, "--check"], cwd=tmp_path,
+    p = subprocess.run([PY, "-m", "antenna_servo.studies", package, "--study", f, "--check"], cwd=tmp_path,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and one_error_line(p.stderr) and words in p.stderr, p.stderr
     assert time.perf_counter() - t0 < 60 and not (tmp_path / "results").exists()
@@ -355,7 +355,7 @@ def test_a_study_leaves_the_temp_directory_as_it_found_it(ssp_file, tmp_path):
     f = _study(tmp_path, '[study]\nname = "tidy"\nparameter_set = "az"\nstop_time = 0.2\n'
                          '[grid]\n"dac.bits" = [0, 12]\n')     # bits = 0: a failed run
     env = dict(os.environ, TMPDIR=str(tmp), ANTENNA_SERVO_CACHE=str(tmp_path / "cache" / "a"))
-    p = subprocess.run([PY, "-m", "studies", ssp_file, "--study", f, "--out", tmp_path / "out",
+    p = subprocess.run([PY, "-m", "antenna_servo.studies", ssp_file, "--study", f, "--out", tmp_path / "out",
                         "--workers", "1", "--no-plot"], cwd=ROOT, env=env, capture_output=True,
                        text=True, timeout=300)
     assert p.returncode == 1 and "1 ok, 1 failed" in p.stdout, p.stderr

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from orchestrator import errors
+from antenna_servo.orchestrator import errors
 from fmus_for_tests.fixtures import ROOT, package, ssp_file, system  # noqa: F401
 from test_orchestrator_holds import (RATE_LOOP, V_STEP, linear_step_response, rate_loop,  # noqa: F401
                                      run_cli)
@@ -68,7 +68,7 @@ def test_error_controlled_run_meets_its_tolerance_on_the_rate_loop(rate_loop):
     """Linear rate loop against the independent linear model: the tighter the tolerance, the
     smaller the error, and a tolerance at half the 1 ms zero-order hold's largest defects (the
     estimate of the same quantity) gives no more than that step's error."""
-    import orchestrator
+    from antenna_servo import orchestrator
     system = orchestrator.load(rate_loop, parameters={"motor.coulomb_friction": 0.0,
                                                       "motor.static_friction": 0.0})
     fixed = system.run(stop_time=0.3, inputs={"rate_command_voltage": f"step:{V_STEP}@0"},

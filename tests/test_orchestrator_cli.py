@@ -5,14 +5,14 @@ import sys
 import numpy as np
 import pytest
 
-import orchestrator
-from orchestrator import errors
-from orchestrator.cli import main
+from antenna_servo import orchestrator
+from antenna_servo.orchestrator import errors
+from antenna_servo.orchestrator.cli import main
 from fmus_for_tests.fixtures import ROOT, package, ssp_file, system, valve_variant  # noqa: F401
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=ROOT,
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", *map(str, args)], cwd=ROOT,
                        capture_output=True, text=True)
     return p.returncode, p.stdout, p.stderr
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-import orchestrator
-from orchestrator import errors, holds
-from validation import linear_model
+from antenna_servo import orchestrator
+from antenna_servo.orchestrator import errors, holds
+from antenna_servo.validation import linear_model
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, _need_fmus, package, ssp_file  # noqa: F401
 from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package, zip_package
 
@@ -19,7 +19,7 @@ V_STEP = 0.005     # V on the rate command: below the limiter's slewing threshol
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=ROOT,
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", *map(str, args)], cwd=ROOT,
                        capture_output=True, text=True)
     return p.returncode, p.stdout, p.stderr
 
@@ -135,7 +135,7 @@ def test_holds_on_the_limit_cycle_against_the_reference():
     monolithic reference computed here: zoh converges at first order, foh and soh at second,
     and foh at 2.5 ms beats zoh at 1 ms with 2.5 times fewer steps."""
     _need_fmus()
-    from validation import hold_study
+    from antenna_servo.validation import hold_study
     stop = 8.0
     ref = hold_study.reference(stop)
 

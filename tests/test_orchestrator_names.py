@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from orchestrator import errors
+from antenna_servo.orchestrator import errors
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, _need_fmus
 from fmus_for_tests.ssp_text import (CONNECTIONS, SYSTEM_CONNECTORS, ssd_text, write_package,
                                      zip_package)
@@ -22,7 +22,7 @@ TORQUE = 37.5           # ft.lbf, the constant disturbance
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=ROOT,
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", *map(str, args)], cwd=ROOT,
                        capture_output=True, text=True)
     return p.returncode, p.stdout, p.stderr
 

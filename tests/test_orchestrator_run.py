@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-import orchestrator
-from orchestrator import errors
+from antenna_servo import orchestrator
+from antenna_servo.orchestrator import errors
 from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu, package, ssp_file, system  # noqa: F401
 from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
 
@@ -198,7 +198,7 @@ def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode,
 
 def test_keep_bounds_the_rows_in_memory_and_they_equal_the_full_run():
     """keep=S holds only the last S seconds (a ring buffer), equal to the tail of a full run."""
-    import orchestrator
+    from antenna_servo import orchestrator
     from conftest import ROOT
     ssp = ROOT / "build" / "antenna_servo.ssp"
     system = orchestrator.load(ssp)

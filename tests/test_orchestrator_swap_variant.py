@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-import orchestrator
+from antenna_servo import orchestrator
 from conftest import ROOT
 
 SSP = ROOT / "build" / "antenna_servo.ssp"

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import orchestrator
-from studies import load_study, run_study
-from studies.figures import extract
+from antenna_servo import orchestrator
+from antenna_servo.studies import load_study, run_study
+from antenna_servo.studies.figures import extract
 
 distributed = pytest.importorskip("distributed")
 from distributed import Client, LocalCluster  # noqa: E402
@@ -140,7 +140,7 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
     assert (out / "summary.png").stat().st_size > 0
 
     # resuming: nothing is left to run, but the stored failures are reported, not exit 0
-    p = subprocess.run([sys.executable, "-m", "studies", str(SSP), "--study", str(path), "--out",
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study", str(path), "--out",
                         str(out), "--no-plot"], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 1, p.stderr
     assert "6 runs: 6 already done, 0 run now" in p.stdout
@@ -152,7 +152,7 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
 def test_check_refuses_a_stimulus_in_a_wrong_unit(tmp_path):
     path = study_file(tmp_path, '[grid]\n"valve.hysteresis" = [0.0]\n', name="unit")
     path.write_text(path.read_text().replace("step:3counts@0", "step:3psi@0"))
-    p = subprocess.run([sys.executable, "-m", "studies", str(SSP), "--study", str(path), "--check"],
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study", str(path), "--check"],
                        cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 2
     assert p.stderr == (f"error: {path}: stimulus.position_command = 'step:3psi@0': unit 'psi' "
@@ -167,7 +167,7 @@ def test_killed_study_resumes_without_rerunning_finished_runs(tmp_path, cluster)
     study = load_study(path)
     out = tmp_path / "out"
     address = cluster.scheduler_address
-    proc = subprocess.Popen([sys.executable, "-m", "studies", str(SSP), "--study", str(path),
+    proc = subprocess.Popen([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study", str(path),
                              "--scheduler", address, "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
@@ -268,9 +268,9 @@ def test_the_monte_carlo_example_runs_long_enough_for_its_figures():
     """Sample 10 of studies/examples/montecarlo.toml has the longest limit-cycle period of its
     20 samples (5.06 s, measured): at the example's stop time its default figures all exist;
     the same run's first 20 s (the example's former length) give no period."""
-    from studies import worker
-    from studies.figures import metric
-    study = load_study(ROOT / "studies" / "examples" / "montecarlo.toml")
+    from antenna_servo.studies import worker
+    from antenna_servo.studies.figures import metric
+    study = load_study(ROOT / "antenna_servo" / "studies" / "examples" / "montecarlo.toml")
     run = next(r for r in study.runs() if r.sample == 10)
     out = worker.simulate(SSP.read_bytes(), study.experiment(), run.values, study.figures)
     assert out["status"] == "ok", out["message"]

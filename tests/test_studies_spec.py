@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from studies import StudyError, check_against_system, load_study, main
-from studies.spec import draw, run_key
+from antenna_servo.studies import StudyError, check_against_system, load_study, main
+from antenna_servo.studies.spec import draw, run_key
 
 ROOT = Path(__file__).resolve().parents[1]
 SSP = ROOT / "build" / "antenna_servo.ssp"
-EXAMPLES = ROOT / "studies" / "examples"
+EXAMPLES = ROOT / "antenna_servo" / "studies" / "examples"
 
 BASE = """
 [study]
@@ -168,7 +168,7 @@ def test_examples_are_valid_and_checked(capsys):
 
 def test_command_line_bad_study_is_one_line_and_nonzero(tmp_path):
     bad = write(tmp_path, BASE + '[grid]\n"valve.hysteresis" = "lots"\n')
-    p = subprocess.run([sys.executable, "-m", "studies", str(SSP), "--study", str(bad)],
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study", str(bad)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()

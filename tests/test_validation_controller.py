@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from validation import (controller_design, controller_performance, linear_model, metrics,
+from antenna_servo.validation import (controller_design, controller_performance, linear_model, metrics,
                         position_loop, reference_model)
-from validation.physics import module
+from antenna_servo.validation.physics import module
 
 
 def test_gains_file_is_what_the_design_script_produces(tmp_path):

@@ -3,8 +3,8 @@ the alidade sensitivity, and the EL limit cycle through the FMUs."""
 import numpy as np
 import pytest
 
-from validation import cases, cosim_loop, elevation, limit_cycle, linear_model, metrics
-from validation.physics import axis_parameters, module
+from antenna_servo.validation import cases, cosim_loop, elevation, limit_cycle, linear_model, metrics
+from antenna_servo.validation.physics import axis_parameters, module
 
 
 def test_appendix_formulas_reproduce_the_papers_azimuth_numbers():

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from validation import cases, linear_model, linearize_fmus, reference_model
+from antenna_servo.validation import cases, linear_model, linearize_fmus, reference_model
 
 
 @pytest.fixture(scope="module")

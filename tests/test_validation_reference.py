@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from validation import cases, convergence, cosim_loop, limit_cycle, metrics, reference_model
+from antenna_servo.validation import cases, convergence, cosim_loop, limit_cycle, metrics, reference_model
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from validation import linear_model, linearize_fmus, zeros
+from antenna_servo.validation import linear_model, linearize_fmus, zeros
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Hardware-tuned variants made without editing fmus/build.py (python -m fmus.variant), checked
+"""Hardware-tuned variants made without editing fmus/build.py (python -m antenna_servo.fmus.variant), checked
 against the original's interface, and swapped in with renamed ports and converted units."""
 import json
 import math
@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-import orchestrator
+from antenna_servo import orchestrator
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, ssp_file, package  # noqa: F401
 
 PY = sys.executable
@@ -16,7 +16,7 @@ STEP = {"position_command": "step:3counts@0"}
 
 
 def variant(*args):
-    p = subprocess.run([PY, "-m", "fmus.variant", *map(str, args)], cwd=ROOT, capture_output=True,
+    p = subprocess.run([PY, "-m", "antenna_servo.fmus.variant", *map(str, args)], cwd=ROOT, capture_output=True,
                        text=True, timeout=300)
     return p.returncode, p.stdout, p.stderr
 
@@ -57,7 +57,7 @@ def test_bad_tables_are_refused_in_one_line(tmp_path, text, words):
 
 def _renamed_valve(folder):
     """A copy of the valve whose output `flow` is called `q`, under module names of its own."""
-    src = ROOT / "fmus" / "hydraulics"
+    src = ROOT / "antenna_servo" / "fmus" / "hydraulics"
     script = (src / "valve.py").read_text()
     renamed = script.replace("from valve_flow import", "from my_valve_flow import")
     renamed = renamed.replace('self.output("flow"', 'self.output("q"').replace("self.flow =", "self.q =")
@@ -94,7 +94,7 @@ def test_a_swapped_block_with_another_compatible_unit_is_converted(tmp_path):
     """A DAC variant that takes its rate command in rad/s (and converts it back to deg/s
     itself): swapped into the servo, the master converts deg/s -> rad/s on its input link, so
     the run equals the original."""
-    src = ROOT / "fmus" / "controller"
+    src = ROOT / "antenna_servo" / "fmus" / "controller"
     script = (src / "dac.py").read_text()
     new = script.replace("from dac_quantizer import", "from dac_rad_quantizer import")
     new = new.replace('self.input("rate_command", 0.0, "deg/s"', 'self.input("rate_command", 0.0, "rad/s"')

@@ -34,14 +34,14 @@ def ssp_file(package, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def system(ssp_file):
-    import orchestrator
+    from antenna_servo import orchestrator
     return orchestrator.load(ssp_file, parameter_set="az")
 
 
 def build_test_fmu(script, out_file, prefix, modules=()):
     """Build with fmus/build.py in a separate process: pythonfmu's builder imports the
     script, which must not leave a module of that name in the test process."""
-    code = ("import sys, json; from fmus.build import build_fmu; a = json.loads(sys.argv[1]); "
+    code = ("import sys, json; from antenna_servo.fmus.build import build_fmu; a = json.loads(sys.argv[1]); "
             "build_fmu(a['script'], a['modules'], a['out'], a['prefix'])")
     import json
     import subprocess
@@ -62,7 +62,7 @@ def valve_variant(folder, name, rename_output=None, flow_gain=None, unit=None):
     optionally with an output renamed, another default flow gain, or another input unit."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    src = ROOT / "fmus" / "hydraulics"
+    src = ROOT / "antenna_servo" / "fmus" / "hydraulics"
     script = (src / "valve.py").read_text().replace("from valve_flow import", f"from {name}_flow import")
     physics = (src / "valve_flow.py").read_text()
     if rename_output:

@@ -1,0 +1,35 @@
+"""`make bench`: every benchmark of the project, one after another (figures, not assertions)."""
+import argparse
+import sys
+
+from antenna_servo.bench import accuracy, engines, fmu_step_cost, sweep
+
+PARTS = ("steps", "engines", "studies", "accuracy")
+
+
+def main(argv=None, prog="python -m antenna_servo.bench"):
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.split(":", 1)[1].strip())
+    p.add_argument("--fmus", default="build/fmus", help="folder of the built FMUs (default build/fmus)")
+    p.add_argument("--ssp", default="build/antenna_servo.ssp",
+                   help="the system package (default build/antenna_servo.ssp)")
+    p.add_argument("--only", choices=PARTS, action="append",
+                   help="run only this part (repeatable): steps = per-block FMU step cost, "
+                        "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
+                        "accuracy = holds and error-controlled step against the reference")
+    args = p.parse_args(argv)
+    parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
+             ("engines", "Orchestrator against libcosim, ecos and fmpy",
+              lambda: engines.main(["--ssp", args.ssp])),
+             ("studies", "Studies on Dask", lambda: sweep.main(["--ssp", args.ssp])),
+             ("accuracy", "Accuracy per cost: holds and error-controlled step",
+              lambda: accuracy.main(["--ssp", args.ssp])))
+    for key, title, run in parts:
+        if args.only and key not in args.only:
+            continue
+        print(f"\n== {title}", flush=True)
+        run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

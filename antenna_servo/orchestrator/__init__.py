@@ -1,0 +1,14 @@
+"""Co-simulation master for SSP systems of FMI 2.0 co-simulation FMUs.
+
+Python API (the command line, `python -m antenna_servo.orchestrator`, is a thin layer over it):
+
+    system = orchestrator.load(path, parameter_set=None, swaps=None, parameters=None)
+    system.plan(step=None)                 # the negotiated schedule
+    result = system.run(stop_time, inputs=..., algorithm="gauss-seidel", csv=...)
+
+See system.py for the arguments, docs/orchestrator.md for the conventions.
+"""
+from .errors import OrchestratorError
+from .system import Result, System, load
+
+__all__ = ["load", "System", "Result", "OrchestratorError"]

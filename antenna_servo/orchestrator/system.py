@@ -1,0 +1,1060 @@
+"""The Python API: load a system, plan its schedule, run it.
+
+    from antenna_servo import orchestrator
+    system = orchestrator.load("build/antenna_servo.ssp", parameter_set="az",
+                               swaps={"valve": "variant.fmu"})
+    result = system.run(stop_time=40, inputs={"position_command": "step:3counts@0"},
+                        csv="out.csv")
+    result["pressure"]          # a system output, numpy array over result.time
+    result["motor.pressure"]    # a component variable
+
+A System can run many times in one process; each run instantiates its FMUs
+and frees them at the end (the FMU files are extracted once per process).
+"""
+import dataclasses
+import fnmatch
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import holds as holds_mod
+from . import ssp, steps
+from .algorithm import Engine, Link, SimulationEnded
+from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
+                     MismatchError, OptionError, OrchestratorError, StepError, StimulusError,
+                     UnknownReferenceError, UnsupportedError)
+from .graph import break_undeclared_loops, component_order, cycle_text
+from .guard import RunGuard
+from .observers import CsvRecorder, ProgressBar, RowBuffer
+from .runtime import Instance, read_fmu
+from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+#: variable types a run can record (Booleans as 0/1)
+RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
+                     "calculatedParameter": "calculatedParameter"}
+
+
+@dataclass
+class CouplingDefect:
+    """Largest coupling defect of one connection over a run (units of its destination)."""
+    label: str
+    destination_kind: str          # the destination block's step-constraint kind
+    max_defect: float
+    peak: float                    # largest |value| carried
+    unit: str
+    checked: bool                  # held inputs of continuous blocks are checked against the tolerance
+
+    @property
+    def relative(self):
+        return self.max_defect / self.peak if self.peak > 0 else 0.0
+
+
+@dataclass
+class Result:
+    """Recorded signals and run statistics.  Index with a column name ('comp.var') or a
+    system output connector name; `time` is in s."""
+    time: np.ndarray
+    columns: list
+    data: np.ndarray
+    plan: object
+    algorithm: str
+    start_time: float
+    stop_time: float
+    aliases: dict = field(default_factory=dict)   # system output -> (column, factor, offset)
+    units: dict = field(default_factory=dict)     # column or output -> unit
+    wall_time: float = 0.0
+    coupling: list = field(default_factory=list)
+    coupling_tolerance: float = 0.0
+    warnings: list = field(default_factory=list)
+    messages: dict = field(default_factory=dict)  # component -> [(status, message)]
+    step_check: object = None
+    step_stats: object = None    # adaptive.StepStats of an error-controlled run, else None
+    overruns: int = 0
+    max_lateness: float = 0.0
+    complete: bool = False
+    csv_path: object = None
+    fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
+    ended_by: object = None      # the component that ended the simulation itself, if one did
+
+    @property
+    def master_overhead(self):
+        """Fraction of the run's wall time spent outside FMU calls (timing=True), else None."""
+        if self.fmu_time is None or self.wall_time <= 0:
+            return None
+        return max(0.0, 1.0 - self.fmu_time / self.wall_time)
+
+    def __getitem__(self, name):
+        if name in self.aliases:
+            col, f, o = self.aliases[name]
+            return self.data[:, self.columns.index(col)] * f + o
+        if name in self.columns:
+            return self.data[:, self.columns.index(name)]
+        raise KeyError(f"no recorded signal '{name}' (columns: {', '.join(self.columns)})")
+
+    @property
+    def simulated_time(self):
+        return (self.time[-1] - self.start_time) if len(self.time) else 0.0
+
+    @property
+    def realtime_factor(self):
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def to_dataframe(self):
+        """The kept rows as a pandas DataFrame indexed by time (units in .attrs['units'])."""
+        from .results import to_dataframe
+        return to_dataframe(self)
+
+    def write_parquet(self, path, meta=None):
+        from .results import write_parquet
+        return write_parquet(self, path, meta)
+
+    def write_mat(self, path):
+        from .results import write_mat
+        return write_mat(self, path)
+
+    def coupling_warnings(self):
+        return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
+
+
+class TickStimulus:
+    """A system input's values on the tick grid, computed a chunk of ticks at a time.
+
+    The generated loop reads `S[k]`; only the current chunk is held, so memory does not grow
+    with the length of the run.  The grid is start + k * base (base a Fraction, in s).
+    """
+
+    CHUNK = 1 << 15
+
+    def __init__(self, name, stimuli, start, base):
+        self.name, self.stimuli = name, list(stimuli)
+        self.start, self.num, self.den = start, base.numerator, base.denominator
+        self.lo, self.values = 0, []
+
+    def times(self, k0, k1):
+        return self.start + (np.arange(k0, k1) * self.num) / self.den
+
+    def __getitem__(self, k):
+        i = k - self.lo
+        if 0 <= i < len(self.values):
+            return self.values[i]
+        self.lo = k
+        t = self.times(k, k + self.CHUNK)
+        total = np.zeros_like(t)
+        for stim, spec in self.stimuli:
+            values = np.broadcast_to(np.asarray(stim(t), dtype=float), t.shape)
+            if not np.all(np.isfinite(values)):
+                bad = t[~np.isfinite(values)][0]
+                raise StimulusError(f"--input {self.name}={spec}: non-finite value at t={bad:.6g} s")
+            total = total + values
+        self.values = total.tolist()
+        return self.values[0]
+
+
+class System:
+    """A loaded, checked system (see module docstring)."""
+
+    def __init__(self, spec, swaps, extra_parameters):
+        self.spec = spec
+        self.name = spec.name
+        self.swaps = dict(swaps or {})
+        self.components = list(spec.components)
+        self.infos = {}
+        self.unit_conversions = {}   # (component, connector) -> (system unit, swapped FMU's unit)
+        for name, comp in spec.components.items():
+            try:
+                found = Path(comp.source).is_file()
+            except OSError as exc:      # e.g. a name longer than the file system allows
+                raise FileMissingError(f"{spec.ssd_file}: component '{name}' source: "
+                                       f"{exc.strerror or exc}") from None
+            if not found:
+                raise FileMissingError(f"{spec.ssd_file}: component '{name}' source "
+                                       f"{comp.source}: file not found")
+            self.infos[name] = read_fmu(comp.source)
+        self.load_notes = []
+        for name, comp in spec.components.items():
+            problems = self._interface_problems(comp, self.infos[name], name in self.swaps)
+            if problems:
+                what = (f"{name}: swapped FMU {comp.source} does not match the SSD connectors"
+                        if name in self.swaps else f"{spec.ssd_file}: component '{name}' ({comp.source.name}) "
+                        "does not match its FMU")
+                raise MismatchError(f"{what}: " + "; ".join(problems))
+        self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
+        self._resolve_connections()
+        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
+        self.parameters = self._resolve_parameters(extra_parameters or {})
+        self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
+        internal = [l for l in self.links if l.src is not None]
+        pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in internal]
+        declared = {n: self.infos[n].declared for n in self.components}
+        # Gauss-Seidel: a loop closed only through undeclared dependencies is run with a
+        # one-step delay on one link per loop (named in `check`); true loops need Jacobi.
+        cut, loop = break_undeclared_loops(pairs, self.feedthrough, declared)
+        self.delayed_links = [internal[i].label for i in cut]
+        self.algebraic_loop = None if loop is None else cycle_text(loop)
+        kept = [p for i, p in enumerate(pairs) if i not in cut]
+        self.order, _ = component_order(self.components, kept, self.feedthrough)
+        self.constraints = {n: self._constraint(n) for n in self.components}
+
+    # ------------------------------------------------------------------ checks
+    def _unit(self, comp, name):
+        """Unit object for unit `name` as seen from component `comp` (None = system)."""
+        if name is None:
+            return None
+        if comp is not None:
+            u = self.infos[comp].units.get(name)
+            if u is not None:
+                return u
+        return self.spec.units.get(name)
+
+    def _interface_problems(self, comp, info, swapped=False):
+        """What differs between the SSD's connectors and the FMU.
+
+        A swapped-in variant must match every input and output; it may have parameters of its
+        own instead of the original's (a different structure), so a parameter connector it lacks
+        is not a mismatch: values bound to it are skipped, with a note.
+        """
+        problems = []
+        for c in comp.connectors.values():
+            v = info.variables.get(c.name)
+            if v is None and swapped and c.kind == "parameter":
+                continue
+            if v is None:
+                problems.append(f"connector '{c.name}': no such variable in the FMU")
+                continue
+            if c.kind == "inout" or KIND_OF_CAUSALITY.get(c.kind) != v.causality:
+                problems.append(f"connector '{c.name}': kind {c.kind} but the FMU's causality is {v.causality}")
+            if c.type is not None and c.type != v.type:
+                problems.append(f"connector '{c.name}': type {c.type} but the FMU's is {v.type}")
+            if c.unit is not None and c.unit != v.unit:
+                a, b = self.spec.units.get(c.unit), info.units.get(v.unit) if v.unit else None
+                if swapped and a is not None and b is not None and a.compatible(b) and \
+                        not a.same(b) and v.type == "Real":
+                    # a swapped block with another but compatible unit: converted on its links
+                    self.unit_conversions[(comp.name, c.name)] = (a, b)
+                    self.load_notes.append(f"{comp.name}: swapped FMU's '{c.name}' is in {v.unit}, "
+                                           f"the system's in {c.unit}: converted")
+                elif v.unit is None or a is None or b is None or not a.same(b):
+                    problems.append(f"connector '{c.name}': unit {c.unit} but the FMU's is {v.unit or 'none'}")
+        return problems
+
+    def _convert_for_swap(self, src, dst, factor, offset):
+        """(factor, offset) of a link dst = factor * src + offset, extended by the unit
+        conversions of swapped blocks at either end (system unit <-> the FMU's own)."""
+        conv = self.unit_conversions.get(src)
+        if conv is not None:          # the swapped FMU's output, in its unit -> the system's
+            fmu_u, sys_u = conv[1], conv[0]
+            a = fmu_u.convert(1.0, sys_u) - fmu_u.convert(0.0, sys_u)
+            b = fmu_u.convert(0.0, sys_u)
+            factor, offset = factor * a, factor * b + offset
+        conv = self.unit_conversions.get(dst)
+        if conv is not None:          # the system's unit -> the swapped FMU's input unit
+            sys_u, fmu_u = conv
+            a = sys_u.convert(1.0, fmu_u) - sys_u.convert(0.0, fmu_u)
+            b = sys_u.convert(0.0, fmu_u)
+            factor, offset = a * factor, a * offset + b
+        return factor, offset
+
+    def _effective_unit(self, element, connector):
+        if element is None:
+            c = self.spec.connectors[connector]
+            if c.unit:
+                return c.unit
+            for conn in self.spec.connections:   # from what it is connected to
+                for a, b, x, y in ((conn.start_element, conn.start_connector, conn.end_element, conn.end_connector),
+                                   (conn.end_element, conn.end_connector, conn.start_element, conn.start_connector)):
+                    if a is None and b == connector and x is not None:
+                        return self.infos[x].variables[y].unit
+            return None
+        c = self.spec.components[element].connectors[connector]
+        return c.unit or self.infos[element].variables[connector].unit
+
+    def _kind(self, element, connector):
+        if element is None:
+            return self.spec.connectors[connector].kind
+        return self.spec.components[element].connectors[connector].kind
+
+    def _type(self, element, connector):
+        if element is None:
+            return self.spec.connectors[connector].type or "Real"
+        return self.infos[element].variables[connector].type
+
+    def _resolve_connections(self):
+        where = self.spec.ssd_file
+        fed = {}
+        for conn in self.spec.connections:
+            a = (conn.start_element, conn.start_connector)
+            b = (conn.end_element, conn.end_connector)
+            ka, kb = self._kind(*a), self._kind(*b)
+            if "parameter" in ka.lower() or "parameter" in kb.lower():
+                raise UnsupportedError(f"{where}: connection {conn.label}: parameter connections "
+                                       "are not supported")
+            # direction: component-to-component output -> input; system input -> component input;
+            # component output -> system output (SSP: start/end do not imply direction)
+            if a[0] is not None and b[0] is not None:
+                if (ka, kb) == ("input", "output"):
+                    a, b = b, a
+                elif (ka, kb) != ("output", "input"):
+                    raise MismatchError(f"{where}: connection {conn.label}: connects a {ka} to a {kb}; "
+                                        "one end must be an output and the other an input")
+            elif a[0] is None and b[0] is None:
+                raise UnsupportedError(f"{where}: connection {conn.label}: system-to-system "
+                                       "connections are not supported")
+            else:
+                sys_end, comp_end = (a, b) if a[0] is None else (b, a)
+                ks, kc = self._kind(*sys_end), self._kind(*comp_end)
+                if ks != kc:
+                    raise MismatchError(f"{where}: connection {conn.label}: system connector is "
+                                        f"{ks} but component connector is {kc}")
+                a, b = (sys_end, comp_end) if ks == "input" else (comp_end, sys_end)
+            ta, tb = self._type(*a), self._type(*b)
+            if ta != tb:
+                raise MismatchError(f"{where}: connection {conn.label}: type {ta} -> {tb}")
+            if ta not in ("Real", "Integer", "Boolean", "Enumeration"):
+                raise UnsupportedError(f"{where}: connection {conn.label}: {ta} connections "
+                                       "are not supported (Real, Integer, Boolean, Enumeration)")
+            tr = conn.transformation
+            if ta != "Real" and tr is not None:
+                raise UnsupportedError(f"{where}: connection {conn.label}: a linear transformation "
+                                       f"on a {ta} connection (SSP 1.0 applies them to Reals)")
+            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if ta == "Real" else (None, None)
+            if ta == "Real" and (ua is None) != (ub is None) and tr is None:
+                # one end declares no unit at all (common in third-party FMUs): FMI reads
+                # that as "unknown", so it cannot be checked; say so rather than refuse
+                self.load_notes.append(f"connection {conn.label}: no unit on the "
+                                       f"{'start' if ua is None else 'end'} side, so the unit "
+                                       f"{ua or ub} is not checked")
+            elif ua != ub and tr is None:
+                Ua, Ub = self._unit(a[0], ua), self._unit(b[0], ub)
+                if Ua is None or Ub is None or not Ua.same(Ub):
+                    hint = (f"; add an ssc:LinearTransformation factor="
+                            f"{Ua.convert(1.0, Ub) - Ua.convert(0.0, Ub):.10g} to convert"
+                            if Ua is not None and Ub is not None and Ua.compatible(Ub) else
+                            " (incompatible dimensions)")
+                    raise MismatchError(f"{where}: connection {conn.label}: unit {ua or 'none'} -> "
+                                        f"{ub or 'none'}{hint}")
+            factor, offset = (tr.factor, tr.offset) if tr else (1.0, 0.0)
+            factor, offset = self._convert_for_swap(a, b, factor, offset)
+            if b[0] is None:       # component output -> system output
+                self.system_outputs[b[1]] = (a[0], a[1], factor, offset, ub)
+                self.output_aliases[b[1]] = (f"{a[0]}.{a[1]}", factor, offset)
+                continue
+            key = b
+            if key in fed:
+                raise MismatchError(f"{where}: input {b[0]}.{b[1]} is fed by two connections "
+                                    f"({fed[key]} and {conn.label})")
+            fed[key] = conn.label
+            if a[0] is None:
+                self.system_inputs.setdefault(a[1], []).append((b[0], b[1], factor, offset))
+            self.links.append(Link(len(self.links), conn.label, a[0], a[1], b[0], b[1], factor,
+                                   offset, ta))
+        for name, c in self.spec.connectors.items():
+            if c.kind == "input":
+                self.system_inputs.setdefault(name, [])
+
+    def _resolve_parameters(self, extra):
+        params = {n: {} for n in self.components}
+        ordered = []
+        for name, comp in self.spec.components.items():      # component level first
+            for b in comp.bindings:
+                ordered += [(f"{name}.{v.name}", v) for v in b.values]
+        for b in self.spec.bindings:                         # then system level (overrides)
+            ordered += [(v.name, v) for v in b.values]
+        from .model import ParameterValue
+        for name, value in extra.items():                    # then the caller's overrides
+            unit = None
+            if isinstance(value, str):                       # "60 ft*lbf": a value with a unit
+                q = _quantity(value)
+                if q is not None:
+                    value, unit = q
+            t = "Real" if isinstance(value, float) else "Integer" if isinstance(value, int) and \
+                not isinstance(value, bool) else "Boolean" if isinstance(value, bool) else "String"
+            ordered.append((name, ParameterValue(name, t, value, unit, "parameter override")))
+        for full, v in ordered:
+            comp, _, var = full.partition(".")
+            if comp not in params or not var:
+                raise UnknownReferenceError(f"{v.origin}: parameter '{full}': no component "
+                                            f"'{comp}' in system '{self.name}'")
+            info = self.infos[comp]
+            fv = info.variables.get(var)
+            if fv is None and comp in self.swaps and v.origin != "parameter override":
+                self.load_notes.append(f"{comp}: swapped FMU {info.path.name} has no parameter "
+                                       f"'{var}'; the value from {v.origin} is not applied")
+                continue
+            if fv is None:
+                raise UnknownReferenceError(f"{v.origin}: parameter '{full}': component '{comp}' "
+                                            f"({info.path.name}) has no variable '{var}'")
+            if fv.causality not in ("parameter", "input"):
+                raise MismatchError(f"{v.origin}: parameter '{full}': the variable's causality is "
+                                    f"{fv.causality}; only parameters and inputs can be set")
+            value = v.value
+            if v.origin == "parameter override" and fv.type == "Real" and v.type == "Integer":
+                value, vtype = float(value), "Real"
+            else:
+                vtype = v.type
+            if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
+                raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
+                                    f"{fv.type} variable")
+            if vtype == "Real" and v.unit and v.unit != fv.unit:
+                us = self.spec.units.get(v.unit) or info.units.get(v.unit)
+                ut = (info.units.get(fv.unit) or self.spec.units.get(fv.unit)) if fv.unit else None
+                if us is None:
+                    raise MismatchError(f"{v.origin}: parameter '{full}': unknown unit '{v.unit}'")
+                if ut is None or not us.compatible(ut):
+                    raise MismatchError(f"{v.origin}: parameter '{full}': unit {v.unit} cannot be "
+                                        f"converted to the variable's unit {fv.unit or 'none'}")
+                value = us.convert(value, ut)
+            params[comp][var] = value
+            self.parameter_origins[full] = v.origin
+        return params
+
+    def _constraint(self, comp):
+        """(kind, value s, where it came from) of a component's step constraint: the FMU's own
+        annotation (its parameter's applied value); else the SSD's annotations of the
+        component; else the SSD's osp:FixedStepAlgorithm base step as a largest step."""
+        info = self.infos[comp]
+        c = info.constraint
+        if c.kind == "none":
+            own = self.spec.components[comp].step_constraint
+            if own is not None:
+                return own
+            if self.spec.base_step is not None:
+                return ("continuous", self.spec.base_step, "osp:FixedStepAlgorithm in the SSD")
+            return (c.kind, c.value, c.parameter)
+        value = c.value
+        if c.parameter:
+            if c.parameter in self.parameters[comp]:
+                value = float(self.parameters[comp][c.parameter])
+            elif c.parameter in info.variables and info.variables[c.parameter].start is not None:
+                value = float(info.variables[c.parameter].start)
+        return (c.kind, value, c.parameter)
+
+    # ------------------------------------------------------------------ planning
+    def hold_eligible(self, link):
+        """None if `link` may take an extrapolating hold, else why it stays zero-order."""
+        if link.src is None:
+            return "fed by a system input"
+        if getattr(link, "type", "Real") != "Real":
+            return f"it carries {link.type} values"
+        for comp, var in ((link.src, link.src_var), (link.dst, link.dst_var)):
+            kind = self.constraints[comp][0]
+            if kind != "continuous":
+                return f"{comp} is {kind} (its signal is the model's own hold)"
+            if self.infos[comp].variables[var].variability != "continuous":
+                return f"{comp}.{var} is {self.infos[comp].variables[var].variability}"
+        return None
+
+    def holds(self, hold=None):
+        """{link index: hold order} for `hold`: None or 'zoh'/'foh'/'soh' for every eligible
+        link, or {destination 'comp.input' or '*': hold name} per link."""
+        spec = {"*": hold} if hold is None or isinstance(hold, str) else dict(hold)
+        by_dst = {f"{l.dst}.{l.dst_var}": l for l in self.links}
+        out = {l.index: 0 for l in self.links}
+        default = holds_mod.parse(spec.pop("*", None) or "zoh", "--hold")
+        for l in self.links:
+            if default and self.hold_eligible(l) is None:
+                out[l.index] = default
+        for dst, name in spec.items():
+            order = holds_mod.parse(name, f"--hold {dst}={name}")
+            if dst not in by_dst:
+                raise UnknownReferenceError(f"--hold {dst}={name}: no connection into '{dst}' "
+                                            f"(connected inputs: {', '.join(by_dst)})")
+            why = self.hold_eligible(by_dst[dst])
+            if order and why:
+                raise MismatchError(f"--hold {dst}={name}: connection {by_dst[dst].label} must "
+                                    f"stay zero-order: {why}")
+            out[by_dst[dst].index] = order
+        return out
+
+    def plan(self, step=None, uniform=False, hold=None):
+        """The negotiated schedule (steps.Plan); `step` forces the base step (s); `hold` as
+        in `holds` (a continuous block whose coupled inputs all take a higher-order hold is
+        allowed the larger step that hold keeps within the zero-order hold's error)."""
+        sources = {n: set() for n in self.components}
+        for l in self.links:
+            sources[l.dst].add(l.src or "")
+        fallback = min([i.default_step for i in self.infos.values() if i.default_step] or [None]) \
+            if any(i.default_step for i in self.infos.values()) else None
+        orders = self.holds(hold)
+        constraints = dict(self.constraints)
+        notes = []
+        # every continuous block takes the step of the lowest-order hold among the coupled
+        # connections: a block's input is only as good as its source's step
+        coupled = [orders[l.index] for l in self.links if self.hold_eligible(l) is None]
+        for n, (kind, value, param) in self.constraints.items():
+            if kind == "continuous" and value and coupled and min(coupled) > 0:
+                ratio = holds_mod.allowed_ratio(min(coupled))
+                constraints[n] = (kind, value * ratio, f"{param or 'declared'} "
+                                  f"{steps.fmt_time(value)} x {ratio:.3g}, {holds_mod.NAMES[min(coupled)]}")
+        plan = steps.negotiate(constraints, sources, step, uniform, fallback)
+        # a hold extrapolates only what its source renews at least as often as it is sampled
+        for l in self.links:
+            if orders[l.index] and plan.blocks[l.dst].factor % plan.blocks[l.src].factor:
+                notes.append(f"{l.label}: zero-order ({l.src} steps every "
+                             f"{steps.fmt_time(plan.base * plan.blocks[l.src].factor)}, "
+                             f"{l.dst} every {steps.fmt_time(plan.base * plan.blocks[l.dst].factor)})")
+                orders[l.index] = 0
+        plan.holds = orders
+        plan.hold_lines = self._hold_lines(plan, orders, notes)
+        plan.limits = {n: v for n, (k, v, _) in constraints.items() if k == "continuous"}
+        return plan
+
+    def _hold_lines(self, plan, orders, notes):
+        """What `plan` prints about holds: each hold's allowed step and why, and each link's."""
+        b = math.radians(holds_mod.PHASE_BUDGET_DEG)
+        limits = {n: v for n, (k, v, _) in self.constraints.items() if k == "continuous" and v}
+        lines = [f"holds (Jacobs' first criterion: coupling error |H(jwh) - 1| of the held input "
+                 f"within the zero-order hold's at each block's max_step, at the mode "
+                 f"w = 2 * {holds_mod.PHASE_BUDGET_DEG:g} deg / max_step; FMUs take one constant "
+                 "input per step, so foh/soh give the extrapolant's step average)"]
+        for order in (0, 1, 2):
+            ratio = holds_mod.allowed_ratio(order)
+            allowed = ", ".join(f"{n} {steps.fmt_time(v * ratio)}" for n, v in limits.items())
+            lines.append(f"  {holds_mod.NAMES[order]}  {holds_mod.SERIES[order]}: step <= "
+                         f"{ratio:.3g} x max_step: {allowed or 'no continuous block'}")
+        if limits:
+            n, v = min(limits.items(), key=lambda kv: kv[1])
+            lines.append(f"  (at {n}'s max_step {steps.fmt_time(v)}: w = {2 * b / v:.3g} rad/s, "
+                         f"error budget {holds_mod.error(0, 2 * b):.3g})")
+        for l in self.links:
+            if l.src is None:
+                continue
+            why = self.hold_eligible(l)
+            lines.append(f"  {l.label}: {holds_mod.NAMES[orders[l.index]]}"
+                         + (f" ({why})" if why else ""))
+        return lines + [f"  {x}" for x in notes]
+
+    def describe(self):
+        lines = [f"system '{self.name}' ({self.spec.source or self.spec.ssd_file})"]
+        for n in self.components:
+            swapped = " [swapped]" if n in self.swaps else ""
+            lines.append(f"  {n}: {self.spec.components[n].source.name}{swapped}")
+        return "\n".join(lines)
+
+    def default_columns(self):
+        cols = []
+        stim_fed = {(c, v) for targets in self.system_inputs.values() for c, v, _, _ in targets}
+        for n in self.components:
+            for v in self.infos[n].variables.values():
+                if v.type in RECORDABLE and (v.causality == "output" or (n, v.name) in stim_fed):
+                    cols.append(f"{n}.{v.name}")
+        return cols
+
+    def _columns(self, record):
+        if not record:
+            return self.default_columns()
+        cols = []
+        for pattern in record:
+            hits = [f"{n}.{v.name}" for n in self.components for v in self.infos[n].variables.values()
+                    if v.type in RECORDABLE and v.causality in ("output", "input") and
+                    fnmatch.fnmatchcase(f"{n}.{v.name}", pattern)]
+            if pattern in self.system_outputs:
+                hits = [self.output_aliases[pattern][0]]
+            if not hits:
+                raise UnknownReferenceError(f"--record {pattern}: matches no input or output that can be recorded")
+            cols += [h for h in hits if h not in cols]
+        for col, _, _ in self.output_aliases.values():   # system outputs are always available
+            if col not in cols:
+                cols.append(col)
+        return cols
+
+    def check_inputs(self, inputs, start_time=0.0, step=None):
+        """Parse and evaluate stimuli (as run() takes them) without running: raises the error
+        a run would (unknown input, unit that cannot be converted, unreadable CSV)."""
+        self._stimuli(inputs, float(start_time), self.plan(step=step).base)
+
+    def _converter(self, counts=2**20):
+        return Converter(lambda name: self.spec.units.get(name) or next(
+            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None), counts)
+
+    def _stimuli(self, inputs, start, base):
+        """{system input: TickStimulus on the grid start + k base}, and extra links for
+        component inputs."""
+        counts = 2**20
+        for n in self.components:
+            if "counts_per_rev" in self.parameters[n]:
+                counts = float(self.parameters[n]["counts_per_rev"])
+                break
+            v = self.infos[n].variables.get("counts_per_rev")
+            if v is not None and v.start is not None:
+                counts = float(v.start)
+        conv = self._converter(counts)
+        out, extra_links = {}, []
+        items = []
+        for name, spec in (inputs or {}).items():
+            for s in (spec if isinstance(spec, (list, tuple)) else [spec]):
+                items.append((name, s))
+        for name, spec in items:
+            if name in self.system_inputs:
+                unit_name = self._effective_unit(None, name)
+                unit = self._unit(None, unit_name) if unit_name else None
+                if unit is None and unit_name:
+                    targets = self.system_inputs[name]
+                    unit = self._unit(targets[0][0], unit_name) if targets else None
+            elif "." in name and name.split(".", 1)[0] in self.components:
+                comp, var = name.split(".", 1)
+                v = self.infos[comp].variables.get(var)
+                if v is None or v.causality != "input":
+                    raise UnknownReferenceError(f"--input {name}: component '{comp}' has no input '{var}'")
+                if any(l.dst == comp and l.dst_var == var for l in self.links):
+                    raise StimulusError(f"--input {name}: this input is already fed by a connection")
+                unit = self._unit(comp, v.unit)
+            else:
+                known = ", ".join(sorted(self.system_inputs)) or "none"
+                raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
+                                            f"(system inputs: {known})")
+            stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
+                parse_stimulus(name, str(spec), unit, conv)
+            key = name      # a system input's own name (names may hold any character)
+            out.setdefault(key, TickStimulus(name, [], start, base)).stimuli.append((stim, spec))
+            if name not in self.system_inputs and not any(l.dst == name.split(".")[0] and
+                                                          l.dst_var == name.split(".", 1)[1] and
+                                                          l.src_var == key for l in extra_links):
+                comp, var = name.split(".", 1)
+                extra_links.append((key, comp, var))
+        for series in out.values():
+            series[0]          # evaluate the first chunk now: a bad stimulus fails before the run
+        return out, extra_links
+
+    # ------------------------------------------------------------------ running
+    def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
+            output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
+            check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
+            input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
+            on_hang=None, hold=None, error_control=None, observe_steps=None):
+        """Simulate and return a Result.
+
+        stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
+        inputs: {system input (or 'comp.input'): stimulus text (see stimuli.py), a
+            callable f(t array in s) -> values in the connector's unit, or a list of those}.
+        input_file: CSV with a time column and columns named after system inputs.
+        step: force the base step (s); uniform: every block at the base step.
+        algorithm: 'gauss-seidel' or 'jacobi'.
+        output_interval: s between recorded rows (rounded to a multiple of the base step).
+        csv: path of a CSV file to stream the rows to.
+        record: glob patterns of 'comp.var' to record (default: all Real outputs).
+        coupling_tolerance: relative defect above which a connection into a continuous
+            block is reported in Result.warnings.
+        check_step: window (s) for a step-doubling check at the start (None: off).
+        real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
+        progress: show a progress bar (True: on a terminal only).
+        timing: measure the time spent inside FMU calls (Result.fmu_time, s).
+        keep: s of the most recent rows to keep in the Result (None: all).  With a bound, memory
+            does not grow with the run's length; the CSV, if any, still gets every row.
+        timeout: wall-clock limit in s (RunTimeoutError when reached; None: none).
+        max_memory: bytes the kept rows may take (default MAX_MEMORY).  A run whose rows would
+            not fit keeps the last rows that fit if it writes a CSV, else is refused before it
+            starts (LimitError, with the estimate).
+        on_hang: called from a timer thread if the run is stuck in one FMU call well past
+            `timeout` (see guard.py).
+        hold: 'zoh' (default), 'foh' or 'soh' on every continuous-to-continuous connection, or
+            {destination 'comp.input' or '*': hold} (see holds.py; the plan allows the step
+            the hold keeps accurate).
+        error_control: {destination 'comp.input': tolerance (number in the input's unit, or
+            text with a unit)} of continuous-to-continuous connections: the master chooses the
+            continuous blocks' step (adaptive.py), from a quarter of the negotiated base step up
+            to the output interval, within the sample grid; None: fixed steps.
+        observe_steps: with error_control, f(event, tick, {component: Instance}) called with
+            'saved' before each step and 'restored' after a rejected step was undone.
+        """
+        if algorithm not in ALGORITHMS:
+            raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
+        if algorithm == "gauss-seidel" and self.algebraic_loop:
+            raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
+                                     + self.algebraic_loop
+                                     + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
+        _check_options(output_interval=output_interval, keep=keep, check_step=check_step,
+                       real_time=real_time, coupling_tolerance=coupling_tolerance,
+                       timeout=timeout, max_memory=max_memory)
+        plan = self.plan(step, uniform, hold)
+        if error_control:
+            if real_time or check_step or uniform:
+                raise UnsupportedError("error_control: not with real-time pacing, --check-step or "
+                                       "--uniform")
+            # ticks from the zero-order plan: a higher-order hold's larger step is no floor
+            plan = self._tick_plan(plan, self.plan(step, uniform).base)
+        start = start_time if start_time is not None else (self.spec.start_time or 0.0)
+        start_f = steps.to_fraction(start, "start time")
+        start = float(start_f)
+        stop = stop_time if stop_time is not None else self.spec.stop_time
+        if stop is None:
+            raise StepError("no stop time: give --stop-time (the SSD has no DefaultExperiment stopTime)")
+        span = steps.to_fraction(stop, "stop time") - start_f
+        stop = float(stop)
+        if span <= 0:
+            raise StepError(f"stop time {stop} s is not after the start time {start} s")
+        n_float = span / plan.base
+        if n_float.denominator != 1:
+            raise StepError(f"the run length {float(span)} s is not a whole number of base steps "
+                            f"({steps.fmt_time(plan.base)})")
+        n_ticks = int(n_float)
+        every = max(1, min(n_ticks, round(output_interval / float(plan.base)))) \
+            if output_interval else 1
+        notes = []
+        if output_interval and abs(every * float(plan.base) - output_interval) > 1e-12:
+            notes.append(f"output interval {output_interval} s rounded to {every * float(plan.base):g} s "
+                         "(a whole number of base steps)")
+        columns = self._columns(record)
+        inputs = dict(inputs or {})
+        if input_file:
+            names, units, _ = read_csv_columns(input_file)
+            for col in names[1:]:
+                if col in inputs:
+                    continue
+                inputs[col] = f"csv:{input_file}:{col}"
+        stimuli, extra = self._stimuli(inputs, start, plan.base)
+        links = list(self.links)
+        for key, comp, var in extra:
+            links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
+        # system-input links without a stimulus keep the FMU start values
+        links = [l for l in links if l.src is not None or l.src_var in stimuli]
+        links = [dataclasses.replace(l, hold=plan.holds.get(l.index, 0) if l.src is not None else 0)
+                 for l in links]
+        # Real links first: the compiled schedule and its monitor index them 0..n-1
+        links = sorted(links, key=lambda l: l.type != "Real")
+        links = [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
+        parameters = self._step_parameters(plan)
+
+        n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
+        row_dt = every * float(plan.base)
+        capacity = None
+        if keep is not None and keep / row_dt + 2 < n_rows:     # a ring of the last `keep` s
+            capacity = int(math.ceil(keep / row_dt)) + 2
+        budget = MAX_MEMORY if max_memory is None else max_memory
+        row_bytes = 8 * (len(columns) + 1)
+        if (capacity or n_rows) * row_bytes > budget:
+            fits = max(2, int(budget // row_bytes))
+            if not csv:
+                raise LimitError(
+                    f"the run would keep {n_rows} rows x {len(columns) + 1} columns "
+                    f"({_bytes(n_rows * row_bytes)}) in memory, above the limit of "
+                    f"{_bytes(budget)}: write the rows to a file (--csv; memory then keeps the "
+                    f"last {fits * row_dt:g} s), give --keep S, or a longer --output-interval")
+            capacity = fits
+            notes.append(f"only the last {fits * row_dt:g} s of rows are kept in memory (the "
+                         f"memory limit is {_bytes(budget)}); {csv} has every row")
+        rows_kept = RowBuffer(len(columns), capacity)
+        units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
+        recorder = CsvRecorder(csv, columns, units) if csv else None
+        bar = ProgressBar(start, stop, enabled=None if progress is True else bool(progress)) \
+            if progress else None
+
+        def on_record(k, t, row):
+            rows_kept.append(t, row)
+            if recorder is not None:
+                recorder.write(t, row)
+            if bar is not None:
+                bar.update(t)
+
+        result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, algorithm, start, stop,
+                        aliases=dict(self.output_aliases), csv_path=csv,
+                        coupling_tolerance=coupling_tolerance)
+        result.units = dict(units)
+        for name, (comp, var, f, o, unit) in self.system_outputs.items():
+            result.units[name] = unit
+        result.warnings += self.load_notes + notes
+        instances = {}
+        wall0 = time.perf_counter()
+        engine = None
+        guard = RunGuard(timeout, on_hang)
+        try:
+            guard.__enter__()
+            for n in self.components:
+                guard.check(start)
+                instances[n] = Instance(self.infos[n], n)
+                instances[n].setup(start, stop, parameters[n])
+            extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
+            engine = Engine(instances, self.order, plan, links, self.feedthrough, algorithm, start,
+                            n_ticks, every, columns, stimuli, on_record, real_time, extra_out,
+                            timing)
+            engine.initialize()
+            if check_step:
+                result.step_check = self._check_step(engine, plan, links, algorithm, start, every,
+                                                     columns, inputs, float(check_step), extra_out)
+                engine.reset_monitor()
+            engine.fmu_time[0] = 0.0
+            engine.poll = guard.check
+            guard.check(start)
+            wall0 = time.perf_counter()
+            controller = self._step_controller(engine, plan, links, error_control, every) \
+                if error_control else None
+            if controller is not None and observe_steps is not None:
+                controller.observe = lambda ev, k, names: observe_steps(
+                    ev, k, {n: instances[n] for n in names})
+            try:
+                if controller is None:
+                    engine.run()
+                else:
+                    result.step_stats = controller.run()
+            except SimulationEnded as end:
+                result.warnings.append(f"{end.component} ended the simulation at "
+                                       f"t={end.time:.6g} s (fmi2Terminated)")
+                result.ended_by = end.component
+            result.complete = True
+        except OrchestratorError as exc:
+            exc.result = result
+            raise
+        except KeyboardInterrupt:
+            result.warnings.append("interrupted")
+            raise
+        finally:
+            guard.__exit__(None, None, None)
+            result.wall_time = time.perf_counter() - wall0
+            result.time, result.data = rows_kept.arrays()
+            if recorder is not None:
+                recorder.close()
+            if bar is not None:
+                bar.close()
+            for n, inst in instances.items():
+                result.messages[n] = list(inst.messages)
+                inst.close()
+            if engine is not None:
+                result.overruns, result.max_lateness = engine.overruns, engine.max_lateness
+                result.fmu_time = engine.fmu_time[0] if timing else None
+                result.coupling = self._coupling(engine, engine.links)
+            for n, msgs in result.messages.items():
+                for status, m in msgs:
+                    if status == "warning":
+                        result.warnings.append(f"{n}: {m}")
+            for c in result.coupling_warnings():
+                result.warnings.append(f"coupling defect of {c.label} reached {c.max_defect:.3g} "
+                                       f"{c.unit} ({100 * c.relative:.2g}% of its peak), above the "
+                                       f"tolerance {100 * coupling_tolerance:.2g}%")
+            if real_time and result.overruns:
+                result.warnings.append(f"real-time pacing: {result.overruns} overruns, worst "
+                                       f"{result.max_lateness * 1e3:.3g} ms late")
+        return result
+
+    TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
+
+    def _tick_plan(self, plan, zoh_base):
+        """The plan on a tick of base / TICKS_PER_BASE: sampled blocks at their periods,
+        memoryless ones with their sources, continuous ones at the tick (the step controller
+        decides their actual steps)."""
+        tick = zoh_base / self.TICKS_PER_BASE
+        blocks = {}
+        for n, b in plan.blocks.items():
+            f = int(b.factor * plan.base / tick) if b.kind in ("sampled", "memoryless") else 1
+            blocks[n] = steps.BlockPlan(n, b.kind, b.value, b.parameter, f,
+                                        b.note if b.kind == "memoryless" else "error-controlled")
+        hyper = math.lcm(*(b.factor for b in blocks.values()))
+        out = steps.Plan(tick, blocks, f"error-controlled steps of whole {steps.fmt_time(tick)} "
+                         f"ticks (a quarter of the zero-order hold's {steps.fmt_time(zoh_base)})",
+                         plan.forced, False, hyper, plan.sources, dict(plan.holds),
+                         list(plan.hold_lines))
+        # the step controller, not the fixed criterion, bounds the steps: up to a sample period
+        frames = [b.factor for b in blocks.values() if b.kind != "continuous"]
+        longest = tick * (math.lcm(*frames) if frames else 1)
+        out.limits = {n: max(v, float(longest)) for n, v in getattr(plan, "limits", {}).items()}
+        return out
+
+    def _step_controller(self, engine, plan, links, error_control, every):
+        from .adaptive import StepController
+        by_dst = {f"{l.dst}.{l.dst_var}": l for l in links}
+        tolerances = {}
+        conv = self._converter()
+        for dst, tol in error_control.items():
+            l = by_dst.get(dst)
+            if l is None:
+                raise UnknownReferenceError(f"--error-control {dst}: no connection into '{dst}' "
+                                            f"(connected inputs: {', '.join(by_dst)})")
+            if l.src is None or self.hold_eligible(l) is not None:
+                raise MismatchError(f"--error-control {dst}: connection {l.label} is not between "
+                                    "two continuous blocks (its hold is exact)")
+            v = self.infos[l.dst].variables[l.dst_var]
+            value = tol if isinstance(tol, (int, float)) else conv.quantity(
+                str(tol), self._unit(l.dst, v.unit), f"--error-control {dst}={tol}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise StimulusError(f"--error-control {dst}={tol}: the tolerance must be a "
+                                    "positive finite number")
+            tolerances[l.index] = float(value)
+        if any(l.hold > 1 for l in links):
+            raise UnsupportedError("error_control: soh is not supported with a variable step "
+                                   "(use zoh or foh)")
+        frames = [b.factor for b in plan.blocks.values() if b.kind != "continuous"]
+        frame = math.lcm(*frames) if frames else engine.n_ticks or 1
+        boundary = math.gcd(frame, every)
+        variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
+        return StepController(engine, variable, tolerances, frame, boundary, min_ticks=1,
+                              first_ticks=self.TICKS_PER_BASE)
+
+    def _step_parameters(self, plan):
+        """Parameters per component, with a continuous block's step parameter raised to what
+        the plan's hold allows (the block's own value is the zero-order hold's limit)."""
+        out = {}
+        for n in self.components:
+            out[n] = self.parameters[n]
+            kind, value, param = self.constraints[n]
+            limit = getattr(plan, "limits", {}).get(n)
+            if kind == "continuous" and param and limit and value and limit > value:
+                out[n] = dict(self.parameters[n], **{param: float(limit)})
+        return out
+
+    def _coupling(self, engine, links):
+        out = []
+        for l in links:
+            kind = self.constraints[l.dst][0]
+            src_kind = self.constraints[l.src][0] if l.src is not None else "stimulus"
+            unit = self.infos[l.dst].variables[l.dst_var].unit or ""
+            # Only a hold between two continuous blocks approximates: a sampled or memoryless
+            # source is piecewise constant on its own schedule and a sampled destination reads
+            # its input at the instant, so there the hold is the model, not an error.
+            checked = kind in ("continuous", "none") and src_kind in ("continuous", "none")
+            out.append(CouplingDefect(l.label, kind, engine.defect[l.index], engine.peak[l.index], unit,
+                                      checked))
+        return out
+
+    def _check_step(self, engine, plan, links, algorithm, start, every, columns, inputs, window,
+                    extra_out):
+        """Step-doubling: run `window` s at the plan and at half its steps from the same saved
+        state; the estimated error of the chosen step is 2*|y_h - y_h/2| (first-order coupling)."""
+        if not all(inst.info.can_get_set_state for inst in engine.instances.values()):
+            raise UnsupportedError("--check-step needs FMUs that can get and set their state")
+        L = plan.hyperperiod
+        n_w = max(L, int(round(window / float(plan.base))) // L * L)
+        n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
+        half = steps.halve(plan)
+        stim2, _ = self._stimuli(inputs, start, half.base)
+        rows = {"a": [], "b": []}
+        saved_cb = engine.on_record
+        snap = engine.snapshot()
+        try:
+            engine.on_record = lambda k, t, row: rows["a"].append((t, row))
+            engine.run(0, n_w)
+            engine.restore(snap)
+            eng2 = Engine(engine.instances, self.order, half, links, self.feedthrough, algorithm, start,
+                          2 * n_w, 2 * every, columns, stim2,
+                          lambda k, t, row: rows["b"].append((t, row)), None, extra_out)
+            eng2.load_buffers(*snap[1])
+            eng2.run(0, 2 * n_w)
+            engine.restore(snap, free=True)
+        finally:
+            engine.on_record = saved_cb
+        a = np.array([r for _, r in rows["a"]])
+        b = np.array([r for _, r in rows["b"]])
+        m = min(len(a), len(b))
+        diff = np.abs(a[:m] - b[:m]).max(axis=0) if m else np.zeros(len(columns))
+        span = np.ptp(b[:m], axis=0) if m else np.zeros(len(columns))
+        return {"window": n_w * float(plan.base), "step": float(plan.base),
+                "half_step": float(half.base),
+                "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
+                "range": {c: float(s) for c, s in zip(columns, span)}}
+
+
+def _quantity(text):
+    """(value, unit name) of '60 ft*lbf' or '81.3N.m' ('*' spelled '.'), else None."""
+    import re
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][\w.*/^-]*)\s*", text)
+    if not m or m.group(2).lower() in ("nan", "inf", "infinity", "e"):
+        return None
+    return float(m.group(1)), m.group(2).replace("*", ".")
+
+
+#: bytes the rows a Result keeps in memory may take, unless a run says otherwise
+MAX_MEMORY = 1 << 30
+
+
+def _bytes(n):
+    return f"{n / (1 << 30):.3g} GiB" if n >= 1 << 30 else f"{n / (1 << 20):.3g} MiB"
+
+
+def _check_options(**options):
+    """OptionError naming the first run option whose value cannot be used."""
+    S = steps.MAX_SECONDS
+    # name: (lowest, lowest allowed?, highest); every value must be a number, not NaN
+    rules = {"output_interval": (0.0, True, S), "keep": (0.0, False, S),
+             "check_step": (0.0, False, S), "real_time": (1e-6, True, 1e6),
+             "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, S),
+             "max_memory": (0.0, False, math.inf)}
+    for name, value in options.items():
+        if value is None:
+            continue
+        low, low_ok, high = rules[name]
+        flag = "--" + name.replace("_", "-")
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise OptionError(f"{flag} {value!r}: not a number") from None
+        if x != x:
+            raise OptionError(f"{flag} {value!r}: not a number")
+        if x < low or (x == low and not low_ok) or x > high:
+            raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}"
+                              + ("" if high == math.inf else f" and <= {high:g}"))
+
+
+def _rename_ports(spec, comp, mapping, where):
+    """Rename a component's SSD connectors (and the connections that name them) to the
+    swapped FMU's variable names: mapping {SSD connector: FMU variable}."""
+    connectors = spec.components[comp].connectors
+    for old, new in mapping.items():
+        if old not in connectors:
+            raise UnknownReferenceError(f"{where}: component '{comp}' has no connector '{old}' "
+                                        f"(connectors: {', '.join(connectors)})")
+    renamed = {}
+    for name, c in connectors.items():
+        c.name = mapping.get(name, name)
+        renamed[c.name] = c
+    spec.components[comp].connectors = renamed
+    for conn in spec.connections:
+        if conn.start_element == comp:
+            conn.start_connector = mapping.get(conn.start_connector, conn.start_connector)
+        if conn.end_element == comp:
+            conn.end_connector = mapping.get(conn.end_connector, conn.end_connector)
+
+
+def read_port_map(path):
+    """{SSD connector: FMU variable} from a JSON or TOML file of "old" = "new" pairs."""
+    import json
+    import tomllib
+    path = Path(path)
+    if not path.is_file():
+        raise FileMissingError(f"{path}: file not found (--port-map)")
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise CorruptFileError(f"{path}: not a valid port map ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) and v
+                                             for k, v in data.items()):
+        raise CorruptFileError(f"{path}: a port map is a table of \"SSD connector\" = \"FMU variable\"")
+    return data
+
+
+def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None):
+    """Read, validate and check a system; returns a System ready to run.
+
+    path: .ssp file, unpacked SSP folder, or .ssd file.
+    parameter_set: name (file stem or ssv:ParameterSet name) or path of an .ssv that
+        replaces the system-level .ssv bindings.
+    swaps: {component: path of a replacement FMU}; its interface is checked against the
+        component's SSD connectors (names, kinds, types, units).
+    parameters: {'comp.var': value} applied after all bindings.
+    port_maps: {component: {SSD connector: FMU variable} or the path of a JSON/TOML file of
+        them}, for a swapped FMU whose ports have other names.  A swapped FMU whose port has
+        another but compatible unit (mA for A, ...) is converted on its connections.
+    """
+    spec = ssp.read_system(path)
+    if parameter_set:
+        ssp.select_parameter_set(spec, parameter_set)
+    for comp, fmu in (swaps or {}).items():
+        if comp not in spec.components:
+            raise UnknownReferenceError(f"--swap {comp}={fmu}: no component '{comp}' in "
+                                        f"{spec.ssd_file} (components: {', '.join(spec.components)})")
+        if not Path(fmu).is_file():
+            raise FileMissingError(f"{fmu}: file not found (--swap {comp})")
+        spec.components[comp].source = Path(fmu).resolve()
+    for comp, mapping in (port_maps or {}).items():
+        if comp not in (swaps or {}):
+            raise UnknownReferenceError(f"--port-map {comp}: only a swapped component's ports "
+                                        "can be renamed (give --swap too)")
+        where = f"--port-map {comp}"
+        if not isinstance(mapping, dict):
+            where, mapping = str(mapping), read_port_map(mapping)
+        _rename_ports(spec, comp, mapping, where)
+    system = System(spec, swaps, parameters)
+    system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
+    return system

@@ -1,0 +1,77 @@
+"""Package the six block FMUs into the servo's SSP 1.0 archive.
+
+    python -m antenna_servo.ssp.build --fmus build/fmus --out build/antenna_servo.ssp
+
+Layout: SystemStructure.ssd at the root; resources/<component>.fmu, the
+parameter sets resources/<set>.ssv (topology.PARAMETER_SETS), and one engine variant of
+the SSD per set, resources/engines/<set>/SystemStructure.ssd (see writer.ssd).  Every file is validated
+against the SSP 1.0 schemas before it is written.  Entries are sorted and
+timestamps fixed, so building twice gives the same bytes.
+"""
+import argparse
+import sys
+import zipfile
+from pathlib import Path
+
+from . import fmu_info, parameters, schema, writer
+from .topology import COMPONENTS, PARAMETER_SETS, SSD_NAME, engine_ssd_path, fmu_path, ssv_path
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def package_files(fmu_dir):
+    """{archive name: bytes} of the whole package."""
+    fmu_dir = Path(fmu_dir)
+    paths = {c: fmu_dir / f"{c}.fmu" for c in COMPONENTS}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"FMUs not found: {', '.join(missing)} (run `make fmus`)")
+    infos = {c: fmu_info.read(p) for c, p in paths.items()}
+    defaults = {c: parameters.fmu_defaults(p) for c, p in paths.items()}
+    unit_table = {}
+    for info in infos.values():
+        unit_table.update(info.units)
+    files = {SSD_NAME: writer.ssd(infos)}
+    for name in PARAMETER_SETS:
+        params = parameters.parameter_set(name, infos, defaults)
+        files[ssv_path(name)] = writer.ssv(name, PARAMETER_SETS[name][2], params, unit_table)
+        files[engine_ssd_path(name)] = writer.ssd(infos, engine_set=(name, params))
+    for label, data in files.items():
+        schema.validate(data, "ssd" if label.endswith(".ssd") else "ssv", label=label)
+    for c, p in paths.items():
+        files[fmu_path(c)] = p.read_bytes()
+    return files
+
+
+def write_zip(files, out):
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    order = [SSD_NAME] + sorted(n for n in files if n != SSD_NAME)
+    with zipfile.ZipFile(tmp, "w") as z:
+        for name in order:
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, files[name])
+    tmp.replace(out)       # never leave a half-written package under the real name
+    return out
+
+
+def main(argv=None, prog=None):
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    parser.add_argument("--fmus", default="build/fmus", help="folder with <component>.fmu")
+    parser.add_argument("--out", default="build/antenna_servo.ssp", help="archive to write")
+    args = parser.parse_args(argv)
+    try:
+        files = package_files(args.fmus)
+        out = write_zip(files, args.out)
+    except (OSError, ValueError) as exc:
+        print(f"ssp.build: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"built {out} ({len(files)} files)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

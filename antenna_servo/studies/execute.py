@@ -1,0 +1,198 @@
+"""Running a study on Dask: a local cluster of worker processes, or an existing cluster.
+
+Each run is one task executed in a worker process (studies.worker.simulate);
+the .ssp package travels with the tasks (its bytes are scattered once to every
+worker), so a worker needs the Python environment (orchestrator, studies and
+their dependencies) but no file of the submitting machine.  Rows are stored as
+runs finish; runs whose key is already in the store are skipped (resume).
+"""
+import hashlib
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .spec import StudyError
+from .worker import one_line, simulate
+
+
+@dataclass
+class Report:
+    """What a study did in this session (times in s)."""
+    out: Path
+    total: int
+    skipped: int                    # already in the store (resumed)
+    executed: list = field(default_factory=list)   # run keys run in this session
+    ok: int = 0
+    failed: int = 0
+    elapsed: float = 0.0            # wall time of the session from the first submit
+    busy: float = 0.0               # sum of the runs' wall times in the workers
+    workers: int = 0
+    interrupted: bool = False
+    plot: Path = None
+    stored_failed: list = field(default_factory=list)  # messages of skipped runs stored as failed
+
+    @property
+    def runs_per_minute(self):
+        return 60.0 * len(self.executed) / self.elapsed if self.elapsed > 0 else math.nan
+
+    @property
+    def overhead_per_run(self):
+        """Worker-slot time per run not spent inside the run (s): scheduling, transfer, idle."""
+        n = len(self.executed)
+        return (self.elapsed * self.workers - self.busy) / n if n else math.nan
+
+
+class Progress:
+    """A one-line progress bar over runs on stderr (on a terminal unless forced)."""
+
+    def __init__(self, total, done, enabled=None, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.total, self.done, self.failed = total, done, 0
+        self.t0 = time.perf_counter()
+        self.first = done
+        self.width = 30
+        self.update()
+
+    def update(self, failed=False):
+        self.failed += bool(failed)
+        if not self.enabled:
+            return
+        frac = self.done / self.total if self.total else 1.0
+        fill = int(frac * self.width)
+        dt = time.perf_counter() - self.t0
+        rate = (self.done - self.first) / dt * 60 if dt > 0 else 0.0
+        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} runs"
+                          f"  {self.failed} failed  {rate:.1f} runs/min ")
+        self.stream.flush()
+
+    def step(self, failed=False):
+        self.done += 1
+        self.update(failed)
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _check_worker_environment():
+    """Run on each worker: can it import what the tasks need?"""
+    import importlib
+    missing = []
+    for name in ("orchestrator", "studies", "fmpy", "numpy"):
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            missing.append(f"{name} ({one_line(exc)})")
+    return missing
+
+
+def start_client(scheduler=None, workers=None, allowed_failures=1):
+    """A dask.distributed Client (and the LocalCluster it owns, or None).
+
+    scheduler: address of an existing scheduler (tcp://host:port); None starts a
+    local cluster of `workers` worker processes (default: this machine's cores),
+    one thread each.  allowed_failures: how many times a run may kill its worker
+    before it is recorded as failed (local cluster only; a remote scheduler uses
+    its own distributed.scheduler.allowed-failures).
+    """
+    import dask
+    from distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise StudyError(f"--scheduler {scheduler}: cannot connect ({one_line(exc)})") from None
+        return client, None
+    n = workers or os.cpu_count() or 1
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.environ.get("PYTHONPATH", "")
+    env = {"PYTHONPATH": root + (os.pathsep + path if path else "")}
+    # Dask's scratch space (worker folders and their locks) goes beside the archive cache,
+    # not into the temporary directory: Dask purges stale worker folders there itself.
+    from antenna_servo.orchestrator.archive import cache_root
+    scratch = cache_root().parent / "dask-scratch"
+    with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
+                          "distributed.worker.daemon": False,
+                          "temporary-directory": str(scratch)}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, env=env, local_directory=str(scratch))
+        client = Client(cluster)
+    return client, cluster
+
+
+def _row(study, run, outcome):
+    row = {"run_key": run.key, "run_index": run.index, "sample": run.sample}
+    row.update(run.values)
+    figures = outcome.get("figures") or {}
+    for f in study.figures:
+        row[f.name] = figures.get(f.name, math.nan)
+    row.update(status=outcome["status"], message=outcome.get("message", ""),
+               wall_time=outcome.get("wall_time", math.nan), worker=outcome.get("worker", ""))
+    return row
+
+
+def execute(study, package, store, pending, client, progress, report, task_prefix):
+    """Submit `pending` runs to `client`, store each row as it finishes."""
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+    data = Path(package).read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    try:
+        client.wait_for_workers(1, timeout=60)
+    except Exception:
+        raise StudyError(f"the Dask scheduler {client.scheduler.address} has no workers "
+                         "(waited 60 s)") from None
+    try:
+        missing = [m for ms in client.run(_check_worker_environment).values() for m in ms]
+    except Exception as exc:      # the check itself could not be unpickled: no `studies` there
+        raise StudyError(f"the Dask workers cannot run the study's tasks ({one_line(exc)}): start "
+                         "them in the project's environment (see docs/studies.md)") from None
+    try:     # the scheduler unpickles task graphs too: it needs the same modules
+        client.submit(_check_worker_environment, pure=False).result(timeout=60)
+    except Exception as exc:
+        raise StudyError(f"the Dask scheduler cannot accept the study's tasks ({one_line(exc)}): "
+                         "start it in the project's environment, with the repository on "
+                         "PYTHONPATH (see docs/studies.md)") from None
+    if missing:
+        raise StudyError(f"the Dask workers cannot import {missing[0]}: start them in the "
+                         "project's environment (see docs/studies.md)")
+    report.workers = sum(client.nthreads().values())   # one run at a time per thread
+    [shared] = client.scatter([data], broadcast=True, hash=False)
+    experiment = dict(study.experiment(), timeout=study.timeout)   # the limit is not in run keys
+    t0 = time.perf_counter()
+    by_future = {}
+    for run in pending:
+        fut = client.submit(simulate, shared, experiment, run.values, study.figures, digest,
+                            key=f"{task_prefix}-{run.key}", pure=False, retries=0)
+        by_future[fut] = run
+    try:
+        for fut in as_completed(list(by_future)):
+            run = by_future.pop(fut)
+            try:
+                outcome = fut.result()
+            except KilledWorker as exc:
+                outcome = {"status": "failed", "message": "the worker process died during this "
+                           f"run (KilledWorker after {exc.args[0] if exc.args else ''}); "
+                           "an FMU crash, out of memory, or an FMU call stuck past the run's timeout", "wall_time": math.nan,
+                           "worker": str(getattr(exc, "last_worker", "") or "")}
+            except Exception as exc:
+                outcome = {"status": "failed", "message": one_line(exc), "wall_time": math.nan}
+            row = _row(study, run, outcome)
+            store.add(row)
+            report.executed.append(run.key)
+            report.ok += row["status"] == "ok"
+            report.failed += row["status"] != "ok"
+            if not math.isnan(row["wall_time"]):
+                report.busy += row["wall_time"]
+            progress.step(failed=row["status"] != "ok")
+            fut.release()
+    finally:
+        report.elapsed = time.perf_counter() - t0
+        for fut in by_future:
+            fut.cancel()
+        shared.release()

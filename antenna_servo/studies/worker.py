@@ -1,0 +1,81 @@
+"""The per-run task: simulate one run of a study in the worker process that executes it.
+
+A task receives the system package itself (the .ssp file's bytes, scattered once
+to every worker) rather than a path, so it runs on any machine of a cluster.
+Each worker unpacks the package once into the archive cache (orchestrator/archive.py),
+in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
+killed worker leaves nothing behind in the temporary directory; every run instantiates
+fresh FMUs.
+"""
+import hashlib
+import math
+import os
+import socket
+import time
+import traceback
+from pathlib import Path
+
+_PACKAGES = {}          # sha256 -> unpacked package folder in this process
+
+
+def package_path(data, digest=None):
+    """Folder holding the unpacked package `data` (the archive cache's, shared by processes)."""
+    from antenna_servo.orchestrator.archive import extract_bytes
+    digest = digest or hashlib.sha256(data).hexdigest()
+    path = _PACKAGES.get(digest)
+    if path is not None and path.is_dir():
+        return path
+    path = extract_bytes(data, digest)
+    _PACKAGES[digest] = path
+    return path
+
+
+def _leave_hung_worker(guard):
+    """A run stuck in one FMU call past its timeout: end this worker process, which Dask
+    reports as a KilledWorker and the study records as a failed run."""
+    os._exit(70)
+
+
+def one_line(exc):
+    """A one-line description of an exception: its type and first message line."""
+    text = str(exc).strip().splitlines()
+    text = text[0] if text else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def simulate(package, experiment, values, figures, digest=None):
+    """Run one simulation; returns a dict with status, message, figures, wall_time.
+
+    package: the .ssp bytes; experiment: Study.experiment(); values: the run's
+    varied parameters {"comp.var": value}; figures: list of spec.Figure.
+    wall_time is the run's wall-clock time in s in the worker (load, simulate,
+    extract).  A run that fails (an FMU error at initialization, a non-finite
+    output, anything raised) is returned with status "failed" and the message,
+    never raised, so one bad run does not stop a study.
+    """
+    from antenna_servo import orchestrator
+    from . import figures as figs
+    t0 = time.perf_counter()
+    out = {"status": "ok", "message": "", "figures": {}, "wall_time": math.nan,
+           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    try:
+        path = package_path(package, digest)
+        params = dict(experiment.get("fixed") or {})
+        params.update(values)
+        system = orchestrator.load(path, parameter_set=experiment.get("parameter_set"),
+                                   parameters=params)
+        result = system.run(stop_time=experiment["stop_time"],
+                            start_time=experiment.get("start_time"),
+                            inputs=dict(experiment.get("stimulus") or {}),
+                            step=experiment.get("step"), algorithm=experiment["algorithm"],
+                            output_interval=experiment["output_interval"],
+                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker)
+        out["figures"] = figs.extract(result, figures)
+    except orchestrator.OrchestratorError as exc:
+        out.update(status="failed", message=one_line(exc))
+    except Exception as exc:     # a bug or an unexpected library error: still one row
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+        out.update(status="failed", message=one_line(exc) + where)
+    out["wall_time"] = time.perf_counter() - t0
+    return out

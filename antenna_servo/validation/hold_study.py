@@ -1,0 +1,127 @@
+"""Accuracy per cost of the orchestrator's holds and error-controlled step (issue: higher-order
+coupling), against the monolithic reference, on the paper's AZ limit cycle (3-count step).
+
+For each configuration the project's master (orchestrator API, the built package) runs the
+case; the reference model (reference_model.py, 0.1 ms) runs the same case once.  Both are
+recorded every 10 ms.  Reported per configuration:
+
+  pressure amplitude error [psi]  |A - A_ref|, A = half the peak-to-peak pressure after 20 s
+  period error [s]                period - period_ref (mean spacing of upward zero crossings
+                                  of pressure after 20 s)
+  max |dp| [psi]                  largest pointwise pressure difference over the whole run
+  FMU steps                       doStep calls of all six blocks (rejected ones included)
+  wall [s]                        the run's wall time
+
+A fixed step h is obtained by giving every continuous block max_step = h / (the hold's allowed
+ratio), so the negotiation lands on h itself (steps dividing the 10 ms rows and 50 ms samples).
+"""
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import cases, metrics, reference_model
+
+ROOT = Path(__file__).resolve().parents[2]
+SSP = ROOT / "build" / "antenna_servo.ssp"
+CONTINUOUS = ("amplifier", "valve", "motor", "structure")
+ROW = 0.01          # s between recorded rows (every step below divides it)
+START = 20.0        # s: the limit cycle is measured after this
+
+#: tolerances of the error-controlled step, in each destination input's unit: half the largest
+#: per-step defect the 1 ms zero-order hold shows on the limit-cycle case (its estimate of the
+#: same quantity), times `scale`
+BASE_TOLERANCES = {"valve.valve_current": 0.042, "motor.flow": 0.87, "amplifier.motor_rate": 0.0058,
+                   "structure.motor_rate": 0.0058, "motor.load_torque": 0.046}
+
+CONFIGS = [
+    ("zoh", 5e-4, None), ("zoh", 1e-3, None), ("zoh", 2e-3, None),
+    ("foh", 1e-3, None), ("foh", 2.5e-3, None), ("foh", 5e-3, None),
+    ("soh", 1e-3, None), ("soh", 2.5e-3, None), ("soh", 5e-3, None),
+    ("error-controlled zoh", None, 1.0), ("error-controlled foh", None, 1.0),
+    ("error-controlled foh", None, 4.0),
+]
+
+
+def hold_of(name):
+    return "foh" if "foh" in name else "soh" if "soh" in name else "zoh"
+
+
+def reference(stop_time=40.0, h_ref=1e-4):
+    case = cases.limit_cycle_case(stop_time)
+    return reference_model.simulate(case, h_ref, record_step=ROW)
+
+
+def _series(res):
+    t = np.asarray(res.time)
+    return {"time": t, "pressure": np.asarray(res["motor.pressure"]),
+            "axis_rate": np.degrees(np.asarray(res["motor.bullgear_rate"])),
+            "valve_current": np.asarray(res["amplifier.valve_current"]),
+            "encoder_counts": np.asarray(res["structure.encoder_counts"]),
+            "position_command": np.full(len(t), math.radians(3 * cases.COUNT_DEG))}
+
+
+def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
+    """One row of the table (dict)."""
+    from antenna_servo import orchestrator
+    from antenna_servo.orchestrator import holds
+    hold = hold_of(name)
+    params, control = {}, None
+    if h is not None:
+        order = min(holds.ORDERS[v] for v in ([hold] if isinstance(hold, str) else hold.values()))
+        params = {f"{b}.max_step": h / holds.allowed_ratio(order) for b in CONTINUOUS}
+    else:
+        control = {k: v * scale for k, v in BASE_TOLERANCES.items()}
+    system = orchestrator.load(ssp, parameter_set="az", parameters=params)
+    t0 = time.perf_counter()
+    res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
+                     output_interval=ROW, hold=hold, error_control=control,
+                     record=["motor.pressure", "motor.bullgear_rate", "amplifier.valve_current",
+                             "structure.encoder_counts"])
+    wall = time.perf_counter() - t0
+    plan = res.plan
+    if res.step_stats is not None:
+        fmu_steps = res.step_stats.fmu_steps
+        step_text = (f"{res.step_stats.smallest * 1e3:g}-{res.step_stats.largest * 1e3:g} ms "
+                     f"(tol x{scale:g}; {res.step_stats.rejected} rejected)")
+    else:
+        n = round((stop_time - res.start_time) / plan.base_step)
+        fmu_steps = sum(n // b.factor for b in plan.blocks.values())
+        step_text = f"{plan.step_of('motor') * 1e3:g} ms"
+    s = _series(res)
+    start = min(START, stop_time / 2)
+    m, mr = metrics.limit_cycle(s, start), metrics.limit_cycle(ref, start)
+    k = min(len(s["time"]), len(ref["time"]))
+    return {"config": name, "step": step_text, "fmu_steps": int(fmu_steps), "wall": wall,
+            "amplitude_error": abs(m["pressure_amplitude"] - mr["pressure_amplitude"]),
+            "period_error": m["period"] - mr["period"],
+            "max_dp": float(np.max(np.abs(s["pressure"][:k] - ref["pressure"][:k]))),
+            "warnings": len(res.warnings)}
+
+
+def study(configs=CONFIGS, stop_time=40.0, ssp=SSP, progress=None):
+    """(rows, reference limit-cycle metrics)."""
+    ref = reference(stop_time)
+    rows = []
+    for name, h, scale in configs:
+        rows.append(run_config(name, h, scale, ref, stop_time, ssp))
+        if progress:
+            progress(rows[-1])
+    return rows, metrics.limit_cycle(ref, min(START, stop_time / 2))
+
+
+HEADER = ("| configuration | step | FMU steps | wall [s] | pressure amplitude error [psi] | "
+          "period error [s] | max abs dp [psi] |")
+
+
+def table_lines(rows):
+    out = [HEADER, "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(table_row(r))
+    return out
+
+
+def table_row(r):
+    return (f"| {r['config']} | {r['step']} | {r['fmu_steps']} | {r['wall']:.1f} | "
+            f"{r['amplitude_error']:.3g} | {r['period_error']:+.2g} | {r['max_dp']:.3g} |")
