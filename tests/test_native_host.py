@@ -34,7 +34,7 @@ def host(tmp_path_factory):
         pytest.fail("gcc is needed to compile the test host")
     exe = tmp_path_factory.mktemp("host") / "fmu_host"
     subprocess.run(["gcc", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter",
-                    f"-I{ROOT / "antenna_servo" / "fmus" / "native" / 'fmi2'}", str(HOST_SRC), "-o", str(exe),
+                    f"-I{ROOT / 'antenna_servo' / 'fmus' / 'native' / 'fmi2'}", str(HOST_SRC), "-o", str(exe),
                     "-ldl", "-lpthread", "-lm"], check=True)
     return exe
 
