@@ -83,7 +83,7 @@ def _check_worker_environment():
     """Run on each worker: can it import what the tasks need?"""
     import importlib
     missing = []
-    for name in ("orchestrator", "studies", "fmpy", "numpy"):
+    for name in ("antenna_servo.orchestrator", "antenna_servo.studies", "fmpy", "numpy"):
         try:
             importlib.import_module(name)
         except Exception as exc:
