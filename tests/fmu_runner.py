@@ -1,46 +1,20 @@
-"""A thin fmpy wrapper for driving one FMU by variable name in tests."""
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.fmi2 import calloc, free
-
-_EXTRACTED = {}
-_LIVE = {}          # instance name -> runner, for routing log messages
-_CALLBACKS = []     # one callback structure for the process, never freed
-
-
-def _route(env, instance, status, category, message):
-    runner = _LIVE.get(instance.decode() if instance else "")
-    if runner is not None:
-        runner.log.append((status, message.decode()))
-
-
-def _callbacks():
-    # fmpy's native logger proxy keeps one logger per process: a per-instance structure
-    # freed while it is still referenced would be a use-after-free.
-    if not _CALLBACKS:
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(_route)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        _CALLBACKS.append(cb)
-    return _CALLBACKS[0]
+"""A thin wrapper for driving one FMU by variable name in tests, on the host-side FMI layer
+(antenna_servo.fmi: one extraction, one logger, one way of freeing an instance)."""
+from antenna_servo.fmi.instance import STATUS, open_instance
 
 
 class FmuRunner:
     def __init__(self, path, instance_name):
-        path = str(path)
-        if path not in _EXTRACTED:
-            _EXTRACTED[path] = extract(path)
-        self.md = read_model_description(path)
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.log = []
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=_EXTRACTED[path],
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        _LIVE[instance_name] = self
-        self.fmu.instantiate(loggingOn=True, callbacks=_callbacks())
+        self.instance = open_instance(path, instance_name, logging_on=True)
+        self.info = self.instance.info
+        self.vars = self.info.variables
+        self.fmu = self.instance.fmu         # fmpy's FMU2Slave, for direct calls
         self.time = 0.0
+
+    @property
+    def log(self):
+        """[(FMI status code, message)] as the FMU logged them."""
+        return [(STATUS.index(s) if s in STATUS else -1, m) for s, m in self.instance.messages]
 
     def initialize(self, start_time=0.0, params=None):
         self.fmu.setupExperiment(startTime=start_time)
@@ -51,24 +25,24 @@ class FmuRunner:
         self.time = start_time
 
     def vr(self, name):
-        return self.vars[name].valueReference
+        return self.vars[name].vr
 
     def set(self, name, value):
         v = self.vars[name]
         if v.type == "Integer":
-            self.fmu.setInteger([v.valueReference], [int(value)])
+            self.fmu.setInteger([v.vr], [int(value)])
         elif v.type == "Boolean":
-            self.fmu.setBoolean([v.valueReference], [bool(value)])
+            self.fmu.setBoolean([v.vr], [bool(value)])
         else:
-            self.fmu.setReal([v.valueReference], [float(value)])
+            self.fmu.setReal([v.vr], [float(value)])
 
     def get(self, name):
         v = self.vars[name]
         if v.type == "Integer":
-            return self.fmu.getInteger([v.valueReference])[0]
+            return self.fmu.getInteger([v.vr])[0]
         if v.type == "Boolean":
-            return self.fmu.getBoolean([v.valueReference])[0]
-        return self.fmu.getReal([v.valueReference])[0]
+            return self.fmu.getBoolean([v.vr])[0]
+        return self.fmu.getReal([v.vr])[0]
 
     def step(self, h):
         self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
@@ -89,13 +63,9 @@ class FmuRunner:
         return rows
 
     def close(self):
-        try:
-            self.fmu.terminate()
-        except Exception:
-            pass
-        self.free()
+        """Terminate and free the instance (the layer's rules: the library stays mapped)."""
+        self.instance.close()
 
     def free(self):
-        # Free the instance but keep the library mapped: objects the FMU created in this
-        # interpreter can outlive the instance, and unmapping their code crashes the next GC.
-        self.fmu.fmi2FreeInstance(self.fmu.component)
+        """Free the instance without fmi2Terminate (as after an error)."""
+        self.instance.free()

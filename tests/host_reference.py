@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
+
+from antenna_servo.fmi.instance import open_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 FMUS = {b: ROOT / "build" / "fmus" / f"{b}.fmu"
@@ -38,23 +39,21 @@ def sine_inputs(ins, steps):
             for k in range(steps)]
 
 
-def fmpy_replay(folder, ident, guid, ins, outs, inputs):
-    """Rows [t + h, y...] after each step of `inputs` [(t, [u...])] through fmpy in this process,
-    with the inputs at half their amplitude during initialization."""
-    fmu = FMU2Slave(guid=guid, unzipDirectory=str(folder), modelIdentifier=ident,
-                    instanceName=f"ref_{ident}")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.setReal([vr for vr, _ in ins], [0.5 * a for _, a in ins])
-    fmu.exitInitializationMode()
-    rows = []
-    for t, u in inputs:
-        fmu.setReal([vr for vr, _ in ins], u)
-        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
-        rows.append([t + H] + fmu.getReal(outs))
-    fmu.terminate()
-    fmu.fmi2FreeInstance(fmu.component)
+def fmpy_replay(path, ins, outs, inputs):
+    """Rows [t + h, y...] after each step of `inputs` [(t, [u...])] through fmpy in this process
+    (the FMU at `path`, on the project's FMI layer), with the inputs at half their amplitude
+    during initialization."""
+    with open_instance(path, f"ref_{Path(path).stem}", logging_on=False) as instance:
+        fmu = instance.fmu
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr for vr, _ in ins], [0.5 * a for _, a in ins])
+        fmu.exitInitializationMode()
+        rows = []
+        for t, u in inputs:
+            fmu.setReal([vr for vr, _ in ins], u)
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H)
+            rows.append([t + H] + fmu.getReal(outs))
     return np.array(rows)
 
 

@@ -25,9 +25,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 from fmpy.ssp.ssd import read_ssd
+
+from antenna_servo.fmi.instance import open_instance
 
 SSV = {"ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 
@@ -49,21 +49,17 @@ def read_parameter_set(package, set_name):
 
 class _Fmu:
     def __init__(self, path, name):
-        self.md = read_model_description(str(path))
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=f"jacobi_{name}")
-        self.fmu.instantiate(loggingOn=False)
-        self.outputs = [v.name for v in self.md.modelVariables
-                        if v.causality == "output" and v.type == "Real"]
-        self.out_refs = [self.vars[n].valueReference for n in self.outputs]
+        self.instance = open_instance(path, f"jacobi_{name}", logging_on=False)
+        self.vars = self.instance.info.variables
+        self.fmu = self.instance.fmu
+        self.outputs = [v.name for v in self.instance.info.outputs if v.type == "Real"]
+        self.out_refs = [self.vars[n].vr for n in self.outputs]
         self.cache = {}
 
     def set(self, name, value):
         v = self.vars[name]
         {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-         "Boolean": self.fmu.setBoolean}[v.type]([v.valueReference], [value])
+         "Boolean": self.fmu.setBoolean}[v.type]([v.vr], [value])
 
     def read(self):
         self.cache = dict(zip(self.outputs, self.fmu.getReal(self.out_refs)))
@@ -95,10 +91,7 @@ def run(package, set_name, n_steps, h, inputs, multiples, exchange, clock, recor
                          exchange, clock, record)
         finally:
             for f in fmus.values():
-                f.fmu.terminate()
-                # fmpy's freeInstance also unloads the library, which a live
-                # interpreter still refers to (pythonfmu): free the instance only
-                f.fmu.fmi2FreeInstance(f.fmu.component)
+                f.instance.close()
 
 
 def _loop(fmus, params, connections, n_steps, h, inputs, multiples, exchange, clock, record):

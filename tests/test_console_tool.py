@@ -200,6 +200,6 @@ def test_messages_name_the_package_member_not_its_temporary_copy(tmp_path):
     code, _, err = _cli("check", bad)
     assert code == 4
     assert err.startswith(f"error: resources/valve.fmu in {bad}: not a valid zip archive")
-    from antenna_servo.orchestrator.archive import cache_root
+    from antenna_servo.fmi.archive import cache_root
     assert str(cache_root()) not in err and "/tmp/" not in err.replace(str(tmp_path), "")
     assert err.count("\n") == 1

@@ -106,7 +106,7 @@ def test_all_six_load_together_and_twice_each_without_interfering(fmu_paths):
             if (block, k) in (("valve", 2), ("structure", 2)):
                 continue
             r.step(1e-3) if r.time == 0.0 else None
-            reals = [u.variable.valueReference for u in r.md.outputs if u.variable.type == "Real"]
+            reals = [v.vr for v in r.info.outputs if v.type == "Real"]
             assert r.fmu.getReal(reals) == [0.0] * len(reals), (block, k)
     finally:
         for r in runners.values():

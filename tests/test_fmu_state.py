@@ -22,7 +22,7 @@ PARAMS = {"valve": {"hysteresis": 0.4, "deadband": 0.2}, "controller": {"ki": 2.
 
 
 def outputs_of(runner):
-    return [v.variable.name for v in runner.md.outputs]
+    return [v.name for v in runner.info.outputs]
 
 
 @pytest.mark.parametrize("block", BLOCKS)

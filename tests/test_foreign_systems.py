@@ -13,6 +13,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from antenna_servo import orchestrator
+from antenna_servo.fmi.model_description import read_fmu
 from antenna_servo.orchestrator.cli import main
 from foreign_fmus.build import build_all
 from foreign_fmus.systems import GAIN, INTEGRATOR, package, ssd
@@ -43,7 +44,7 @@ def _loop(tmp_path, fmus, step):
 def test_the_foreign_fmus_are_valid_and_declare_nothing(fmus):
     for path in fmus.values():
         assert validate_fmu(str(path)) == []
-        info = orchestrator.runtime.read_fmu(path)
+        info = read_fmu(path)
         assert info.constraint.kind == "none" and not any(info.declared.values())
         assert all(v.unit is None for v in info.variables.values())
 

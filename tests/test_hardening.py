@@ -69,7 +69,7 @@ def _wait_for_rows(path, rows=3, limit=120):
 
 
 def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
-    from antenna_servo.orchestrator import archive
+    from antenna_servo.fmi import archive
     monkeypatch.setattr(archive, "_ROOT", tmp_path)
     monkeypatch.setattr(archive, "_CACHE", {})
     monkeypatch.setenv("ANTENNA_SERVO_CACHE_MAX_MB", "1")
@@ -124,7 +124,7 @@ def test_bad_step_constraints_are_refused_by_name(package, param, value, code):
 
 
 def test_plan_is_bounded_for_huge_limits():
-    from antenna_servo.orchestrator import steps
+    from antenna_servo.fmi import steps
     t0 = time.process_time()
     plan = steps.negotiate({"c": ("sampled", 0.05, "p"), "s": ("continuous", 1e6, "m")})
     assert plan.blocks["s"].factor == 1 and time.process_time() - t0 < 1.0
@@ -251,7 +251,7 @@ def _zip(path, entries, method=zipfile.ZIP_DEFLATED):
 
 
 def test_zip_bombs_bad_names_and_methods_are_refused(tmp_path):
-    from antenna_servo.orchestrator import archive, errors
+    from antenna_servo.fmi import archive, errors
     bomb = _zip(tmp_path / "bomb.ssp", {"SystemStructure.ssd": b"\0" * (50 << 20)})
     with pytest.raises(errors.UnsafeArchiveError, match="zip bomb"):
         archive.safe_extract(bomb, tmp_path / "b")

@@ -68,7 +68,7 @@ def test_every_fmu_replays_bit_identically_in_a_host_without_python(host, fmus):
     rows = parse_lines(proc.stdout, "OUT")
     for b in FMUS:
         ours = rows[fmus[b][1]]
-        ref = fmpy_replay(*fmus[b], sine_inputs(fmus[b][3], steps))
+        ref = fmpy_replay(FMUS[b], *fmus[b][3:], sine_inputs(fmus[b][3], steps))
         assert ours.shape == ref.shape
         assert np.any(ref[:, 1:] != ref[0, 1:]), f"{b}: the excitation did not move the outputs"
         assert np.array_equal(ours, ref), f"{b}: C host and fmpy differ"

@@ -5,7 +5,7 @@ import pytest
 
 from antenna_servo import orchestrator
 from antenna_servo.orchestrator import errors
-from antenna_servo.orchestrator.archive import safe_extract
+from antenna_servo.fmi.archive import safe_extract
 from fmus_for_tests.fixtures import package, ssp_file, system, FMU_DIR  # noqa: F401
 from fmus_for_tests.ssp_text import (CONNECTIONS, CONNECTORS, ssd_text, ssv_text, write_package,
                                      zip_package)

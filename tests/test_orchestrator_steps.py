@@ -3,8 +3,8 @@ from fractions import Fraction
 
 import pytest
 
-from antenna_servo.orchestrator.errors import StepError
-from antenna_servo.orchestrator.steps import halve, negotiate
+from antenna_servo.fmi.errors import StepError
+from antenna_servo.fmi.steps import halve, negotiate
 
 SERVO = {"controller": ("sampled", 0.05, "sample_period"), "dac": ("memoryless", None, None),
          "amplifier": ("continuous", 0.001, "max_step"), "valve": ("continuous", 0.001, "max_step")}

@@ -61,7 +61,7 @@ def test_fmi4j_runs_every_fmu_with_no_environment_like_fmpy(fmi4j_host, tmp_path
         ident = info[b][1]
         ours = got[ident]
         inputs = [(row[0], list(row[1:])) for row in used[ident]]
-        ref = fmpy_replay(*info[b], inputs)
+        ref = fmpy_replay(FMUS[b], *info[b][3:], inputs)
         assert ours.shape == ref.shape == (STEPS, 1 + len(info[b][4]))
         assert np.any(ref[:, 1:] != ref[0, 1:]), f"{b}: the excitation did not move the outputs"
         assert np.array_equal(ours, ref), f"{b}: FMI4j and fmpy differ"

@@ -48,23 +48,17 @@ EXCITE = {excite}
 """
 
 FMI_CASE = """
-from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
+from antenna_servo.fmi.instance import open_instance
 
 def prepare(block, fmu_path):
     inputs = [EXCITE[block](k * H) for k in range(STEPS)]   # precomputed: not measured
-    folder = tempfile.mkdtemp()
-    zipfile.ZipFile(fmu_path).extractall(folder)
-    md = read_model_description(fmu_path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench_" + block)
-    fmu.instantiate()
+    instance = open_instance(fmu_path, "bench_" + block, logging_on=False)
+    fmu = instance.fmu
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
-    outs = [v.valueReference for v in md.modelVariables
-            if v.causality == "output" and v.type == "Real"]
+    ins = [v.vr for v in instance.info.inputs]
+    outs = [v.vr for v in instance.info.outputs if v.type == "Real"]
     in_vr = (ctypes.c_uint * len(ins))(*ins)
     out_vr = (ctypes.c_uint * len(outs))(*outs)
     in_val = (ctypes.c_double * len(ins))()
@@ -74,7 +68,7 @@ def prepare(block, fmu_path):
     set_real, get_real, do_step = (fmu.dll[f] for f in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
     h, true = ctypes.c_double(H), ctypes.c_int(1)
     n_in, n_out = ctypes.c_size_t(len(ins)), ctypes.c_size_t(len(outs))
-    KEEP.append(fmu)
+    KEEP.append(instance)
     done = [0]                   # steps of earlier repeats: time goes on
 
     def loop():

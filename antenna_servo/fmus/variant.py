@@ -39,12 +39,12 @@ class VariantError(Exception):
 
 def read_table(path):
     """(currents mA, flows in3/s) of a measured flow table CSV, strictly increasing current."""
-    from antenna_servo.orchestrator.errors import OrchestratorError
+    from antenna_servo.fmi.errors import HostError
     from antenna_servo.orchestrator.stimuli import read_csv_columns
     path = Path(path)
     try:
         names, units, data = _read(path, read_csv_columns)
-    except OrchestratorError as exc:
+    except HostError as exc:
         raise VariantError(str(exc)) from None
     cols = dict(zip(names, units))
     if "current" not in cols or "flow" not in cols:
@@ -111,7 +111,7 @@ def build(script, modules, out, prefix):
 def interface_problems(original, variant, port_map=None):
     """What keeps `variant` (an FMU path) from replacing `original`; [] if nothing, plus the
     notes on converted units."""
-    from antenna_servo.orchestrator.runtime import read_fmu
+    from antenna_servo.fmi.model_description import read_fmu
     a, b = read_fmu(original), read_fmu(variant)
     port_map = port_map or {}
     problems, notes = [], []

@@ -1,7 +1,7 @@
 """The master algorithm: multi-rate fixed-step co-simulation on integer ticks.
 
 Conventions (times in s, values in each connector's own unit):
-* Tick k is the communication point t_k = start + k*base (see steps.py).
+* Tick k is the communication point t_k = start + k*base (see fmi/steps.py).
   Component i is "due" at tick k when k is a multiple of its factor m_i; it
   then receives its inputs and is stepped from t_k to t_{k+m_i}.  Inputs are
   held (zero-order hold) over a step.
@@ -75,7 +75,7 @@ class Engine:
                  n_ticks, record_every, columns, stimuli, on_record, realtime=None,
                  extra_outputs=(), timing=False):
         """
-        instances: {name: runtime.Instance} in SSD order.
+        instances: {name: fmi.instance.Instance} in SSD order.
         order: Gauss-Seidel component order; plan: steps.Plan.
         links: [Link]; feedthrough: {comp: {output: (inputs...)}}.
         stimuli: {system input name: list of values on the tick grid 0..n_ticks}.

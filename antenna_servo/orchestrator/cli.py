@@ -13,7 +13,7 @@ from pathlib import Path
 from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, RunTimeoutError
 from .guard import HANG_GRACE_S
 from .outputs import PARTIAL_SUFFIX, check_path
-from .process import exit_now
+from ..fmi.process import exit_now
 
 EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
 5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
@@ -388,7 +388,7 @@ def cmd_run(args, out):
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
     if not args.quiet and args.log_level != "error":
-        from .archive import public
+        from ..fmi.archive import public
         for w in result.warnings:
             print(f"warning: {public(w)}", file=sys.stderr)
     if not args.quiet and args.log_level in ("info", "debug"):

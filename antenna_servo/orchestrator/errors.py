@@ -5,60 +5,22 @@ variable at fault.  The command line prints that line (no traceback unless
 --debug) and exits with the class's ``exit_code``, so scripts can tell the
 cases apart.  A run that fails mid-way attaches the partial result
 (``error.result``) and the CSV written so far stays on disk.
+
+The errors of the FMI layer underneath (files, archives, references, units, steps,
+FMU calls, limits) are the master's too: they are named here so that this module is the
+master's complete table of exit codes.
 """
+from ..fmi.errors import (CorruptFileError, FileMissingError, FmuError, HostError,  # noqa: F401
+                          LimitError, MismatchError, StepError, UnknownReferenceError,
+                          UnsafeArchiveError)
 
-
-class OrchestratorError(Exception):
-    """Base class: a problem with the user's input or the simulated system."""
-
-    exit_code = 1
-    #: partial Result of a run that failed mid-way (None before the run started)
-    result = None
-
-    def __str__(self):
-        from .archive import public     # name a package's member, not its temporary copy
-        return public(super().__str__())
-
-
-class FileMissingError(OrchestratorError):
-    """A .ssp/.ssd/.ssv/.ssm/.fmu/.csv file that does not exist."""
-    exit_code = 3
-
-
-class CorruptFileError(OrchestratorError):
-    """A file that is not a valid zip, not well-formed XML, or fails the SSP/FMI schema, or
-    holds a value no run can use (a non-finite or absurd transformation factor or offset)."""
-    exit_code = 4
-
-
-class UnsafeArchiveError(OrchestratorError):
-    """A zip entry that would land outside the extraction folder (absolute, '..', link)."""
-    exit_code = 5
-
-
-class UnknownReferenceError(OrchestratorError):
-    """An unknown component, connector, variable or parameter named in the input."""
-    exit_code = 6
-
-
-class MismatchError(OrchestratorError):
-    """A type, causality or unit mismatch (connections, parameters, swapped blocks)."""
-    exit_code = 7
-
-
-class StepError(OrchestratorError):
-    """A communication step that breaks a block's declared constraint."""
-    exit_code = 8
+#: base class of every error the master reports (the FMI layer's included)
+OrchestratorError = HostError
 
 
 class AlgebraicLoopError(OrchestratorError):
     """A cycle of direct-feedthrough couplings (cannot be ordered for Gauss-Seidel)."""
     exit_code = 9
-
-
-class FmuError(OrchestratorError):
-    """An FMU call that returned discard/error/fatal (the FMU's logged reason is included)."""
-    exit_code = 10
 
 
 class NonFiniteError(OrchestratorError):
@@ -85,12 +47,6 @@ class OptionError(OrchestratorError):
 class OutputError(OrchestratorError):
     """An output file that cannot be written, or that another run is writing."""
     exit_code = 14
-
-
-class LimitError(OrchestratorError):
-    """A request beyond a documented bound (memory for the kept rows, run length, schedule
-    length); the message gives the estimate and the bound."""
-    exit_code = 15
 
 
 class RunTimeoutError(OrchestratorError):

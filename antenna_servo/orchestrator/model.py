@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from .units import UnitTable
+from ..fmi.units import UnitTable
 
 
 @dataclass

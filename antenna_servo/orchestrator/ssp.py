@@ -14,23 +14,15 @@ import urllib.parse
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from .archive import extract_once, is_zip
+from ..fmi.archive import extract_once, is_zip
+from ..fmi.names import FMU_TYPE, NS, OSP_NS
+from ..fmi.names import OSP_ANNOTATION as OSP_TYPE
+from ..fmi.names import STEP_ANNOTATION as STEP_TYPE
+from ..fmi.units import from_base_unit_attrs
 from .errors import (CorruptFileError, FileMissingError, UnknownReferenceError,
                      UnsupportedError)
 from .model import (Binding, ComponentSpec, Connection, Connector, ParameterValue,
                     SystemSpec, Transformation)
-from .units import from_base_unit_attrs
-
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
-}
-OSP_TYPE = "com.opensimulationplatform"
-OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-#: the vendor annotation of this project (also in the FMUs' modelDescription)
-STEP_TYPE = "org.antenna-servo.step-constraints"
 SCHEMAS = {"ssd": "SystemStructureDescription.xsd", "ssv": "SystemStructureParameterValues.xsd",
            "ssm": "SystemStructureParameterMapping.xsd"}
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
@@ -337,8 +329,8 @@ def read_system(path):
         if tag != "Component":
             raise UnsupportedError(f"{ssd_file}: element '{name}' is a {tag}; only FMU components "
                                    "in one flat system are supported")
-        mime = el.get("type", "application/x-fmu-sharedlibrary")
-        if mime != "application/x-fmu-sharedlibrary":
+        mime = el.get("type", FMU_TYPE)
+        if mime != FMU_TYPE:
             raise UnsupportedError(f"{ssd_file}: component '{name}' has type '{mime}'; only FMUs "
                                    "are supported")
         if el.get("implementation", "any") == "ModelExchange":

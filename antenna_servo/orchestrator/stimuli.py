@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import FileMissingError, StimulusError
-from .units import make_unit
+from ..fmi.units import make_unit
 
 _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?)\s*$")
 

@@ -20,8 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fmi import steps
+from ..fmi.instance import Instance
+from ..fmi.model_description import read_fmu
 from . import holds as holds_mod
-from . import ssp, steps
+from . import ssp
 from .algorithm import Engine, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
                      MismatchError, OptionError, OrchestratorError, StepError, StimulusError,
@@ -29,7 +32,6 @@ from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, Lim
 from .graph import break_undeclared_loops, component_order, cycle_text
 from .guard import RunGuard
 from .observers import CsvRecorder, ProgressBar, RowBuffer
-from .runtime import Instance, read_fmu
 from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
 
 ALGORITHMS = ("gauss-seidel", "jacobi")

@@ -13,7 +13,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-from . import fmu_info, parameters, schema, writer
+from ..fmi.errors import HostError
+from ..fmi.model_description import read_fmu
+from . import parameters, schema, writer
 from .topology import COMPONENTS, PARAMETER_SETS, SSD_NAME, engine_ssd_path, fmu_path, ssv_path
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -26,11 +28,11 @@ def package_files(fmu_dir):
     missing = [str(p) for p in paths.values() if not p.is_file()]
     if missing:
         raise FileNotFoundError(f"FMUs not found: {', '.join(missing)} (run `make fmus`)")
-    infos = {c: fmu_info.read(p) for c, p in paths.items()}
+    infos = {c: read_fmu(p) for c, p in paths.items()}
     defaults = {c: parameters.fmu_defaults(p) for c, p in paths.items()}
     unit_table = {}
     for info in infos.values():
-        unit_table.update(info.units)
+        unit_table.update(info.unit_attributes)
     files = {SSD_NAME: writer.ssd(infos)}
     for name in PARAMETER_SETS:
         params = parameters.parameter_set(name, infos, defaults)
@@ -66,7 +68,7 @@ def main(argv=None, prog=None):
     try:
         files = package_files(args.fmus)
         out = write_zip(files, args.out)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, HostError) as exc:
         print(f"ssp.build: error: {exc}", file=sys.stderr)
         return 1
     print(f"built {out} ({len(files)} files)")

@@ -28,7 +28,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .topology import NS, OSP_ANNOTATION, SYSTEM_OUTPUTS, engine_ssd_path
+from ..fmi.names import NS, OSP_ANNOTATION
+from .topology import SYSTEM_OUTPUTS, engine_ssd_path
 
 # Recorded by default: the five Fig. 9 signals plus what the tests compare on.
 DEFAULT_RECORD = tuple(dict.fromkeys(

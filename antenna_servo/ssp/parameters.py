@@ -19,10 +19,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmpy import extract
-from fmpy.fmi2 import FMU2Slave
-from fmpy import read_model_description
-
+from ..fmi.instance import open_instance
 from .topology import PARAMETER_SETS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,35 +94,21 @@ def axis_values(component, set_name):
 
 def fmu_defaults(fmu_path, instance="ssp_build"):
     """{parameter name: (type, value)} as the instantiated FMU reports them."""
-    md = read_model_description(str(fmu_path))
-    unzipped = extract(str(fmu_path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance)
-    fmu.instantiate(loggingOn=False)
-    try:
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        out = {}
-        for v in md.modelVariables:
-            if v.causality != "parameter":
-                continue
-            get = {"Real": fmu.getReal, "Integer": fmu.getInteger,
-                   "Boolean": fmu.getBoolean}[v.type]
-            out[v.name] = (v.type, get([v.valueReference])[0])
-        return out
-    finally:
-        fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see ssp/engines.py)
+    with open_instance(fmu_path, instance, logging_on=False) as fmu:
+        fmu.enter_initialization(0.0)
+        return {v.name: (v.type, fmu.get_value(v.name))
+                for v in fmu.info.variables.values() if v.causality == "parameter"}
 
 
 def parameter_set(set_name, infos, defaults):
     """The complete set `set_name`: [Parameter] in component and FMU order.
 
-    infos: {component: FmuInfo}; defaults: {component: fmu_defaults(...)}.
+    infos: {component: fmi FmuInfo}; defaults: {component: fmu_defaults(...)}.
     """
     params = []
     for component, info in infos.items():
         overrides = axis_values(component, set_name)
-        declared = {v.name: v for v in info.variables if v.causality == "parameter"}
+        declared = {v.name: v for v in info.variables.values() if v.causality == "parameter"}
         unknown = sorted(set(overrides) - set(declared))
         if unknown:
             raise ValueError(f"{PHYSICS.get(component, CONTROLLER_GAINS.name)}: {table_name(component, set_name)} has {unknown}, "

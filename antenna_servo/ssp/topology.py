@@ -6,7 +6,6 @@ orchestrator reads the SSD by them): keep them as they are.
 
 SYSTEM_NAME = "antenna_servo"
 SSD_NAME = "SystemStructure.ssd"
-FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 # Components in signal-chain order; each is resources/<name>.fmu in the package.
 COMPONENTS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
@@ -58,15 +57,6 @@ DEFAULT_SET = "az"
 
 START_TIME = 0.0
 STOP_TIME = 40.0
-
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-}
-OSP_ANNOTATION = "com.opensimulationplatform"
-STEP_ANNOTATION = "org.antenna-servo.step-constraints"
 
 
 def ssv_path(set_name):

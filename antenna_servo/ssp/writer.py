@@ -5,15 +5,17 @@ names with their prefixes literally.
 """
 from xml.etree import ElementTree as ET
 
-from . import steps
-from .topology import (COMPONENTS, CONNECTIONS, DEFAULT_SET, FMU_TYPE, NS, OSP_ANNOTATION,
-                       START_TIME, STEP_ANNOTATION, STOP_TIME, SYSTEM_INPUTS, SYSTEM_NAME,
-                       SYSTEM_OUTPUTS, fmu_path, ssv_path)
+from ..fmi import steps
+from ..fmi.names import FMU_TYPE, NS, OSP_ANNOTATION, STEP_ANNOTATION
+from .topology import (COMPONENTS, CONNECTIONS, DEFAULT_SET, START_TIME, STOP_TIME,
+                       SYSTEM_INPUTS, SYSTEM_NAME, SYSTEM_OUTPUTS, fmu_path, ssv_path)
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 GENERATION_TOOL = "antenna-servo ssp.build"
+#: FMI causalities that become SSD connectors (others get none)
+KINDS = ("input", "output", "parameter")
 
 
 def q(tag):
@@ -50,14 +52,32 @@ def _annotation(parent, type_, tag, attrib):
     ET.SubElement(ann, tag, attrib)
 
 
+def connectors(info):
+    """The variables of an FMU (fmi.model_description.FmuInfo) that become SSD connectors."""
+    return [v for v in info.variables.values() if v.causality in KINDS]
+
+
+def plan(infos):
+    """The schedule the master negotiates from the FMUs' declared step constraints
+    (fmi.steps, the one rule): its base step is what osp:FixedStepAlgorithm carries."""
+    for info in infos.values():
+        if info.constraint.kind == "none":
+            raise ValueError(f"{info.path}: no {STEP_ANNOTATION} vendor annotation")
+    return steps.negotiate({c: (i.constraint.kind, i.constraint.value, i.constraint.parameter)
+                            for c, i in infos.items()})
+
+
 def units_used(infos):
     """{unit name: BaseUnit attributes} over every connector; one definition per name."""
     units, origin = {}, {}
     for component, info in infos.items():
-        for v in info.variables:
+        for v in connectors(info):
             if v.unit is None:
                 continue
-            base = info.units[v.unit]
+            if v.unit not in info.unit_attributes:
+                raise ValueError(f"{info.path}: variable '{v.name}' has unit '{v.unit}' "
+                                 "missing from UnitDefinitions")
+            base = info.unit_attributes[v.unit]
             if v.unit in units and units[v.unit] != base:
                 raise ValueError(f"unit '{v.unit}' is defined differently in "
                                  f"{origin[v.unit]} and {info.path.name}")
@@ -73,7 +93,7 @@ def _units(parent, tag, units):
 
 
 def ssd(infos, engine_set=None):
-    """The system description for {component: FmuInfo} (all six, topology order).
+    """The system description for {component: fmi FmuInfo} (all six, topology order).
 
     engine_set=(name, [parameters.Parameter]) writes the engine variant instead
     (resources/engines/<name>/SystemStructure.ssd): libcosim 0.11 and ecos 0.7
@@ -84,7 +104,8 @@ def ssd(infos, engine_set=None):
     missing = [c for c in COMPONENTS if c not in infos]
     if missing:
         raise ValueError(f"no FMU for components {missing}")
-    base = steps.base_step(infos)
+    schedule = plan(infos)
+    base = schedule.base_step
     root = ET.Element(q("ssd:SystemStructureDescription"),
                       {"version": "1.0", "name": SYSTEM_NAME, "generationTool": GENERATION_TOOL})
     description = "70-m antenna axis servo (Hill 1988, TDA 42-95), six blocks"
@@ -102,16 +123,16 @@ def ssd(infos, engine_set=None):
         source = fmu_path(component) if engine_set is None else f"../../{component}.fmu"
         comp = sub(elements, "ssd:Component", name=component, type=FMU_TYPE, source=source)
         cons = sub(comp, "ssd:Connectors")
-        for v in info.variables:
+        for v in connectors(info):
             _type_element(sub(cons, "ssd:Connector", name=v.name, kind=v.causality),
                           "ssc", v.type, v.unit)
         if engine_set is not None:
             _component_binding(comp, component, *engine_set)
         anns = sub(comp, "ssd:Annotations")
-        h = steps.hint(info)
-        if h is not None:
-            _annotation(anns, OSP_ANNOTATION, q("osp:StepSizeHint"), {"value": num(h)})
-        _annotation(anns, STEP_ANNOTATION, "StepConstraint", info.step.attributes)
+        block = schedule.blocks[component]
+        if block.kind in ("sampled", "continuous"):     # its period or largest accurate step
+            _annotation(anns, OSP_ANNOTATION, q("osp:StepSizeHint"), {"value": num(block.value)})
+        _annotation(anns, STEP_ANNOTATION, "StepConstraint", info.constraint.attributes)
 
     connections = sub(system, "ssd:Connections")
     for start, start_con, end, end_con in CONNECTIONS:

@@ -67,7 +67,7 @@ _COUNTS = {"count", "counts", "1"}
 
 def read_trace(path):
     """{signal: (t [s], values in the model's unit)} from a CSV with 'name [unit]' headers."""
-    from antenna_servo.orchestrator.units import KNOWN
+    from antenna_servo.fmi.units import KNOWN
     path = Path(path)
     with open(path, newline="") as f:
         rows = list(csv.reader(f))

@@ -114,7 +114,7 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     env = {"PYTHONPATH": root + (os.pathsep + path if path else "")}
     # Dask's scratch space (worker folders and their locks) goes beside the archive cache,
     # not into the temporary directory: Dask purges stale worker folders there itself.
-    from antenna_servo.orchestrator.archive import cache_root
+    from antenna_servo.fmi.archive import cache_root
     scratch = cache_root().parent / "dask-scratch"
     with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
                           "distributed.worker.daemon": False,

@@ -2,7 +2,7 @@
 
 A task receives the system package itself (the .ssp file's bytes, scattered once
 to every worker) rather than a path, so it runs on any machine of a cluster.
-Each worker unpacks the package once into the archive cache (orchestrator/archive.py),
+Each worker unpacks the package once into the archive cache (fmi/archive.py),
 in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
 killed worker leaves nothing behind in the temporary directory; every run instantiates
 fresh FMUs.
@@ -20,7 +20,7 @@ _PACKAGES = {}          # sha256 -> unpacked package folder in this process
 
 def package_path(data, digest=None):
     """Folder holding the unpacked package `data` (the archive cache's, shared by processes)."""
-    from antenna_servo.orchestrator.archive import extract_bytes
+    from antenna_servo.fmi.archive import extract_bytes
     digest = digest or hashlib.sha256(data).hexdigest()
     path = _PACKAGES.get(digest)
     if path is not None and path.is_dir():

@@ -15,15 +15,13 @@ import json
 import math
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
+from antenna_servo.fmi.instance import open_instance
 from antenna_servo.fmus.native import state_frame
 
 from . import physics
 
 BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
-_EXTRACTED = {}
 
 
 def _flatten(params):
@@ -57,18 +55,12 @@ class Block:
     """One FMU instance with name-based and value-reference access."""
 
     def __init__(self, block, fmu_dir, instance):
-        path = str(fmu_dir / f"{block}.fmu")
-        if path not in _EXTRACTED:
-            _EXTRACTED[path] = (extract(path), read_model_description(path))
-        folder, md = _EXTRACTED[path]
-        self.vars = {v.name: v for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=instance)
-        self.fmu.instantiate(loggingOn=False)
+        self.instance = open_instance(fmu_dir / f"{block}.fmu", instance, logging_on=False)
+        self.vars = self.instance.info.variables
+        self.fmu = self.instance.fmu
 
     def vr(self, name):
-        return self.vars[name].valueReference
+        return self.vars[name].vr
 
     def initialize(self, params):
         self.fmu.setupExperiment(startTime=0.0)
@@ -76,9 +68,9 @@ class Block:
         for name, value in params.items():
             v = self.vars[name]
             if v.type == "Integer":
-                self.fmu.setInteger([v.valueReference], [int(value)])
+                self.fmu.setInteger([v.vr], [int(value)])
             else:
-                self.fmu.setReal([v.valueReference], [float(value)])
+                self.fmu.setReal([v.vr], [float(value)])
         self.fmu.exitInitializationMode()
 
     def get_state(self):
@@ -95,11 +87,7 @@ class Block:
         self.fmu.freeFMUstate(st)
 
     def close(self):
-        try:
-            self.fmu.terminate()
-        finally:
-            # keep the library mapped: objects the FMU created in this interpreter may outlive it
-            self.fmu.fmi2FreeInstance(self.fmu.component)
+        self.instance.close()
 
 
 class CoSimulation:

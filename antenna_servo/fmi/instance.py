@@ -1,157 +1,27 @@
-"""FMU runtime: read an FMU's description, instantiate it with fmpy, and call it.
+"""An FMU instance's life cycle on fmpy: the one place that instantiates an `FMU2Slave`.
 
-`FmuInfo` is what the master knows about an FMU file before running it
-(variables, units, output dependencies, declared step constraint); one per
-file and process.  `Instance` is one instantiated co-simulation slave.  The
-hot path (doStep, getReal, setReal) uses fmpy's raw ctypes function pointers
+`Instance` is one instantiated co-simulation slave of an FMU read by
+model_description.read_fmu; `open_instance(path, name)` does both.  The hot
+path (doStep, getReal, setReal) uses fmpy's raw ctypes function pointers
 with preallocated arrays (`Instance.raw`), bypassing fmpy's per-call list
 conversion and exception wrapping: callers check the returned status.
 Every message an FMU logs is kept (`Instance.messages`) so that an error can
 be reported with the FMU's own reason.
+
+The rules every host here follows, kept in this one place:
+* one logger callback structure for the process, never freed (see `_callbacks`);
+* `close` calls fmi2Terminate and fmi2FreeInstance only, never dlclose: a Python-based
+  FMU's objects can outlive the instance, and unmapping their code crashes the process
+  later; after fmi2Fatal nothing is called at all (the instance is leaked, as FMI 2.0 says);
+* a process leaves normally with sys.exit (the FMUs' native layer makes interpreter exit
+  safe); only a thread stuck in an FMU call needs process.exit_now.
 """
 import ctypes
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Optional
 
-from .archive import extract_once
-from .errors import CorruptFileError, FileMissingError, FmuError
-from .units import UnitTable, from_base_unit_attrs
+from .errors import FmuError
+from .model_description import read_fmu
 
-#: vendor annotation under which our FMUs declare their step constraint
-STEP_TOOL = "org.antenna-servo.step-constraints"
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-
-
-@dataclass
-class StepConstraint:
-    """A block's declared step constraint (times in s).
-
-    kind: 'sampled' (steps must land on multiples of `period`), 'continuous'
-    (communication step at most `max_step`), 'memoryless' (no constraint of
-    its own: it follows the rate of what feeds it) or 'none' (not declared).
-    `parameter` names the FMU parameter that holds the value; the value that
-    counts is that parameter's applied value.
-    """
-    kind: str = "none"
-    value: Optional[float] = None
-    parameter: Optional[str] = None
-
-
-@dataclass
-class Variable:
-    name: str
-    vr: int
-    type: str
-    causality: str
-    variability: str
-    unit: Optional[str]
-    start: object
-    description: str = ""
-
-
-@dataclass
-class FmuInfo:
-    path: Path
-    folder: Path
-    guid: str
-    model_identifier: str
-    variables: dict                  # name -> Variable
-    units: UnitTable
-    feedthrough: dict                # output name -> tuple of input names it depends on directly
-    declared: dict                   # output name -> whether the FMU declared its dependencies
-    constraint: StepConstraint
-    can_get_set_state: bool
-    default_step: Optional[float] = None
-
-    @property
-    def inputs(self):
-        return [v for v in self.variables.values() if v.causality == "input"]
-
-    @property
-    def outputs(self):
-        return [v for v in self.variables.values() if v.causality == "output"]
-
-
-_INFO = {}
-
-
-def read_fmu(path):
-    """FmuInfo of the FMU at `path` (extracted and read once per process and file version)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
-    folder = extract_once(path)
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    if key in _INFO:
-        return _INFO[key]
-    md_file = folder / "modelDescription.xml"
-    if not md_file.is_file():
-        raise CorruptFileError(f"{path}: no modelDescription.xml in the FMU")
-    from fmpy import read_model_description
-    try:
-        md = read_model_description(str(md_file), validate=True)
-    except Exception as exc:
-        # fmpy puts the problems on the lines after "Failed to validate ...:"; keep them
-        lines = [line.strip(" -") for line in str(exc).strip().splitlines() if line.strip(" -")]
-        reason = "; ".join(lines[1:4] if len(lines) > 1 and lines[0].endswith(":") else lines[:1]) \
-            or type(exc).__name__
-        raise CorruptFileError(f"{path}: invalid modelDescription.xml ({reason})") from None
-    if md.fmiVersion != "2.0":
-        raise CorruptFileError(f"{path}: FMI {md.fmiVersion} is not supported (FMI 2.0 only)")
-    if md.coSimulation is None:
-        raise CorruptFileError(f"{path}: the FMU has no CoSimulation interface")
-    units = UnitTable()
-    for u in md.unitDefinitions:
-        b = u.baseUnit
-        attrs = {} if b is None else {k: getattr(b, k) for k in
-                                     ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")}
-        units.add(from_base_unit_attrs(u.name, attrs), path)
-    variables = {}
-    for v in md.modelVariables:
-        unit = v.unit if v.unit else (v.declaredType.unit if v.declaredType is not None and
-                                      getattr(v.declaredType, "unit", None) else None)
-        variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                                     unit, v.start, v.description or "")
-    inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
-    feedthrough, declared = {}, {}
-    for o in md.outputs:
-        deps = inputs if o.dependencies is None else tuple(
-            d.name for d in o.dependencies if d.causality == "input")
-        feedthrough[o.variable.name] = deps
-        declared[o.variable.name] = o.dependencies is not None
-    info = FmuInfo(path, folder, md.guid, md.coSimulation.modelIdentifier, variables, units,
-                   feedthrough, declared, _read_constraint(md_file, path),
-                   bool(md.coSimulation.canGetAndSetFMUstate),
-                   md.defaultExperiment.stepSize if md.defaultExperiment else None)
-    if info.default_step is not None:
-        info.default_step = float(info.default_step)
-    _INFO[key] = info
-    return info
-
-
-def _read_constraint(md_file, fmu_path):
-    root = ET.parse(md_file).getroot()
-    for tool in root.iterfind("VendorAnnotations/Tool"):
-        if tool.get("name") != STEP_TOOL:
-            continue
-        c = tool.find("StepConstraint")
-        if c is None:
-            continue
-        kind = c.get("kind", "none")
-        raw = c.get("samplePeriod") if kind == "sampled" else c.get("maxStepSize")
-        try:
-            value = None if raw is None else float(raw)
-        except ValueError:
-            raise CorruptFileError(f"{fmu_path}: step constraint value '{raw}' is not a number") from None
-        if kind not in ("sampled", "continuous", "memoryless"):
-            raise CorruptFileError(f"{fmu_path}: unknown step constraint kind '{kind}'")
-        if kind in ("sampled", "continuous") and value is None and c.get("parameter") is None:
-            raise CorruptFileError(f"{fmu_path}: {kind} step constraint without a value")
-        return StepConstraint(kind, value, c.get("parameter"))
-    return StepConstraint()
 
 
 class Raw:
@@ -265,11 +135,15 @@ class Instance:
     # ----------------------------------------------------------- life cycle
     def setup(self, start_time, stop_time, parameters):
         """setupExperiment, enter initialization, set `parameters` {name: value}, exit initialization."""
-        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
-        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        self.enter_initialization(start_time, stop_time)
         for name, value in parameters.items():
             self.set_value(name, value)
         self.call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def enter_initialization(self, start_time, stop_time=None):
+        """setupExperiment and enter initialization mode (start and stop time in s)."""
+        self.call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time, stop_time)
+        self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
 
     def set_value(self, name, value):
         v = self.info.variables[name]
@@ -308,7 +182,16 @@ class Instance:
         self.call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
     def close(self):
-        """Terminate and free the instance (and its library handle); safe to call twice."""
+        """Terminate and free the instance; safe to call twice."""
+        if not self._freed and not self.fatal:
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass
+        self.free()
+
+    def free(self):
+        """Free the instance (fmi2FreeInstance, without fmi2Terminate); safe to call twice."""
         if self._freed:
             return
         self._freed = True
@@ -319,13 +202,22 @@ class Instance:
             # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
             return
         try:
-            self.fmu.terminate()
-        except Exception:
-            pass
-        try:
             # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
             # dlclose) can leave Python objects pointing into unmapped code of a Python-based
             # FMU and crash the interpreter later; the mapped library is reused by the next load.
             self.fmu.fmi2FreeInstance(self.fmu.component)
         except Exception:
             pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def open_instance(path, name, logging_on=True):
+    """An instantiated co-simulation slave of the FMU at `path` named `name` (the FMU read
+    and extracted once per process); close it with `close()` or a `with` block."""
+    return Instance(read_fmu(path), name, logging_on)
