@@ -32,6 +32,17 @@ def _orchestrator(command):
     return go
 
 
+def _sweep(argv):
+    # studies build on the master; the console command, above both, joins them
+    from antenna_servo.studies.cli import main
+    return main(argv, prog=f"{PROG} sweep")
+
+
+def _diagnose(argv):
+    from antenna_servo.studies.diagnose import main
+    return main(argv, prog=f"{PROG} diagnose")
+
+
 def _validate(argv):
     # validation finds the built FMUs and package under ./build, as the other commands do
     os.environ.setdefault("ANTENNA_SERVO_BUILD", str(Path("build").resolve()))
@@ -55,9 +66,9 @@ COMMANDS = {
     "run": ("simulate a system (CSV, Fig. 9 plot, summary)", _orchestrator("run")),
     "compare": ("overlay two or more results with their differences and limit-cycle figures",
                 _orchestrator("compare")),
-    "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _orchestrator("sweep")),
+    "sweep": ("run a parameter sweep or Monte Carlo study on Dask", _sweep),
     "diagnose": ("estimate out-of-tolerance hardware parameters from a measured trace",
-                 _orchestrator("diagnose")),
+                 _diagnose),
     "validate": ("cross-checks and controller design: results/validation/report.md",
                  _validate),
     "bench": ("benchmarks: FMU step cost, engines, studies", _bench),

@@ -74,7 +74,7 @@ def test_trace_csv_with_units_and_the_command_line_errors(traces, tmp_path):
              ([str(SSP), str(short)], 20, "too short to decide"),
              ([str(SSP), str(path), "--parameters", "motor.viscosity"], 2, "unknown motor.viscosity")]
     for args, code, text in cases:
-        r = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", "diagnose", *args],
+        r = subprocess.run([sys.executable, "-m", "antenna_servo", "diagnose", *args],
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == code, (args, r.stderr)
         assert text in r.stderr and "Traceback" not in r.stderr

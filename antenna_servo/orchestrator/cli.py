@@ -80,13 +80,8 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
         description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
                     "multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,compare,sweep}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,compare}")
     sub.required = True
-    # Listed for --help; `sweep` arguments are parsed by the studies tool (see main()).
-    sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask "
-                                 "(python -m antenna_servo.orchestrator sweep --help)", add_help=False)
-    sub.add_parser("diagnose", help="estimate out-of-tolerance hardware parameters from a measured "
-                                    "trace (python -m antenna_servo.orchestrator diagnose --help)", add_help=False)
 
     p = sub.add_parser("plan", help="print the negotiated schedule (each block, its constraint, its step)",
                        description="Print the negotiated schedule: each block, its declared step "
@@ -407,13 +402,6 @@ def cmd_run(args, out):
 def main(argv=None, out=None, prog="python -m antenna_servo.orchestrator"):
     out = out or sys.stdout
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["sweep"]:
-        # Studies are a client of the orchestrator; imported only when asked for.
-        from antenna_servo.studies.cli import main as sweep_main
-        return sweep_main(argv[1:], prog=f"{prog} sweep")
-    if argv[:1] == ["diagnose"]:
-        from antenna_servo.studies.diagnose import main as diagnose_main
-        return diagnose_main(argv[1:], prog=f"{prog} diagnose")
     parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:

@@ -1,4 +1,4 @@
-"""`python -m antenna_servo.studies SSP --study FILE` (also `python -m antenna_servo.orchestrator sweep SSP --study FILE`)."""
+"""`python -m antenna_servo.studies SSP --study FILE` (also `antenna-servo sweep SSP --study FILE`)."""
 import argparse
 import sys
 

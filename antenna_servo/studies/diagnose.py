@@ -4,7 +4,7 @@ out-of-tolerance conditions to abnormal field test measurements").
 
     python -m antenna_servo.studies.diagnose SSP TRACE.csv [--parameters motor.static_friction,...]
         [--parameter-set az] [--workers 2] [--out results/diagnosis]
-    python -m antenna_servo.orchestrator diagnose ...            (the same)
+    antenna-servo diagnose ...            (the same)
 
 TRACE.csv: a time column and any of pressure, axis_rate, valve_current, encoder_counts, each
 header 'name [unit]' (units: psi, deg/s, mdeg/s, rad/s, mA, count; time in s or ms).  The
