@@ -7,11 +7,13 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 PKG := antenna_servo
+# The blocks' sources and build inputs; the controller's gains file is written on purpose by
+# `python -m antenna_servo.validation.controller_design --write`, never by a target here.
 FMU_SOURCES := $(wildcard $(PKG)/fmus/*.py $(PKG)/fmus/*/*.py $(PKG)/fmus/native/*.c \
                           $(PKG)/fmus/native/*.h $(PKG)/fmus/native/fmi2/*.h) \
-               $(PKG)/validation/controller_gains.json
-BLOCKS := controller dac amplifier valve motor structure
-FMUS := $(BLOCKS:%=build/fmus/%.fmu) build/fmus/variants/valve_measured.fmu
+               $(PKG)/fmus/controller/controller_gains.json
+# build/fmus/<block>.fmu for every block of fmus/blocks.py (the one list of them) and the variants
+FMUS := build/fmus/.built
 SSP := build/antenna_servo.ssp
 
 .PHONY: all venv fmus ssp run test bench validate fuzz clean
@@ -28,8 +30,9 @@ venv: $(STAMP)
 
 fmus: $(STAMP) $(FMUS)
 
-$(FMUS) &: $(FMU_SOURCES) $(STAMP)
+$(FMUS): $(FMU_SOURCES) $(STAMP)
 	$(PY) -m antenna_servo.fmus.build --out build/fmus
+	touch $@
 
 test: fmus $(SSP)
 	.ci/tools.sh
@@ -39,8 +42,8 @@ clean:
 	rm -rf build results
 
 # ---- system package (ssp/) -------------------------------------------------
-SSP_SOURCES := $(wildcard $(PKG)/ssp/*.py $(PKG)/ssp/*.xml $(PKG)/ssp/*.ssv $(PKG)/ssp/*.ssd) \
-               $(PKG)/validation/controller_gains.json
+SSP_SOURCES := $(wildcard $(PKG)/ssp/*.py $(PKG)/ssp/*.xml $(PKG)/ssp/*.ssv $(PKG)/ssp/*.ssd \
+                          $(PKG)/fmi/*.py) $(PKG)/fmus/blocks.py $(PKG)/fmus/controller/controller_gains.json
 
 ssp: $(SSP)
 

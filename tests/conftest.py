@@ -13,7 +13,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from fmu_runner import FmuRunner  # noqa: E402
 
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+from antenna_servo.fmus.blocks import NAMES  # noqa: E402
+
+BLOCKS = NAMES
 
 
 @pytest.fixture(scope="session")

@@ -8,10 +8,11 @@ import numpy as np
 from fmpy import read_model_description
 
 from antenna_servo.fmi.instance import open_instance
+from antenna_servo.fmus.blocks import NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 FMUS = {b: ROOT / "build" / "fmus" / f"{b}.fmu"
-        for b in ("controller", "dac", "amplifier", "valve", "motor", "structure")}
+        for b in NAMES}
 FMUS["valve_measured"] = ROOT / "build" / "fmus" / "variants" / "valve_measured.fmu"
 # input amplitudes: u_k = amplitude/2 at initialization, then amplitude * sin((k + 1) 7 t)
 AMPLITUDE = {"encoder_counts": 3.0, "position_command": 5e-5, "rate_command": 0.01,

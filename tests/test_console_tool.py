@@ -20,10 +20,11 @@ from pathlib import Path
 
 import pytest
 
+from antenna_servo.fmus.blocks import NAMES
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, nan_source_fmu  # noqa: F401
 from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
 
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+BLOCKS = NAMES
 RUN = ["--parameter-set", "az", "--stop-time", "2", "--input", "position_command=step:3counts@0"]
 IGNORED = shutil.ignore_patterns(".venv", "build", "results", ".git", "__pycache__", "*.egg-info",
                                  ".pytest_cache", "dask-worker-space")

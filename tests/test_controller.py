@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
+from antenna_servo.fmus.blocks import CONTROLLER_GAINS
+
 COUNT = 2 * math.pi / 2 ** 20          # rad per encoder count
 DEG_PER_COUNT = 360 / 2 ** 20
 
@@ -89,12 +91,12 @@ def test_state_space_mode_with_pid_matrices_reproduces_pid(load):
 
 
 def test_default_gains_are_the_bundled_design(fmu_paths):
-    """The FMU's start values are validation/controller_gains.json (PID and LQG matrices)."""
+    """The FMU's start values are the controller block's gains file (PID and LQG matrices)."""
     import json
     from pathlib import Path
     from fmpy import read_model_description
-    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "validation" /
-                        "controller_gains.json").read_text())
+    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "fmus" /
+                        CONTROLLER_GAINS).read_text())
     start = {v.name: v.start for v in read_model_description(str(fmu_paths["controller"])).modelVariables}
     assert float(start["kp"]) == gains["pid"]["kp"] and float(start["ki"]) == gains["pid"]["ki"]
     for name in "ABCDGF":
@@ -128,8 +130,8 @@ def _lqg_params():
     """The designed LQG law as FMU parameters, and its Phi, Gamma, H, K, L, N."""
     import json
     from pathlib import Path
-    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "validation" /
-                        "controller_gains.json").read_text())["state_space"]
+    gains = json.loads((Path(__file__).resolve().parents[1] / "antenna_servo" / "fmus" /
+                        CONTROLLER_GAINS).read_text())["state_space"]
     params = {"mode": 1}
     for name in ("A", "B", "C", "D", "G", "F"):
         for i, row in enumerate(gains[name], start=1):

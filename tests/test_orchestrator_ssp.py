@@ -6,6 +6,7 @@ import pytest
 from antenna_servo import orchestrator
 from antenna_servo.orchestrator import errors
 from antenna_servo.fmi.archive import safe_extract
+from antenna_servo.fmus.blocks import NAMES
 from fmus_for_tests.fixtures import package, ssp_file, system, FMU_DIR  # noqa: F401
 from fmus_for_tests.ssp_text import (CONNECTIONS, CONNECTORS, ssd_text, ssv_text, write_package,
                                      zip_package)
@@ -19,7 +20,7 @@ def _pkg(tmp_path, **kw):
 
 def test_reads_the_package_and_its_parts(system):
     assert system.name == "antenna_servo"
-    assert system.components == ["controller", "dac", "amplifier", "valve", "motor", "structure"]
+    assert system.components == list(NAMES)
     assert len(system.links) == 10            # 8 internal + 2 from system inputs
     assert set(system.system_outputs) == {"pressure", "axis_rate", "valve_current", "rate_command",
                                           "encoder_angle"}

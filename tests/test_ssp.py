@@ -12,13 +12,14 @@ import pytest
 from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
+from antenna_servo.fmus.blocks import NAMES
 from antenna_servo.ssp import build, schema
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
       "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+BLOCKS = NAMES
 CONNECTIONS = {
     ("controller", "rate_command", "dac", "rate_command"),
     ("dac", "voltage", "amplifier", "rate_command_voltage"),
@@ -251,6 +252,35 @@ def test_default_experiment_and_step_annotations(ssd, fmu_paths):
         original = fmu_md.find("VendorAnnotations/Tool[@name='org.antenna-servo.step-constraints']"
                                "/StepConstraint")
         assert mirror.attrib == original.attrib
+
+
+def test_the_ssd_carries_the_base_step_the_master_negotiates(fmu_paths):
+    """One step rule: for a 0.05 s sample period and a 0.7 ms limit the largest step that
+    divides the period and stays within the limit is 0.05/72 = 1/1440 s; the SSD's
+    osp:FixedStepAlgorithm says so, and the master plans that step from the same FMUs."""
+    import dataclasses
+    from fractions import Fraction
+    from antenna_servo.fmi.model_description import read_fmu
+    from antenna_servo.fmi.steps import to_fraction
+    from antenna_servo.ssp import writer
+    infos = {b: read_fmu(fmu_paths[b]) for b in BLOCKS}
+    infos = {b: dataclasses.replace(i, constraint=dataclasses.replace(i.constraint, value=0.0007))
+             if i.constraint.kind == "continuous" else i for b, i in infos.items()}
+    root = ET.fromstring(writer.ssd(infos))
+    algo = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/"
+                     "osp:FixedStepAlgorithm", NS)
+    assert to_fraction(float(algo.get("baseStepSize"))) == Fraction(1, 1440)
+    assert writer.plan(infos).base == Fraction(1, 1440)
+
+
+def test_the_block_registry_is_the_papers_signal_chain():
+    from antenna_servo.fmus.blocks import BLOCKS as REGISTRY, CONTROLLER_GAINS
+    # Hill 1988 Fig. 1, command to encoder
+    assert NAMES == ("controller", "dac", "amplifier", "valve", "motor", "structure")
+    fmus = Path(build.__file__).resolve().parents[1] / "fmus"
+    for block in REGISTRY.values():
+        assert all((fmus / f).is_file() for f in (block.script, *block.modules)), block
+    assert CONTROLLER_GAINS in REGISTRY["controller"].modules
 
 
 @pytest.mark.parametrize("axis", ["az", "el"])

@@ -7,6 +7,16 @@ from antenna_servo.validation import (controller_design, controller_performance,
 from antenna_servo.validation.physics import module
 
 
+def test_the_design_script_writes_the_gains_file_only_when_asked(tmp_path, monkeypatch, capsys):
+    target = tmp_path / "controller_gains.json"
+    monkeypatch.setattr(controller_design, "GAINS_FILE", target)
+    assert controller_design.main([]) == 0 and not target.exists()
+    assert "differs from this design (--write" in capsys.readouterr().out
+    assert controller_design.main(["--write"]) == 0
+    assert controller_design.load_gains(target)["sample_period"] == 0.05
+    assert controller_design.main([]) == 0 and "holds this design" in capsys.readouterr().out
+
+
 def test_gains_file_is_what_the_design_script_produces(tmp_path):
     fresh = controller_design.write_gains(tmp_path / "g.json")
     stored = controller_design.load_gains()

@@ -27,8 +27,10 @@ import tempfile
 import textwrap
 from pathlib import Path
 
+from antenna_servo.fmus.blocks import NAMES
+
 ROOT = Path(__file__).resolve().parents[2]     # the checkout
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+BLOCKS = NAMES
 EXCITATION = {
     "controller": "[round(3 * math.sin(3 * t)), 1e-5]",
     "dac": "[0.01 * math.sin(30 * t)]",

@@ -23,25 +23,12 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
+from antenna_servo.fmus.blocks import BLOCKS, VARIANTS
 from antenna_servo.fmus.native.compile import CompileError, compile_library, runtime_file
 
 ROOT = Path(__file__).resolve().parent
 COMMON = ("fmu_glue", "lti")
 
-# block -> (script, physics modules), paths relative to fmus/
-BLOCKS = {
-    "controller": ("controller/controller.py", ["controller/controller_law.py",
-                                                "../validation/controller_gains.json"]),
-    "dac": ("controller/dac.py", ["controller/dac_quantizer.py"]),
-    "amplifier": ("amplifier/amplifier.py", ["amplifier/amplifier_circuit.py"]),
-    "valve": ("hydraulics/valve.py", ["hydraulics/valve_flow.py"]),
-    "motor": ("hydraulics/motor.py", ["hydraulics/motor_dynamics.py"]),
-    "structure": ("structure/structure.py", ["structure/structure_dynamics.py"]),
-}
-# Hardware-tuned variants that can replace a block (built into <out>/variants/).
-VARIANTS = {
-    "valve_measured": ("variants/valve_measured.py", ["variants/valve_measured_flow.py"]),
-}
 
 
 def vendor(source_text, prefix):
@@ -132,10 +119,11 @@ def main(argv=None, prog=None):
                         help="blocks or variants to build (all)")
     args = parser.parse_args(argv)
     for name in args.blocks or [*BLOCKS, *VARIANTS]:
-        script, modules = BLOCKS.get(name) or VARIANTS[name]
+        block = BLOCKS.get(name) or VARIANTS[name]
         out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
         try:
-            path = build_fmu(ROOT / script, [ROOT / m for m in modules], out, binary=args.binary)
+            path = build_fmu(ROOT / block.script, [ROOT / m for m in block.modules], out,
+                             binary=args.binary)
         except CompileError as exc:
             print(f"fmus.build: the native layer did not compile: {exc}", file=sys.stderr)
             return 2

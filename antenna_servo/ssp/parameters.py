@@ -6,8 +6,9 @@ Values come from three places, so none is copied by hand:
   the named table a set puts in their place (e.g. the amplifier's
   APPENDIX_AZIMUTH for `az_appendix`);
 * the controller's designed gains (the PID equivalent, and the estimator/state-
-  feedback law as A, B, C, D with its rate-limit feedback G, F) from
-  validation/controller_gains.json, written by `python -m antenna_servo.validation.controller_design`;
+  feedback law as A, B, C, D with its rate-limit feedback G, F) from the controller
+  block's build input fmus/controller/controller_gains.json, written on purpose by
+  `python -m antenna_servo.validation.controller_design --write`;
   the sets keep mode 0 (PID, the paper's limit-cycle run), mode 1 selects the other;
 * every other parameter from the FMU itself, read back from an instantiated
   FMU (the value it runs with when nothing is set; the XML start attribute is
@@ -20,20 +21,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..fmi.instance import open_instance
+from ..fmus.blocks import BLOCKS, CONTROLLER_GAINS as GAINS_PATH
 from .topology import PARAMETER_SETS
 
 REPO = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO / "fmus"
 
 # component -> physics module (relative to fmus/) holding AZIMUTH and ELEVATION
-PHYSICS = {
-    "amplifier": "amplifier/amplifier_circuit.py",
-    "valve": "hydraulics/valve_flow.py",
-    "motor": "hydraulics/motor_dynamics.py",
-    "structure": "structure/structure_dynamics.py",
-}
+PHYSICS = {name: b.physics for name, b in BLOCKS.items() if b.tables}
 AXES = {"az": "AZIMUTH", "el": "ELEVATION"}
-CONTROLLER_GAINS = REPO / "validation" / "controller_gains.json"
+CONTROLLER_GAINS = FMU_SOURCES / GAINS_PATH
 
 
 @dataclass(frozen=True)

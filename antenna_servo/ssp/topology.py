@@ -4,11 +4,14 @@ These names are conventions other parts of the project rely on (the
 orchestrator reads the SSD by them): keep them as they are.
 """
 
+from ..fmus.blocks import NAMES
+
 SYSTEM_NAME = "antenna_servo"
 SSD_NAME = "SystemStructure.ssd"
 
-# Components in signal-chain order; each is resources/<name>.fmu in the package.
-COMPONENTS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+# Components: the blocks (fmus/blocks.py), in signal-chain order; each is
+# resources/<name>.fmu in the package.
+COMPONENTS = NAMES
 
 # (start component, start connector, end component, end connector)
 CONNECTIONS = (

@@ -30,10 +30,19 @@ integrator to the axis angle [deg]; zero-order hold at T (the DAC holds U).
     and the rate-limit feedback that keeps the estimator consistent with the
     clamped command: G = [I - L H] Gamma, F = [-K G; H G].
 
-Writes validation/controller_gains.json (see write_gains for the format).
+The design is a build input of the controller block: `--write` writes it to
+fmus/controller/controller_gains.json (see write_gains for the format), the file the
+controller FMU and the SSP's parameter sets are built from; without `--write` the design is
+printed and compared with that file.  Nothing else writes the file.
+
+    python -m antenna_servo.validation.controller_design [--write]
 """
+import argparse
 import json
+import sys
 from pathlib import Path
+
+from antenna_servo.fmus.blocks import CONTROLLER_GAINS
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
@@ -52,7 +61,7 @@ N_FRAC = 1.0                           # N = N_FRAC * K2
 W_RATE = 0.002 ** 2                    # (deg/s)^2 per sample: axis-rate process noise
 V_ENC = COUNT_DEG ** 2 / 12.0          # deg^2: encoder quantization noise
 
-GAINS_FILE = Path(__file__).resolve().parent / "controller_gains.json"
+GAINS_FILE = Path(__file__).resolve().parents[1] / "fmus" / CONTROLLER_GAINS
 
 
 def pid_gains(wn=PID_WN, zeta=PID_ZETA):
@@ -114,7 +123,19 @@ def pid_matrices(kp, ki, kd):
 
 
 def write_gains(path=GAINS_FILE):
-    """Write the design outputs as JSON:
+    """Write the design (`design()`) to `path`; returns it."""
+    data = design()
+    Path(path).write_text(gains_text(data))
+    return data
+
+
+def gains_text(data):
+    """The design as the gains file holds it (JSON)."""
+    return json.dumps(data, indent=1) + "\n"
+
+
+def design():
+    """The design outputs, as the gains file holds them:
       {"sample_period": 0.05,
        "units": {...},
        "pid": {"kp": .., "ki": .., "kd": .., "wn": .., "zeta": ..},
@@ -146,7 +167,6 @@ def write_gains(path=GAINS_FILE):
             "estimator_poles": pair(d["estimator_poles"]),
         },
     }
-    Path(path).write_text(json.dumps(data, indent=1) + "\n")
     return data
 
 
@@ -154,10 +174,32 @@ def load_gains(path=GAINS_FILE):
     return json.loads(Path(path).read_text())
 
 
-if __name__ == "__main__":
-    out = write_gains()
+def gains_file_matches(data, path=GAINS_FILE):
+    """Whether the gains file holds exactly the design `data` (False if it is missing)."""
+    path = Path(path)
+    return path.is_file() and path.read_text() == gains_text(data)
+
+
+def main(argv=None, prog=None):
+    parser = argparse.ArgumentParser(prog=prog, description="The controller designs (PID "
+                                     "equivalent, LQG): print them, or write the gains file.")
+    parser.add_argument("--write", action="store_true",
+                        help=f"write the design to {GAINS_FILE} (then rebuild: make fmus ssp)")
+    args = parser.parse_args(argv)
+    out = write_gains(GAINS_FILE) if args.write else design()
     ss = out["state_space"]
     print("PID", out["pid"])
     print("K", ss["K"], "N", ss["N"], "L", ss["L"])
     print("regulator poles (z)", ss["regulator_poles"])
     print("estimator poles (z)", ss["estimator_poles"])
+    if args.write:
+        print(f"wrote {GAINS_FILE}")
+    elif gains_file_matches(out, GAINS_FILE):
+        print(f"{GAINS_FILE} holds this design")
+    else:
+        print(f"{GAINS_FILE} differs from this design (--write to replace it)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,11 +17,12 @@ import math
 import numpy as np
 
 from antenna_servo.fmi.instance import open_instance
+from antenna_servo.fmus.blocks import NAMES
 from antenna_servo.fmus.native import state_frame
 
 from . import physics
 
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+BLOCKS = NAMES
 
 
 def _flatten(params):

@@ -130,11 +130,15 @@ def zeros_lines(out):
 
 
 def controller_section(out, fig_dir):
-    gains = controller_design.write_gains()
+    gains = controller_design.design()
     ss = gains["state_space"]
     designs = controller_performance.designs(gains)
+    shipped = ("the controller block's gains file holds this design" if
+               controller_design.gains_file_matches(gains) else
+               "**the controller block's gains file differs from this design**: "
+               "`python -m antenna_servo.validation.controller_design --write`, then rebuild")
     lines = ["## 2. Controller designs (validation/controller_design.py -> "
-             "validation/controller_gains.json)", "",
+             "fmus/controller/controller_gains.json)", "", f"({shipped}.)", "",
              f"(a) PID equivalent: kp = {gains['pid']['kp']:g} 1/s, ki = {gains['pid']['ki']:g} "
              f"1/s^2, kd = {gains['pid']['kd']:g} (poles of s^2 + kp s + ki at wn = "
              f"{gains['pid']['wn']:g} rad/s, zeta = {gains['pid']['zeta']:g}, ideal-integrator plant).", "",

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from antenna_servo.fmus.blocks import NAMES
+
 from .ssp_text import write_package, zip_package
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -14,8 +16,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def _need_fmus():
-    missing = [b for b in ("controller", "dac", "amplifier", "valve", "motor", "structure")
-               if not (FMU_DIR / f"{b}.fmu").exists()]
+    missing = [b for b in NAMES if not (FMU_DIR / f"{b}.fmu").exists()]
     if missing:
         pytest.fail(f"FMUs not built: {missing}; run `make fmus`")
 

@@ -9,7 +9,9 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-BLOCKS = ("controller", "dac", "amplifier", "valve", "motor", "structure")
+from antenna_servo.fmus.blocks import NAMES
+
+BLOCKS = NAMES
 
 # (component, connector, kind, unit)
 CONNECTORS = {

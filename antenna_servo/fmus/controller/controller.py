@@ -1,7 +1,8 @@
 """FMU: the 50 ms digital position controller (PID or estimator/state feedback).
 
-Its default gains are the project's design, validation/controller_gains.json (written by
-`python -m antenna_servo.validation.controller_design`), which the build bundles into the FMU's resources:
+Its default gains are the project's design, controller_gains.json beside this file (written on
+purpose by `python -m antenna_servo.validation.controller_design --write`), which the build bundles
+into the FMU's resources:
 the PID equivalent (mode 0, the default) and the LQG estimator/state-feedback law as
 A, B, C, D, G, F (mode 1).
 """
