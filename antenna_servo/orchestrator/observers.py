@@ -1,12 +1,10 @@
-"""Observers of a run: CSV recorder, progress bar, and the limit-cycle summary.
+"""Observers of a run: CSV recorder and the limit-cycle summary (the progress bar: progress.py).
 
 The CSV has a header `time [s],<component>.<variable> [<unit>],...` (values in
 each variable's FMU unit; no brackets for a variable without one) and is flushed after every row, so a run
 that dies leaves a readable file with everything recorded up to then (as
 `<file>.partial` if the process was killed; see outputs.py).
 """
-import sys
-import time
 
 import numpy as np
 
@@ -68,43 +66,6 @@ class RowBuffer:
             order = np.arange(self.count - self.capacity, self.count) % self.capacity
             return times[order], data[order]
         return times[:n], data[:n]
-
-
-class ProgressBar:
-    """A one-line progress bar on a terminal (stderr); silent otherwise."""
-
-    def __init__(self, start, stop, stream=None, enabled=None, width=30, interval=0.1):
-        self.stream = stream or sys.stderr
-        if enabled is None:
-            enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.enabled = enabled
-        self.start, self.stop = start, stop
-        self.width, self.interval = width, interval
-        self.t0 = time.perf_counter()
-        self._last = 0.0
-
-    def update(self, t, force=False):
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if not force and now - self._last < self.interval:
-            return
-        self._last = now
-        span = max(self.stop - self.start, 1e-300)
-        frac = min(max((t - self.start) / span, 0.0), 1.0)
-        wall = now - self.t0
-        rate = (t - self.start) / wall if wall > 0 else 0.0
-        fill = int(frac * self.width)
-        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {frac * 100:5.1f}%  "
-                          f"t={t:.3f} s  {rate:.1f}x real time ")
-        self.stream.flush()
-
-    def close(self, t=None):
-        if self.enabled:
-            if t is not None:
-                self.update(t, force=True)
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def oscillation(t, y, reference=None):

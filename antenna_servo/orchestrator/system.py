@@ -31,7 +31,8 @@ from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, Lim
                      UnknownReferenceError, UnsupportedError)
 from .graph import break_undeclared_loops, component_order, cycle_text
 from .guard import RunGuard
-from .observers import CsvRecorder, ProgressBar, RowBuffer
+from .observers import CsvRecorder, RowBuffer
+from .progress import ProgressBar, simulated_time
 from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -742,8 +743,8 @@ class System:
         rows_kept = RowBuffer(len(columns), capacity)
         units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
         recorder = CsvRecorder(csv, columns, units) if csv else None
-        bar = ProgressBar(start, stop, enabled=None if progress is True else bool(progress)) \
-            if progress else None
+        bar = ProgressBar(start, stop, simulated_time(start),
+                          enabled=None if progress is True else bool(progress)) if progress else None
 
         def on_record(k, t, row):
             rows_kept.append(t, row)

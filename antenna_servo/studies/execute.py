@@ -9,10 +9,11 @@ runs finish; runs whose key is already in the store are skipped (resume).
 import hashlib
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from antenna_servo.orchestrator.progress import ProgressBar
 
 from .spec import StudyError
 from .worker import one_line, simulate
@@ -46,37 +47,24 @@ class Report:
 
 
 class Progress:
-    """A one-line progress bar over runs on stderr (on a terminal unless forced)."""
+    """Runs done and failed, drawn on the master's progress bar (on a terminal unless forced)."""
 
     def __init__(self, total, done, enabled=None, stream=None):
-        self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
-        self.total, self.done, self.failed = total, done, 0
-        self.t0 = time.perf_counter()
-        self.first = done
-        self.width = 30
-        self.update()
+        self.total, self.done, self.failed, self.first = total, done, 0, done
+        self.bar = ProgressBar(0, total or 1, self._text, stream, enabled)
+        self.bar.update(done if total else 1, force=True)
 
-    def update(self, failed=False):
-        self.failed += bool(failed)
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        fill = int(frac * self.width)
-        dt = time.perf_counter() - self.t0
-        rate = (self.done - self.first) / dt * 60 if dt > 0 else 0.0
-        self.stream.write(f"\r[{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total} runs"
-                          f"  {self.failed} failed  {rate:.1f} runs/min ")
-        self.stream.flush()
+    def _text(self, done, wall):
+        rate = (done - self.first) / wall * 60 if wall > 0 else 0.0
+        return f"{done}/{self.total} runs  {self.failed} failed  {rate:.1f} runs/min"
 
     def step(self, failed=False):
         self.done += 1
-        self.update(failed)
+        self.failed += bool(failed)
+        self.bar.update(self.done, force=True)
 
     def close(self):
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.bar.close()
 
 
 def _check_worker_environment():
