@@ -64,6 +64,36 @@ class Link:
     hold: int = 0          # 0 zero-order, 1 first-order, 2 second-order (see holds.py)
 
 
+@dataclass
+class EngineConfig:
+    """What one compiled schedule runs (times in s).
+
+    order: Gauss-Seidel component order; plan: fmi.steps.Plan.
+    links: [Link]; feedthrough: {comp: {output: (inputs...)}}.
+    algorithm: 'gauss-seidel' or 'jacobi'; start_time: the first communication point.
+    n_ticks: base steps to run; stimuli: {system input name: values on the tick grid 0..n_ticks}.
+    columns: ['comp.var', ...] recorded every `record_every` ticks via on_record(k, t, row).
+    realtime: None or the real-time factor (1.0 = wall clock = simulated time).
+    extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
+    timing: measure the wall time spent inside FMU calls (Engine.fmu_time[0], s); costs
+        two clock reads per call, which count as master time.
+    """
+    order: list
+    plan: object
+    links: list
+    feedthrough: dict
+    algorithm: str
+    start_time: float
+    n_ticks: int
+    record_every: int
+    columns: list
+    stimuli: dict
+    on_record: object
+    realtime: object = None
+    extra_outputs: tuple = ()
+    timing: bool = False
+
+
 class Engine:
     """One run's compiled schedule over instantiated components."""
 
@@ -71,20 +101,15 @@ class Engine:
     POLL_TICKS = 2048
     poll = None
 
-    def __init__(self, instances, order, plan, links, feedthrough, algorithm, start_time,
-                 n_ticks, record_every, columns, stimuli, on_record, realtime=None,
-                 extra_outputs=(), timing=False):
-        """
-        instances: {name: fmi.instance.Instance} in SSD order.
-        order: Gauss-Seidel component order; plan: steps.Plan.
-        links: [Link]; feedthrough: {comp: {output: (inputs...)}}.
-        stimuli: {system input name: list of values on the tick grid 0..n_ticks}.
-        columns: ['comp.var', ...] recorded every `record_every` ticks via on_record(k, t, row).
-        realtime: None or the real-time factor (1.0 = wall clock = simulated time).
-        timing: measure the wall time spent inside FMU calls (self.fmu_time[0], s); costs
-            two clock reads per call, which count as master time.
-        extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
-        """
+    def __init__(self, instances, config):
+        """instances: {name: fmi.instance.Instance} in SSD order; config: EngineConfig."""
+        self.config = config
+        c = config
+        order, plan, links, feedthrough, algorithm = (c.order, c.plan, c.links, c.feedthrough,
+                                                      c.algorithm)
+        start_time, n_ticks, record_every, columns = c.start_time, c.n_ticks, c.record_every, c.columns
+        stimuli, on_record, realtime = c.stimuli, c.on_record, c.realtime
+        extra_outputs, timing = c.extra_outputs, c.timing
         self.instances = instances
         self.names = list(instances)
         self.order = order

@@ -12,6 +12,7 @@ A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
 import dataclasses
+import dataclasses
 import fnmatch
 import math
 import time
@@ -25,7 +26,7 @@ from ..fmi.instance import Instance
 from ..fmi.model_description import read_fmu
 from . import holds as holds_mod
 from . import ssp
-from .algorithm import Engine, Link, SimulationEnded
+from .algorithm import Engine, EngineConfig, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
                      MismatchError, OptionError, OrchestratorError, StepError, StimulusError,
                      UnknownReferenceError, UnsupportedError)
@@ -771,9 +772,9 @@ class System:
                 instances[n] = Instance(self.infos[n], n)
                 instances[n].setup(start, stop, parameters[n])
             extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
-            engine = Engine(instances, self.order, plan, links, self.feedthrough, algorithm, start,
-                            n_ticks, every, columns, stimuli, on_record, real_time, extra_out,
-                            timing)
+            engine = Engine(instances, EngineConfig(
+                self.order, plan, links, self.feedthrough, algorithm, start, n_ticks, every,
+                columns, stimuli, on_record, real_time, extra_out, timing))
             engine.initialize()
             if check_step:
                 result.step_check = self._check_step(engine, plan, links, algorithm, start, every,
@@ -929,9 +930,10 @@ class System:
             engine.on_record = lambda k, t, row: rows["a"].append((t, row))
             engine.run(0, n_w)
             engine.restore(snap)
-            eng2 = Engine(engine.instances, self.order, half, links, self.feedthrough, algorithm, start,
-                          2 * n_w, 2 * every, columns, stim2,
-                          lambda k, t, row: rows["b"].append((t, row)), None, extra_out)
+            eng2 = Engine(engine.instances, dataclasses.replace(
+                engine.config, plan=half, n_ticks=2 * n_w, record_every=2 * every, stimuli=stim2,
+                on_record=lambda k, t, row: rows["b"].append((t, row)), realtime=None,
+                timing=False))
             eng2.load_buffers(*snap[1])
             eng2.run(0, 2 * n_w)
             engine.restore(snap, free=True)
