@@ -27,7 +27,10 @@ def variants(tmp_path_factory):
 
 def test_help_for_the_program_and_each_subcommand():
     code, out, _ = run_cli("--help")
-    assert code == 0 and "{run,plan,check,params,compare,sweep}" in out and "exit codes" in out
+    assert code == 0 and "{run,plan,check,params,compare}" in out and "exit codes" in out
+    # studies are the console command's, not the master's: the master's help says so by omission
+    code, _, err = run_cli("sweep", "--help")
+    assert code == 2 and "invalid choice: 'sweep'" in err
     for sub in ("run", "plan", "check"):
         code, out, _ = run_cli(sub, "--help")
         assert code == 0 and "--parameter-set" in out
