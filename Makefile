@@ -12,8 +12,11 @@ PKG := antenna_servo
 FMU_SOURCES := $(wildcard $(PKG)/fmus/*.py $(PKG)/fmus/*/*.py $(PKG)/fmus/native/*.c \
                           $(PKG)/fmus/native/*.h $(PKG)/fmus/native/fmi2/*.h) \
                $(PKG)/fmus/controller/controller_gains.json
-# build/fmus/<block>.fmu for every block of fmus/blocks.py (the one list of them) and the variants
+# build/fmus/<block>.fmu for every block of fmus/blocks.py (the one list of them) and the variants;
+# the stamp lists what the last build wrote, so a deleted FMU is rebuilt too
 FMUS := build/fmus/.built
+BUILT := $(shell cat $(FMUS) 2>/dev/null)
+MISSING := $(filter-out $(wildcard $(BUILT)),$(BUILT))
 SSP := build/antenna_servo.ssp
 
 .PHONY: all venv fmus ssp run test bench validate fuzz clean
@@ -30,9 +33,11 @@ venv: $(STAMP)
 
 fmus: $(STAMP) $(FMUS)
 
-$(FMUS): $(FMU_SOURCES) $(STAMP)
+$(FMUS): $(FMU_SOURCES) $(STAMP) $(if $(MISSING),FORCE)
 	$(PY) -m antenna_servo.fmus.build --out build/fmus
-	touch $@
+	ls build/fmus/*.fmu build/fmus/variants/*.fmu > $@
+
+FORCE:
 
 test: fmus $(SSP)
 	.ci/tools.sh
