@@ -148,7 +148,8 @@ def test_a_long_run_without_a_file_is_refused_up_front_with_an_estimate(package)
 
 def test_rows_kept_in_memory_stay_within_the_limit(package, tmp_path):
     from antenna_servo import orchestrator
-    system = orchestrator.load(package, parameter_set="az")
+    from antenna_servo.servo import system as servo_system
+    system = servo_system.load(package, parameter_set="az")
     # a 3 s run at 1 ms rows needs ~3000 rows; a 0.05 MiB limit keeps only the last ones
     result = system.run(stop_time=3.0, output_interval=0.001, csv=tmp_path / "all.csv",
                         max_memory=0.05 * (1 << 20))

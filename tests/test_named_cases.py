@@ -63,7 +63,8 @@ def test_axis_friction_above_its_level_acts_as_coulomb_until_the_first_reversal(
 
 def _limit_cycle(set_name, stop_time=20.0, **inputs):
     from antenna_servo import orchestrator
-    res = orchestrator.load(SSP, parameter_set=set_name).run(
+    from antenna_servo.servo import system as servo_system
+    res = servo_system.load(SSP, parameter_set=set_name).run(
         stop_time=stop_time, inputs={"position_command": "step:3counts@0", **inputs},
         output_interval=0.001)
     t = np.asarray(res.time)

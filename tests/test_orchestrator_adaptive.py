@@ -69,7 +69,8 @@ def test_error_controlled_run_meets_its_tolerance_on_the_rate_loop(rate_loop):
     smaller the error, and a tolerance at half the 1 ms zero-order hold's largest defects (the
     estimate of the same quantity) gives no more than that step's error."""
     from antenna_servo import orchestrator
-    system = orchestrator.load(rate_loop, parameters={"motor.coulomb_friction": 0.0,
+    from antenna_servo.servo import system as servo_system
+    system = servo_system.load(rate_loop, parameters={"motor.coulomb_friction": 0.0,
                                                       "motor.static_friction": 0.0})
     fixed = system.run(stop_time=0.3, inputs={"rate_command_voltage": f"step:{V_STEP}@0"},
                        output_interval=0.01)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from antenna_servo.orchestrator import errors
 from antenna_servo.orchestrator.cli import main
 from fmus_for_tests.fixtures import ROOT, package, ssp_file, system, valve_variant  # noqa: F401
@@ -91,8 +92,8 @@ def test_debug_shows_the_traceback(ssp_file):
 
 
 def test_swap_runs_the_variant(ssp_file, variants):
-    base = orchestrator.load(ssp_file, parameter_set="az")
-    swapped = orchestrator.load(ssp_file, parameter_set="az", swaps={"valve": variants["gain"]})
+    base = servo_system.load(ssp_file, parameter_set="az")
+    swapped = servo_system.load(ssp_file, parameter_set="az", swaps={"valve": variants["gain"]})
     assert swapped.infos["valve"].path.name == "valve_gain.fmu"
     a = base.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, record=["valve.*"])
     b = swapped.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, record=["valve.*"])
@@ -105,11 +106,11 @@ def test_swap_runs_the_variant(ssp_file, variants):
 
 def test_swap_with_a_different_interface_is_refused_with_what_differs(ssp_file, variants):
     with pytest.raises(errors.MismatchError) as info:
-        orchestrator.load(ssp_file, swaps={"valve": variants["renamed"]})
+        servo_system.load(ssp_file, swaps={"valve": variants["renamed"]})
     msg = str(info.value)
     assert "valve: swapped FMU" in msg and "connector 'flow': no such variable in the FMU" in msg
     with pytest.raises(errors.MismatchError, match=r"connector 'valve_current': unit mA but the FMU's is V"):
-        orchestrator.load(ssp_file, swaps={"valve": variants["unit"]})
+        servo_system.load(ssp_file, swaps={"valve": variants["unit"]})
     rc, _, err = run_cli("check", ssp_file, "--swap", f"valve={variants['renamed']}")
     assert rc == errors.MismatchError.exit_code and "flow" in err
 
@@ -127,7 +128,7 @@ def test_params_lists_every_parameter_with_unit_tag_and_origin(ssp_file, tmp_pat
     assert code == 0, err
     rows = json.loads(out)
     # one row per parameter of every component's FMU (counted independently with fmpy)
-    system = orchestrator.load(ssp_file)
+    system = servo_system.load(ssp_file)
     expected = sum(1 for c in system.components for v in
                    read_model_description(str(system.infos[c].path)).modelVariables
                    if v.causality == "parameter")
@@ -145,7 +146,7 @@ def test_params_lists_every_parameter_with_unit_tag_and_origin(ssp_file, tmp_pat
 
 
 def test_parameter_values_with_units_are_converted_or_refused(ssp_file):
-    s = orchestrator.load(ssp_file, parameters={"motor.coulomb_friction": "81.3 N*m"})
+    s = servo_system.load(ssp_file, parameters={"motor.coulomb_friction": "81.3 N*m"})
     assert s.parameters["motor"]["coulomb_friction"] == pytest.approx(81.3 / 1.3558179483314004,
                                                                       rel=1e-12)
     code, _, err = run_cli("plan", ssp_file, "--parameter", "motor.coulomb_friction=3 psi")

@@ -9,6 +9,7 @@ import pytest
 from scipy.linalg import expm
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from antenna_servo.orchestrator import errors, holds
 from antenna_servo.validation import linear_model
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, _need_fmus, package, ssp_file  # noqa: F401
@@ -103,7 +104,7 @@ def linear_step_response(t):
 def rate_loop_errors(ssp, hold, steps, stop=0.3):
     out = []
     for h in steps:
-        system = orchestrator.load(ssp, parameters={"motor.coulomb_friction": 0.0,
+        system = servo_system.load(ssp, parameters={"motor.coulomb_friction": 0.0,
                                                     "motor.static_friction": 0.0,
                                                     **{f"{b}.max_step": h for b in RATE_LOOP}})
         r = system.run(stop_time=stop, inputs={"rate_command_voltage": f"step:{V_STEP}@0"}, step=h,
@@ -154,7 +155,7 @@ def test_holds_on_the_limit_cycle_against_the_reference():
 def test_foh_gives_the_midpoint_value_and_the_monitor_checks_what_was_used(ssp_file):
     """With foh the valve gets u_k + (u_k - u_{k-1}) / 2 of the amplifier's current over each
     step, and the coupling defect is measured against that value (what the FMU used)."""
-    system = orchestrator.load(ssp_file, parameter_set="az")
+    system = servo_system.load(ssp_file, parameter_set="az")
     h = holds.allowed_ratio(1) * 1e-3
     r = system.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, hold="foh",
                    output_interval=0.00625, record=["amplifier.valve_current", "valve.valve_current"])

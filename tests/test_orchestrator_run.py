@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from antenna_servo.orchestrator import errors
 from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu, package, ssp_file, system  # noqa: F401
 from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
@@ -122,7 +123,7 @@ def test_csv_streams_what_the_api_returns(system, tmp_path):
 
 def test_system_outputs_are_aliases_with_their_transformation(system):
     r = system.run(stop_time=0.2, inputs=STEP)
-    np.testing.assert_array_equal(r["axis_rate"], r["structure.encoder_rate"])
+    np.testing.assert_array_equal(r["axis_rate"], r["motor.bullgear_rate"])   # Fig. 9(b)
     assert r.units["pressure"] == "psi"
 
 
@@ -155,7 +156,7 @@ def test_real_time_pacing_reports_overruns(system):
 
 
 def test_bad_parameter_fails_initialization_with_the_fmus_reason(ssp_file):
-    sysm = orchestrator.load(ssp_file, parameters={"valve.rolloff_time_constant": -1.0})
+    sysm = servo_system.load(ssp_file, parameters={"valve.rolloff_time_constant": -1.0})
     with pytest.raises(errors.FmuError, match=r"valve \(valve.fmu\): fmi2ExitInitializationMode returned "
                                               r"\w+: .*rolloff_time_constant"):
         sysm.run(stop_time=0.1)
@@ -177,7 +178,7 @@ def _nan_package(tmp_path, nan_fmu, mode):
 @pytest.mark.parametrize("mode,error,code", [(0, errors.NonFiniteError, 11), (1, errors.FmuError, 10)])
 def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode, error, code):
     pkg = _nan_package(tmp_path, nan_source_fmu, mode)
-    sysm = orchestrator.load(pkg)
+    sysm = servo_system.load(pkg)
     out = tmp_path / "partial.csv"
     with pytest.raises(error) as info:
         sysm.run(stop_time=1.0, csv=out)
@@ -199,9 +200,10 @@ def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode,
 def test_keep_bounds_the_rows_in_memory_and_they_equal_the_full_run():
     """keep=S holds only the last S seconds (a ring buffer), equal to the tail of a full run."""
     from antenna_servo import orchestrator
+    from antenna_servo.servo import system as servo_system
     from conftest import ROOT
     ssp = ROOT / "build" / "antenna_servo.ssp"
-    system = orchestrator.load(ssp)
+    system = servo_system.load(ssp)
     full = system.run(stop_time=3.0, inputs={"position_command": "step:3counts@0"})
     tail = system.run(stop_time=3.0, inputs={"position_command": "step:3counts@0"}, keep=0.5)
     n = len(tail.time)

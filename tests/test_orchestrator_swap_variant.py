@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from conftest import ROOT
 
 SSP = ROOT / "build" / "antenna_servo.ssp"
@@ -12,8 +13,8 @@ VARIANT = ROOT / "build" / "fmus" / "variants" / "valve_measured.fmu"
 @pytest.fixture(scope="module")
 def runs():
     stim = {"position_command": "step:3counts@0"}
-    base = orchestrator.load(SSP).run(stop_time=12.0, inputs=stim)
-    swapped = orchestrator.load(SSP, swaps={"valve": str(VARIANT)}).run(stop_time=12.0, inputs=stim)
+    base = servo_system.load(SSP).run(stop_time=12.0, inputs=stim)
+    swapped = servo_system.load(SSP, swaps={"valve": str(VARIANT)}).run(stop_time=12.0, inputs=stim)
     return base, swapped
 
 
@@ -40,4 +41,4 @@ def test_parameters_the_variant_lacks_are_reported_not_applied(runs):
 
 def test_an_explicit_override_of_a_missing_parameter_is_still_an_error():
     with pytest.raises(orchestrator.OrchestratorError, match="flow_gain"):
-        orchestrator.load(SSP, swaps={"valve": str(VARIANT)}, parameters={"valve.flow_gain": 40.0})
+        servo_system.load(SSP, swaps={"valve": str(VARIANT)}, parameters={"valve.flow_gain": 40.0})

@@ -33,7 +33,7 @@ CONNECTIONS = {
 SYSTEM_IN = {"position_command": ("controller", "position_command", "rad"),
              "disturbance_torque": ("structure", "disturbance_torque", "ft.lbf")}
 SYSTEM_OUT = {"pressure": ("motor", "pressure", "psi"),
-              "axis_rate": ("structure", "encoder_rate", "rad/s"),
+              "axis_rate": ("motor", "bullgear_rate", "rad/s"),
               "valve_current": ("amplifier", "valve_current", "mA"),
               "rate_command": ("controller", "rate_command", "deg/s"),
               "encoder_angle": ("structure", "encoder_angle", "rad")}

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from antenna_servo.studies import load_study, run_study
 from antenna_servo.studies.figures import extract
 
@@ -119,7 +120,7 @@ def test_cluster_runs_equal_sequential_runs_and_a_failed_run_is_recorded(tmp_pat
         assert row["status"] == "ok" and row["message"] == ""
         assert float(row["wall_time"]) > 0
         # the same run, here, one by one, through the orchestrator's Python API
-        system = orchestrator.load(SSP, parameter_set="az", parameters=run.values)
+        system = servo_system.load(SSP, parameter_set="az", parameters=run.values)
         result = system.run(stop_time=3.0, inputs={"position_command": "step:3counts@0"})
         expected = extract(result, study.figures)
         for name, value in expected.items():
@@ -279,6 +280,6 @@ def test_the_monte_carlo_example_runs_long_enough_for_its_figures():
     assert 4.5 < fig["period"] < 5.5 and fig["sustained"] == 1.0
     assert fig["pressure_p2p"] > 2 * 420           # swings past static friction both ways (Hill)
     # the 20 s run: an independent check through the same rule on the recorded signal
-    system = orchestrator.load(SSP, parameter_set="az", parameters={**study.fixed, **run.values})
+    system = servo_system.load(SSP, parameter_set="az", parameters={**study.fixed, **run.values})
     result = system.run(stop_time=20.0, inputs=dict(study.stimulus))
     assert math.isnan(metric("period", result.time, result["pressure"], 0.0, 20.0))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
 from fmus_for_tests.fixtures import FMU_DIR, ROOT, ssp_file, package  # noqa: F401
 
 PY = sys.executable
@@ -35,7 +36,7 @@ def test_a_measured_flow_table_becomes_a_valve_that_fits(tmp_path):
                      output=["flow"])
     assert r["flow"][-1] == pytest.approx(np.interp(2.0, currents, flows), rel=1e-6)
     # and it runs in the servo in place of the valve
-    system = orchestrator.load(ssp_file_path(tmp_path), parameter_set="az", swaps={"valve": out})
+    system = servo_system.load(ssp_file_path(tmp_path), parameter_set="az", swaps={"valve": out})
     result = system.run(stop_time=2.0, inputs=STEP)
     assert result.complete and np.ptp(result["motor.pressure"]) > 100
 
@@ -80,14 +81,14 @@ def test_a_class_variant_with_renamed_ports_needs_and_takes_a_port_map(tmp_path)
     assert code == 0 and "fits" in stdout, err
     # same physics under another port name: the swapped run equals the original exactly
     ssp = ROOT / "build" / "antenna_servo.ssp"
-    base = orchestrator.load(ssp, parameter_set="az").run(stop_time=3.0, inputs=STEP)
-    swapped = orchestrator.load(ssp, parameter_set="az", swaps={"valve": out},
+    base = servo_system.load(ssp, parameter_set="az").run(stop_time=3.0, inputs=STEP)
+    swapped = servo_system.load(ssp, parameter_set="az", swaps={"valve": out},
                                 port_maps={"valve": ports}).run(stop_time=3.0, inputs=STEP)
     np.testing.assert_array_equal(swapped["motor.pressure"], base["motor.pressure"])
     assert "valve.q" in swapped.columns
     # without the map the swap is refused, naming the connector
     with pytest.raises(orchestrator.errors.MismatchError, match="connector 'flow'"):
-        orchestrator.load(ssp, parameter_set="az", swaps={"valve": out})
+        servo_system.load(ssp, parameter_set="az", swaps={"valve": out})
 
 
 def test_a_swapped_block_with_another_compatible_unit_is_converted(tmp_path):
@@ -111,8 +112,8 @@ def test_a_swapped_block_with_another_compatible_unit_is_converted(tmp_path):
     assert code == 0 and "converted when swapped" in stdout, err
     ssp = ROOT / "build" / "antenna_servo.ssp"
     rec = ["dac.*", "motor.pressure"]
-    base = orchestrator.load(ssp, parameter_set="az").run(stop_time=3.0, inputs=STEP, record=rec)
-    system = orchestrator.load(ssp, parameter_set="az", swaps={"dac": out})
+    base = servo_system.load(ssp, parameter_set="az").run(stop_time=3.0, inputs=STEP, record=rec)
+    system = servo_system.load(ssp, parameter_set="az", swaps={"dac": out})
     assert any("converted" in n for n in system.load_notes)
     swapped = system.run(stop_time=3.0, inputs=STEP, record=rec)
     np.testing.assert_allclose(swapped["dac.voltage"], base["dac.voltage"], rtol=0, atol=1e-12)

@@ -42,7 +42,8 @@ def report(wall, **extra):
 CASES = {
     "ours, negotiated (Gauss-Seidel, multi-rate)": """
 from antenna_servo import orchestrator
-s = orchestrator.load(SSP)
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP)
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, timing=True)
 t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 wall = time.perf_counter() - t
@@ -50,21 +51,24 @@ report(wall, overhead=r.master_overhead)
 """,
     "ours, negotiated, stock pythonfmu binary": """
 from antenna_servo import orchestrator
-s = orchestrator.load(SSP_STOCK)
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP_STOCK)
 s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 report(time.perf_counter() - t)
 """,
     "ours, Jacobi, engines' schedule": """
 from antenna_servo import orchestrator
-s = orchestrator.load(SSP)
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP)
 t = time.perf_counter()
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorithm="jacobi")
 report(time.perf_counter() - t)
 """,
     "ours, Jacobi, every block at 1 ms": """
 from antenna_servo import orchestrator
-s = orchestrator.load(SSP)
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP)
 t = time.perf_counter()
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorithm="jacobi",
           uniform=True)
@@ -110,7 +114,8 @@ report(wall, pressure_p2p=float(p.max() - p.min()))
 
 MEMORY = """
 from antenna_servo import orchestrator
-s = orchestrator.load(SSP)
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP)
 t = time.perf_counter()
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, csv=CSV, keep=20.0)
 report(time.perf_counter() - t)

@@ -47,9 +47,8 @@ def from_base_unit_attrs(name, attrs):
 
 _DEG = math.pi / 180.0
 
-#: Units a user may write on stimulus values without defining them.
-#: 'counts' (plural) is an encoder count as an angle: 2*pi/counts_per_rev rad,
-#: bound at run time (see stimuli.py).
+#: Units a user may write on stimulus values without defining them (a caller of `load` may
+#: define more, e.g. the servo's encoder count: see stimuli.py).
 KNOWN = {u.name: u for u in (
     make_unit("1"),
     make_unit("rad", rad=1), make_unit("deg", _DEG, rad=1), make_unit("mdeg", _DEG / 1000, rad=1),

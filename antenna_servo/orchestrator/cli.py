@@ -3,6 +3,9 @@
 A thin layer over the Python API (system.py).  Errors print one line
 `error: ...` on stderr and exit with the error's code (errors.py); --debug
 shows the traceback instead.  A run that fails mid-way keeps its CSV.
+What only a domain layer knows (stimulus units such as the servo's encoder
+counts, summary lines, its own plot) comes from the Report it registers
+(reports.py); this module imports no such layer.
 """
 import argparse
 import os
@@ -23,7 +26,8 @@ EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/i
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
 ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], const:VALUE, csv:FILE[:COLUMN].
-Values may carry units (rad, deg, mdeg, arcsec, counts = encoder counts, ft.lbf, N.m, ...),
+Values may carry units (rad, deg, mdeg, arcsec, ft.lbf, N.m, ...; the servo's layer adds
+counts = encoder counts),
 e.g. position_command=step:3counts@0"""
 
 
@@ -135,9 +139,11 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
     p.add_argument("--mat", metavar="FILE", help="also write the kept rows as a MATLAB .mat file")
     p.add_argument("--record", action="append", default=[], metavar="PATTERN",
                    help="record these 'comp.var' (glob) or system outputs (default: all outputs)")
-    p.add_argument("--plot", metavar="PNG", help="write a Fig. 9-style plot of the system outputs")
+    p.add_argument("--plot", metavar="PNG", help="write a PNG of the run: the registered layer's figure (the servo's Fig. 9) "
+                        "or one panel per system output")
     p.add_argument("--summary", action="store_true",
-                   help="print step, wall time, real-time factor and limit-cycle amplitude/period "
+                   help="print step, wall time, real-time factor and the registered layer's lines "
+                        "(the servo's limit-cycle amplitude/period) "
                         "(the default when neither --csv nor --plot is given)")
     p.add_argument("--coupling-tolerance", type=float, default=0.2, metavar="REL",
                    help="warn when a connection's largest per-step defect exceeds this fraction of "
@@ -180,12 +186,13 @@ def _hold(args):
 
 
 def _load(args):
+    from .reports import units_of
     from .system import load
     swaps = dict(_key_value(s, "--swap") for s in args.swap)
     params = {k: _param_value(v) for k, v in (_key_value(s, "--parameter") for s in args.parameter)}
     port_maps = dict(_key_value(s, "--port-map") for s in args.port_map)
     return load(args.ssp, parameter_set=args.parameter_set, swaps=swaps, parameters=params,
-                port_maps=port_maps)
+                port_maps=port_maps, units=units_of(args.reports))
 
 
 def cmd_plan(args, out):
@@ -248,9 +255,7 @@ def cmd_check(args, out):
     return 0
 
 
-def _summary(system, result, args, out):
-    from .observers import limit_cycle_summary
-    from .plot import DISPLAY
+def _summary(system, result, args, out, report):
     plan = result.plan
     print(f"{system.name}: {result.simulated_time:g} s simulated in {result.wall_time:.3f} s wall "
           f"({result.realtime_factor:.1f}x real time), {result.algorithm}", file=out)
@@ -259,30 +264,8 @@ def _summary(system, result, args, out):
     if result.fmu_time is not None:
         print(f"  time inside FMU calls {result.fmu_time:.3f} s, master overhead "
               f"{100 * result.master_overhead:.1f}%", file=out)
-    signals = []
-    for label, name in (("pressure", "pressure"), ("axis rate", "axis_rate"),
-                        ("valve current", "valve_current"), ("encoder counts", "encoder_counts")):
-        col = name if name in result.aliases else next(
-            (c for c in result.columns if c.endswith("." + name)), None)
-        if col is None:
-            continue
-        unit = result.units.get(col) or ""
-        signals.append((label, col, unit))
-    if signals:
-        # show angles and rates in deg (the paper's units)
-        class Shown:
-            def __init__(self, r):
-                self.r, self.time = r, r.time
-
-            def __getitem__(self, name):
-                u = result.units.get(name)
-                return self.r[name] * (DISPLAY[u][1] if u in DISPLAY else 1.0)
-        shown = [(l, c, DISPLAY[u][0] if u in DISPLAY else u) for l, c, u in signals]
-        t0, t1 = result.start_time, result.time[-1] if len(result.time) else result.stop_time
-        print(f"  limit cycle over the last half ({(t0 + t1) / 2:g}-{t1:g} s):", file=out)
-        lines, _, _ = limit_cycle_summary(Shown(result), shown)
-        for line in lines:
-            print("  " + line, file=out)
+    for line in report.summary(system, result):      # the domain layer's own lines
+        print("  " + line, file=out)
     checked = [c for c in result.coupling if c.checked]
     if checked:
         worst = max(checked, key=lambda c: c.relative)
@@ -391,20 +374,25 @@ def cmd_run(args, out):
             for status, text in messages:
                 if status == "ok":        # warnings and errors are reported above or as errors
                     print(f"info: {component}: {text}", file=sys.stderr)
+    from .reports import choose
+    report = choose(system, args.reports)
     if args.plot:
-        from .plot import figure_9
-        figure_9(result, args.plot, title=_plot_title(system, result, args))
+        report.plot(system, result, args.plot, title=_plot_title(system, result, args))
     if args.summary or not (args.csv or args.plot or args.parquet or args.mat):
-        _summary(system, result, args, out)            # a bare run still reports what it did
+        _summary(system, result, args, out, report)    # a bare run still reports what it did
     return 0
 
 
-def main(argv=None, out=None, prog="python -m antenna_servo.orchestrator"):
+def main(argv=None, out=None, prog="python -m antenna_servo.orchestrator", reports=None):
+    """Exit code of one command.  reports: the domain layers' Report objects (reports.py;
+    default: those registered as entry points)."""
     out = out or sys.stdout
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(prog)
     args = parser.parse_args(argv)
     try:
+        from .reports import registered
+        args.reports = registered() if reports is None else list(reports)
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
                 "params": cmd_params, "compare": cmd_compare}[args.command](args, out)
     except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error

@@ -1,4 +1,5 @@
-"""Observers of a run: CSV recorder and the limit-cycle summary (the progress bar: progress.py).
+"""Observers of a run: CSV recorder and row buffer; the oscillation measure (the progress bar:
+progress.py; the limit-cycle summary: antenna_servo.servo.summary).
 
 The CSV has a header `time [s],<component>.<variable> [<unit>],...` (values in
 each variable's FMU unit; no brackets for a variable without one) and is flushed after every row, so a run
@@ -99,29 +100,3 @@ def oscillation(t, y, reference=None):
     p3, p4 = (float(np.ptp(y[q])) if q.any() else 0.0 for q in (q3, q4))
     sustained = bool(p2p > 0 and period is not None and p4 >= 0.5 * p3)
     return {"peak_to_peak": p2p, "period": period, "sustained": sustained}
-
-
-def limit_cycle_summary(result, signals):
-    """Lines describing the oscillation of `signals` [(label, column or system output, unit)]."""
-    lines = []
-    ref_name = signals[0][1] if signals else None
-    ref = result[ref_name] if ref_name else None
-    any_sustained = False
-    rows = []
-    for label, name, unit in signals:
-        try:
-            y = result[name]
-        except KeyError:
-            continue
-        osc = oscillation(result.time, y, ref)
-        any_sustained |= osc["sustained"]
-        rows.append((label, name, unit, osc))
-    period = oscillation(result.time, ref)["period"] if ref is not None else None
-    for label, name, unit, osc in rows:
-        lines.append(f"  {label:<16} peak-to-peak {osc['peak_to_peak']:.6g} {unit}")
-    if any_sustained and period:
-        lines.append(f"  period (mean crossings of {signals[0][0]}): {period:.4g} s "
-                     f"({1 / period:.4g} Hz)")
-    else:
-        lines.append("  no sustained oscillation (the response decays over the last half)")
-    return lines, any_sustained, period

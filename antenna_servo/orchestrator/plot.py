@@ -1,47 +1,46 @@
-"""A PNG figure of the system outputs, one panel each, mirroring Hill's Fig. 9.
+"""A PNG figure of a run: one panel per recorded system output, in its recorded unit.
 
-For the antenna servo the system outputs are (a) differential pressure,
-(b) axis rate, (c) valve current, (d) rate command, (e) encoder angle over
-the run.  Angles are shown in deg and rates in deg/s (as in the paper);
-other units as recorded.
+The master's generic figure; a domain layer may draw its own instead (reports.py; the antenna
+servo's Fig. 9 is antenna_servo.servo.figure).
 """
-import math
-
 from .outputs import replace_with
 
-DISPLAY = {"rad": ("deg", 180.0 / math.pi), "rad/s": ("deg/s", 180.0 / math.pi)}
+
+def save(fig, path):
+    """Write `fig` as a PNG at `path` (atomically) and close it."""
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return path
 
 
-def display(values, unit):
-    """(values, unit) converted to the unit the figure shows."""
-    if unit in DISPLAY:
-        name, f = DISPLAY[unit]
-        return values * f, name
-    return values, unit or ""
-
-
-def figure_9(result, path, signals=None, title=None):
-    """Write a stacked-panel PNG of `signals` (default: every system output) to `path`."""
+def panels(names, title=None):
+    """(figure, [axes]) of len(names) stacked panels sharing the time axis, each lettered."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from pathlib import Path
-    names = list(signals or result.aliases or result.columns)
-    if not names:
-        return None
     fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(8, 1.9 * len(names) + 0.6))
     axes = [axes] if len(names) == 1 else list(axes)
-    for i, (ax, name) in enumerate(zip(axes, names)):
-        y, unit = display(result[name], result.units.get(name))
-        ax.plot(result.time, y, lw=0.8)
-        ax.set_ylabel(f"{name.replace('_', ' ')}\n[{unit}]", fontsize=8)
+    for i, ax in enumerate(axes):
         ax.text(0.005, 0.92, f"({chr(ord('a') + i)})", transform=ax.transAxes, fontsize=9, va="top")
         ax.grid(True, lw=0.3)
         ax.tick_params(labelsize=7)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title or "Co-simulated response", fontsize=10)
+    return fig, axes
+
+
+def figure(result, path, signals=None, title=None):
+    """Write a stacked-panel PNG of `signals` (default: every system output) to `path`."""
+    names = list(signals or result.aliases or result.columns)
+    if not names:
+        return None
+    fig, axes = panels(names, title)
+    for ax, name in zip(axes, names):
+        ax.plot(result.time, result[name], lw=0.8)
+        unit = result.units.get(name) or ""
+        ax.set_ylabel(f"{name.replace('_', ' ')}\n[{unit}]", fontsize=8)
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
-    return path
+    return save(fig, path)

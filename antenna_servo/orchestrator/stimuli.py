@@ -12,9 +12,9 @@ Command-line form NAME=KIND:ARGS, with values that may carry a unit
                               beyond its ends
 
 Several stimuli on one input add up.  Units: anything defined in the SSD or
-the FMUs, plus rad, deg, mdeg, arcsec, mrad, s, ms, N.m, ft.lbf, psi, V, mA.
-'counts' is an encoder count as an angle, 2*pi/counts_per_rev rad (the
-counts_per_rev parameter of the system if there is one, else 2**20).
+the FMUs, plus rad, deg, mdeg, arcsec, mrad, s, ms, N.m, ft.lbf, psi, V, mA,
+and the units the caller of `load` defines (the antenna servo's layer adds
+'counts', an encoder count as an angle: antenna_servo.servo.units).
 """
 import csv
 import math
@@ -33,13 +33,14 @@ _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?)\s
 class Converter:
     """Converts 'value+unit' text to a target unit, using a lookup for unit names."""
 
-    def __init__(self, lookup, counts_per_rev=2**20):
+    def __init__(self, lookup, extra=None):
         self.lookup = lookup
-        self.counts = make_unit("counts", 2 * math.pi / counts_per_rev, rad=1)
+        self.extra = dict(extra or {})      # the caller's units: {name: Unit}
 
     def unit(self, name, target):
-        if name in ("counts", "count", "cnt") and target is not None and target.exponents == self.counts.exponents:
-            return self.counts
+        u = self.extra.get(name)
+        if u is not None and target is not None and u.compatible(target):
+            return u
         return self.lookup(name)
 
     def quantity(self, text, target, what, per_second=False):

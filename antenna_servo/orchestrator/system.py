@@ -180,6 +180,7 @@ class System:
                                        f"{comp.source}: file not found")
             self.infos[name] = read_fmu(comp.source)
         self.load_notes = []
+        self.stimulus_units = {}     # name -> Unit the caller defines for stimulus values
         for name, comp in spec.components.items():
             problems = self._interface_problems(comp, self.infos[name], name in self.swaps)
             if problems:
@@ -571,22 +572,15 @@ class System:
         a run would (unknown input, unit that cannot be converted, unreadable CSV)."""
         self._stimuli(inputs, float(start_time), self.plan(step=step).base)
 
-    def _converter(self, counts=2**20):
+    def _converter(self):
         return Converter(lambda name: self.spec.units.get(name) or next(
-            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None), counts)
+            (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None),
+            self.stimulus_units)
 
     def _stimuli(self, inputs, start, base):
         """{system input: TickStimulus on the grid start + k base}, and extra links for
         component inputs."""
-        counts = 2**20
-        for n in self.components:
-            if "counts_per_rev" in self.parameters[n]:
-                counts = float(self.parameters[n]["counts_per_rev"])
-                break
-            v = self.infos[n].variables.get("counts_per_rev")
-            if v is not None and v.start is not None:
-                counts = float(v.start)
-        conv = self._converter(counts)
+        conv = self._converter()
         out, extra_links = {}, []
         items = []
         for name, spec in (inputs or {}).items():
@@ -1029,7 +1023,7 @@ def read_port_map(path):
     return data
 
 
-def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None):
+def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None, units=None):
     """Read, validate and check a system; returns a System ready to run.
 
     path: .ssp file, unpacked SSP folder, or .ssd file.
@@ -1041,6 +1035,9 @@ def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None):
     port_maps: {component: {SSD connector: FMU variable} or the path of a JSON/TOML file of
         them}, for a swapped FMU whose ports have other names.  A swapped FMU whose port has
         another but compatible unit (mA for A, ...) is converted on its connections.
+    units: units the caller defines for stimulus values, beyond those of the SSD and FMUs:
+        {name: Unit}, or a function(System) -> {name: Unit} for units that depend on the
+        loaded system's parameters (the servo's encoder count, antenna_servo.servo.units).
     """
     spec = ssp.read_system(path)
     if parameter_set:
@@ -1062,4 +1059,5 @@ def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None):
         _rename_ports(spec, comp, mapping, where)
     system = System(spec, swaps, parameters)
     system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
+    system.stimulus_units = dict((units(system) if callable(units) else units) or {})
     return system

@@ -32,7 +32,7 @@ SYSTEM_INPUTS = {
 }
 SYSTEM_OUTPUTS = {
     "pressure": ("motor", "pressure", "psi"),
-    "axis_rate": ("structure", "encoder_rate", "rad/s"),
+    "axis_rate": ("motor", "bullgear_rate", "rad/s"),    # Fig. 9(b): docs/model.md
     "valve_current": ("amplifier", "valve_current", "mA"),
     "rate_command": ("controller", "rate_command", "deg/s"),
     "encoder_angle": ("structure", "encoder_angle", "rad"),

@@ -15,9 +15,10 @@ def check_against_system(study, package):
     StudyError naming the study file and key at fault.
     """
     from antenna_servo import orchestrator
+    from antenna_servo.servo import system as servo_system
     where = study.path
     try:
-        base = orchestrator.load(package, parameter_set=study.parameter_set)
+        base = servo_system.load(package, parameter_set=study.parameter_set)
     except orchestrator.OrchestratorError as exc:
         key = " (study.parameter_set)" if study.parameter_set else ""
         raise StudyError(f"{where}: the system cannot be loaded{key}: {exc}") from None
@@ -35,7 +36,7 @@ def check_against_system(study, package):
     for name, kinds in samples.items():
         for table, value in kinds.values():
             try:
-                orchestrator.load(package, parameter_set=study.parameter_set,
+                servo_system.load(package, parameter_set=study.parameter_set,
                                   parameters={name: value})
             except orchestrator.OrchestratorError as exc:
                 msg = str(exc).split(": ", 1)[-1] if "parameter override" in str(exc) else str(exc)

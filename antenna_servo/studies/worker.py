@@ -54,6 +54,7 @@ def simulate(package, experiment, values, figures, digest=None):
     never raised, so one bad run does not stop a study.
     """
     from antenna_servo import orchestrator
+    from antenna_servo.servo import system as servo_system
     from . import figures as figs
     t0 = time.perf_counter()
     out = {"status": "ok", "message": "", "figures": {}, "wall_time": math.nan,
@@ -62,7 +63,7 @@ def simulate(package, experiment, values, figures, digest=None):
         path = package_path(package, digest)
         params = dict(experiment.get("fixed") or {})
         params.update(values)
-        system = orchestrator.load(path, parameter_set=experiment.get("parameter_set"),
+        system = servo_system.load(path, parameter_set=experiment.get("parameter_set"),
                                    parameters=params)
         result = system.run(stop_time=experiment["stop_time"],
                             start_time=experiment.get("start_time"),

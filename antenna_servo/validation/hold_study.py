@@ -65,6 +65,7 @@ def _series(res):
 def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
     """One row of the table (dict)."""
     from antenna_servo import orchestrator
+    from antenna_servo.servo import system as servo_system
     from antenna_servo.orchestrator import holds
     hold = hold_of(name)
     params, control = {}, None
@@ -73,7 +74,7 @@ def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
         params = {f"{b}.max_step": h / holds.allowed_ratio(order) for b in CONTINUOUS}
     else:
         control = {k: v * scale for k, v in BASE_TOLERANCES.items()}
-    system = orchestrator.load(ssp, parameter_set="az", parameters=params)
+    system = servo_system.load(ssp, parameter_set="az", parameters=params)
     t0 = time.perf_counter()
     res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
                      output_interval=ROW, hold=hold, error_control=control,

@@ -41,11 +41,12 @@ def run_orchestrator(ssp="build/antenna_servo.ssp", stop_time=40.0, start=15.0):
     import numpy as np
     try:
         from antenna_servo import orchestrator
+        from antenna_servo.servo import system as servo_system
     except ImportError:
         return None
     if not Path(ssp).exists():
         return None
-    system = orchestrator.load(ssp, parameter_set="az")
+    system = servo_system.load(ssp, parameter_set="az")
     res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
                      output_interval=0.001)
     t = np.asarray(res.time)

@@ -36,7 +36,8 @@ def ssp_file(package, tmp_path_factory):
 @pytest.fixture(scope="session")
 def system(ssp_file):
     from antenna_servo import orchestrator
-    return orchestrator.load(ssp_file, parameter_set="az")
+    from antenna_servo.servo import system as servo_system
+    return servo_system.load(ssp_file, parameter_set="az")
 
 
 def build_test_fmu(script, out_file, prefix, modules=()):
