@@ -50,6 +50,12 @@ def _validate(argv):
     return main(argv, prog=f"{PROG} validate")
 
 
+def _linearize(argv):
+    os.environ.setdefault("ANTENNA_SERVO_BUILD", str(Path("build").resolve()))
+    from antenna_servo.servo.linearize import main
+    return main(argv, prog=f"{PROG} linearize")
+
+
 def _bench(argv):
     from antenna_servo.bench.__main__ import main
     return main(argv, prog=f"{PROG} bench")
@@ -71,6 +77,8 @@ COMMANDS = {
                  _diagnose),
     "validate": ("cross-checks and controller design: results/validation/report.md",
                  _validate),
+    "linearize": ("rate- and position-loop frequency responses and margins from the coupled FMUs",
+                  _linearize),
     "bench": ("benchmarks: FMU step cost, engines, studies", _bench),
 }
 

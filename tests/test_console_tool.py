@@ -121,13 +121,15 @@ def test_installed_tool_dispatches_help_and_usage_errors(installed):
     tool, _, work = installed
     code, out, _ = _run(tool, work, "--help")
     assert code == 0
-    for command in ("build-fmus", "build-ssp", "plan", "check", "run", "sweep", "validate", "bench"):
+    for command in ("build-fmus", "build-ssp", "plan", "check", "run", "sweep", "validate", "bench",
+                    "linearize"):
         assert f"\n  {command} " in out
     code, out, _ = _run(tool, work, "run", "--help")
     assert code == 0 and "usage: antenna-servo run" in out and "--log-level" in out
     code, out, _ = _run(tool, work, "sweep", "--help")
     assert code == 0 and "usage: antenna-servo sweep" in out and "--study" in out
-    for command, option in (("validate", "--out"), ("bench", "--only"), ("build-ssp", "--fmus")):
+    for command, option in (("validate", "--out"), ("bench", "--only"), ("build-ssp", "--fmus"),
+                            ("linearize", "--step")):
         code, out, _ = _run(tool, work, command, "--help")
         assert code == 0 and f"usage: antenna-servo {command}" in out and option in out
     code, _, err = _run(tool, work, "simulate")

@@ -25,7 +25,8 @@ EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/i
 (memory, schedule length), 16 wall-clock timeout, 130 interrupted (Ctrl-C, SIGTERM)"""
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
-ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], const:VALUE, csv:FILE[:COLUMN].
+ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], chirp:AMP,F0_HZ,F1_HZ,DURATION[@T0]
+(linear sweep), const:VALUE, csv:FILE[:COLUMN].
 Values may carry units (rad, deg, mdeg, arcsec, ft.lbf, N.m, ...; the servo's layer adds
 counts = encoder counts),
 e.g. position_command=step:3counts@0"""

@@ -6,6 +6,11 @@ Command-line form NAME=KIND:ARGS, with values that may carry a unit
   step:VALUE[@T0]             0 before T0 (default 0 s), VALUE from T0 on
   ramp:RATE[@T0][~T1]         RATE (e.g. 0.01deg/s) from T0, held after T1
   sine:AMP,FREQ_HZ[,PHASE_DEG][@T0]   AMP*sin(2*pi*f*(t-T0) + phase) from T0
+  chirp:AMP,F0_HZ,F1_HZ,DURATION[@T0]   linear sweep from F0 to F1 Hz over DURATION
+                              (s, or with a time unit: 20s, 500ms) from T0:
+                              AMP*sin(2*pi*(F0*tau + (F1-F0)*tau^2/(2*DURATION))),
+                              tau = t-T0, instantaneous frequency F0 + (F1-F0)*tau/DURATION;
+                              0 before T0 and after T0+DURATION
   const:VALUE                 VALUE at all times
   csv:FILE[:COLUMN]           linear interpolation in a CSV file (first column
                               time in s; COLUMN defaults to NAME); held
@@ -101,7 +106,7 @@ def parse(name, spec, target_unit, conv):
     """A Stimulus for input `name` from `spec` (KIND:ARGS), in unit `target_unit` (Unit or None)."""
     what = f"--input {name}={spec}"
     if ":" not in spec:
-        raise StimulusError(f"{what}: expected KIND:ARGS with KIND step, ramp, sine, const or csv")
+        raise StimulusError(f"{what}: expected KIND:ARGS with KIND step, ramp, sine, chirp, const or csv")
     kind, args = spec.split(":", 1)
     kind = kind.strip().lower()
     if kind == "csv":
@@ -132,7 +137,34 @@ def parse(name, spec, target_unit, conv):
         w = 2 * math.pi * freq
         return Stimulus(name, kind, spec,
                         lambda t: np.where(t >= t0 - 1e-12, amp * np.sin(w * (t - t0) + phase), 0.0))
-    raise StimulusError(f"{what}: unknown stimulus kind '{kind}' (step, ramp, sine, const, csv)")
+    if kind == "chirp":
+        return chirp(name, spec, body, t0, target_unit, conv, what)
+    raise StimulusError(f"{what}: unknown stimulus kind '{kind}' (step, ramp, sine, chirp, const, csv)")
+
+
+def _hz(text, what, conv):
+    t = text.strip()
+    return conv.quantity(t[:-2] if t.endswith("Hz") else t, None, what)
+
+
+def chirp(name, spec, body, t0, target_unit, conv, what):
+    """A linear frequency sweep (module docstring): the stimulus for measuring a frequency
+    response in the time domain (antenna_servo.servo.linearize)."""
+    parts = body.split(",")
+    if len(parts) != 4:
+        raise StimulusError(f"{what}: chirp needs AMP,F0_HZ,F1_HZ,DURATION")
+    amp = conv.quantity(parts[0], target_unit, what)
+    f0, f1 = _hz(parts[1], what, conv), _hz(parts[2], what, conv)
+    dur = conv.quantity(parts[3], make_unit("s", s=1), what)
+    if not all(math.isfinite(v) for v in (amp, f0, f1, dur)) or f0 < 0 or f1 < 0 or dur <= 0:
+        raise StimulusError(f"{what}: chirp frequencies must be >= 0 Hz and its duration > 0 s")
+    k = (f1 - f0) / dur                                   # Hz/s
+
+    def fn(t):
+        tau = t - t0
+        on = (tau >= -1e-12) & (tau <= dur + 1e-12)
+        return np.where(on, amp * np.sin(2 * math.pi * (f0 * tau + 0.5 * k * tau * tau)), 0.0)
+    return Stimulus(name, "chirp", spec, fn)
 
 
 #: a stimulus CSV file may be at most this large

@@ -191,9 +191,10 @@ def freq_response(a, b, c, w):
     return np.array([(c @ np.linalg.solve(1j * wk * eye - a, b)).item() for wk in w])
 
 
-def _crossings(f, w):
-    """Roots of the real function f on the grid w, each refined by brentq."""
-    v = np.array([f(x) for x in w])
+def _crossings(f, w, values=None):
+    """Roots of the real function f on the grid w (values: f on w, if known), each refined by
+    brentq."""
+    v = np.array([f(x) for x in w]) if values is None else np.asarray(values)
     k = np.where(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
     return [brentq(f, w[i], w[i + 1], xtol=1e-12) for i in k]
 
@@ -215,27 +216,49 @@ def margins(p=SPEC_AZ, w_min=0.05, w_max=2000.0, points=8000):
       closed_loop_peak peak of the closed-loop magnitude relative to DC
     """
     a_ol, b_ol, c_ol = open_loop(p)
-    L = lambda x: freq_response(a_ol, b_ol, c_ol, [x])[0]  # noqa: E731
+    a, b, c, _ = rate_loop(p)
+    out = loop_margins(lambda ws: freq_response(a_ol, b_ol, c_ol, ws),
+                       lambda ws: freq_response(a, b, c[1:2], ws), w_min, w_max, points)
+    out["closed_loop_dc"] *= p["dac_scale"]
+    return out
+
+
+def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
+    """Margins of a loop from its loop gain L and closed-loop response cl (complex functions of
+    an array of w [rad/s]; negative feedback) on a log grid w_min..w_max: the keys of margins(),
+    closed_loop_dc being |cl| at the low end (1e-5 rad/s, or w_min if higher).
+
+    modes: (frequency [rad/s], decay rate [1/s]) of the responses' poles; the grid is refined
+    across each one's half-power width, so a lightly damped mode narrower than the log grid's
+    spacing is not stepped over."""
     w = np.logspace(math.log10(w_min), math.log10(w_max), points)
+    fine = [wk + abs(sk) * np.linspace(-6, 6, 49) for wk, sk in modes if w_min < wk < w_max]
+    if fine:
+        w = np.unique(np.clip(np.concatenate([w, *fine]), w_min, w_max))
+    at = lambda f: (lambda x: f(np.array([x]))[0])  # noqa: E731  (scalar form, for brentq)
+    Ls, cls = at(L), at(cl)
+    Lw, clw = np.asarray(L(w)), np.abs(np.asarray(cl(w)))
     # gain crossovers where |L| falls through 1 (the rising ones are the far sides of the
     # narrow dips at the structural antiresonances)
-    wc = [x for x in _crossings(lambda x: abs(L(x)) - 1.0, w) if abs(L(x * 1.0001)) < 1.0]
-    pms = [((math.degrees(np.angle(L(x))) + 180.0) % 360.0) for x in wc]
+    wc = [x for x in _crossings(lambda x: abs(Ls(x)) - 1.0, w, np.abs(Lw) - 1.0)
+          if abs(Ls(x * 1.0001)) < 1.0]
+    pms = [((math.degrees(np.angle(Ls(x))) + 180.0) % 360.0) for x in wc]
     pms = [m - 360.0 if m > 180.0 else m for m in pms]
-    wp = [x for x in _crossings(lambda x: L(x).imag, w) if L(x).real < 0 and abs(L(x)) < 1]
-    gms = [-20 * math.log10(abs(L(x))) for x in wp]
-    a, b, c, _ = rate_loop(p)
-    cl = lambda x: abs(freq_response(a, b, c[1:2], [x])[0])  # noqa: E731
-    cl_dc = cl(1e-5)
-    bw = _crossings(lambda x: cl(x) / cl_dc - 1 / math.sqrt(2), w)
-    peak = max(cl(x) for x in w) / cl_dc
+    wp = [x for x in _crossings(lambda x: Ls(x).imag, w, Lw.imag)
+          if Ls(x).real < 0 and abs(Ls(x)) < 1]
+    gms = [-20 * math.log10(abs(Ls(x))) for x in wp]
+    w_dc = max(1e-5, w_min)
+    cl_dc = abs(cls(w_dc))
+    bw = _crossings(lambda x: abs(cls(x)) / cl_dc - 1 / math.sqrt(2), w, clw / cl_dc - 1 / math.sqrt(2))
+    peak = float(clw.max()) / cl_dc
     kg = int(np.argmin(gms)) if gms else None
-    return {"dc_loop_gain": abs(L(1e-5)), "crossovers": wc, "phase_margins": pms,
-            "crossover": wc[-1], "phase_margin": min(pms),
+    return {"dc_loop_gain": abs(Ls(w_dc)), "crossovers": wc, "phase_margins": pms,
+            "phase_crossovers": wp, "gain_margins_db": gms,
+            "crossover": wc[-1] if wc else math.nan, "phase_margin": min(pms) if pms else math.nan,
             "gain_margin_db": gms[kg] if gms else math.inf,
             "phase_crossover": wp[kg] if gms else math.inf,
-            "bandwidth": bw[-1], "bandwidth_first": bw[0],
-            "closed_loop_peak": peak, "closed_loop_dc": cl_dc * p["dac_scale"]}
+            "bandwidth": bw[-1] if bw else math.nan, "bandwidth_first": bw[0] if bw else math.nan,
+            "closed_loop_peak": peak, "closed_loop_dc": cl_dc}
 
 
 def reduced_rate_loop(p=SPEC_AZ, w_fit=1.0):

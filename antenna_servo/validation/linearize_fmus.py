@@ -73,13 +73,15 @@ class RateLoopFmus:
         return np.concatenate([st["amplifier"]["model"]["z"], [st["valve"]["model"]["lagged"]],
                                st["motor"]["model"]["x"], st["structure"]["model"]["x"]])
 
-    def step(self, h_ns, t_ns=T0_NS, v_rc=0.0):
-        """One Gauss-Seidel step of the rate loop (rate command v_rc [V]), as cosim_loop orders it."""
+    def step(self, h_ns, t_ns=T0_NS, v_rc=0.0, tach=None):
+        """One Gauss-Seidel step of the rate loop (rate command v_rc [V]), as cosim_loop orders it.
+        tach [rad/s]: the amplifier's motor-rate input instead of the motor's rate (the loop
+        broken at the tachometer), None to close the loop."""
         a, v, m, s = (self.b[k].fmu for k in RATE_LOOP)
         t, h = t_ns * 1e-9, h_ns * 1e-9
         r = self.vr
         t_r = s.getReal(r["s_out"])[0]
-        a.setReal(r["a_in"], [v_rc, m.getReal(r["m_out"])[0]])
+        a.setReal(r["a_in"], [v_rc, m.getReal(r["m_out"])[0] if tach is None else tach])
         a.doStep(t, h)
         v.setReal(r["v_in"], a.getReal(r["a_out"]))
         v.doStep(t, h)
@@ -114,6 +116,38 @@ class RateLoopFmus:
             self.step(h_ns, v_rc=sign * delta)
             cols.append(self.get_x())
         return (cols[0] - cols[1]) / (2 * delta)
+
+
+    def linear_maps(self, h, outputs, delta=1e-6):
+        """The rate loop broken at the tachometer input of the amplifier, as the coupled FMUs
+        give it at communication step h [s] (the map is linear, so one-sided differences from
+        X = 0 are exact up to round-off):
+            X(k+1) = Phi X(k) + g_rc V_RC(k) + g_tach u(k),   y = C X
+        u [rad/s] the amplifier's motor-rate input, V_RC [V] the rate command, y the FMU outputs
+        `outputs` [(block, variable)] read from the set states.  Closing the loop
+        (u = motor rate = C_w X) gives Phi + g_tach C_w, as step() does.
+        Returns (Phi, g_rc, g_tach, C)."""
+        h_ns = round(h * 1e9)
+        vrs = [(self.b[k].fmu, self.b[k].vr(v)) for k, v in outputs]
+
+        def after(x, outputs=None, **inputs):
+            self.set_x(x)
+            if outputs is not None:         # the outputs of the state just set
+                outputs[:] = [f.getReal([vr])[0] for f, vr in vrs]
+            self.step(h_ns, **inputs)
+            return self.get_x()
+        zero = np.zeros(self.n)
+        x0 = after(zero, tach=0.0)
+        phi, c = np.zeros((self.n, self.n)), np.zeros((len(outputs), self.n))
+        for j in range(self.n):
+            x = zero.copy()
+            x[j] = delta
+            y = np.zeros(len(outputs))
+            phi[:, j] = (after(x, y, tach=0.0) - x0) / delta
+            c[:, j] = y / delta
+        g_rc = (after(zero, tach=0.0, v_rc=delta) - x0) / delta
+        g_tach = (after(zero, tach=delta) - x0) / delta
+        return phi, g_rc, g_tach, c
 
 
 def _match(ref, lam):

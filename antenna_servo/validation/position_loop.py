@@ -26,9 +26,10 @@ def plant(p=linear_model.SPEC_AZ):
     return m[:n, :n], m[:n, n:], math.degrees(1.0) * c[3:4]
 
 
-def closed_loop(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ):
-    """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg)."""
-    return _closed_loop(a_c, b_c, c_c, d_c, p)
+def closed_loop(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ, sampled_plant=None):
+    """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg).  sampled_plant: another
+    (Phi, Gamma, Cy) in plant()'s form (the coupled FMUs', servo.linearize) instead of p's."""
+    return _closed_loop(a_c, b_c, c_c, d_c, p, sampled_plant)
 
 
 def growth_rates(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ):
@@ -39,9 +40,9 @@ def growth_rates(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ):
     return np.log(np.abs(z)) / T
 
 
-def _closed_loop(a_c, b_c, c_c, d_c, p):
+def _closed_loop(a_c, b_c, c_c, d_c, p, sampled_plant=None):
     """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg)."""
-    phi, gam, cy = plant(p)
+    phi, gam, cy = sampled_plant or plant(p)
     a_c, b_c, c_c, d_c = (np.asarray(m, dtype=float) for m in (a_c, b_c, c_c, d_c))
     npl, nc = phi.shape[0], a_c.shape[0]
     n = npl + nc + 1
