@@ -32,7 +32,8 @@ H = 0.001
 N = 10_000                                # 10 s at 1 ms
 TOL = 1e-12
 COMPARED = ("motor.pressure", "structure.encoder_angle", "amplifier.valve_current",
-            "controller.rate_command", "structure.encoder_rate", "structure.encoder_counts")
+            "controller.rate_command", "motor.bullgear_rate", "structure.encoder_rate",
+            "structure.encoder_counts")
 EL_CHECKS = {"motor.inertia": 0.664, "structure.bullgear_inertia": 8.7989e7,
              "amplifier.comp_pole_2": 84.01, "structure.mode_stiffness[1]": 22.61e9}
 # engine -> the reference scheme it uses (measured: see module docstring)

@@ -63,6 +63,8 @@ def test_table_lists_every_loop_and_writes_csv(loops, tmp_path):
     linearize.write_csv(list(loops.values()), tmp_path / "t.csv")
     lines = (tmp_path / "t.csv").read_text().splitlines()
     assert lines[0] == "loop,quantity,unit,coupled_fmus,analytic" and len(lines) == len(rows) + 1
+    png = linearize.bode(list(loops.values()), tmp_path / "bode.png", "test")
+    assert png.read_bytes()[:4] == b"\x89PNG"
 
 
 def _conv():

@@ -135,22 +135,23 @@ def rate_loop(coupled, spec, points=8000):
     open_a, closed_a = Response(a_ol, b_ol, c_ol), Response(a, b, c[1:2])   # = lm.freq_response
     L_a = lambda w: open_a(1j * np.asarray(w))                                        # noqa: E731
     cl_a = lambda w: closed_a(1j * np.asarray(w)) * spec["dac_scale"]                # noqa: E731
-    w = np.logspace(math.log10(RATE_W[0]), math.log10(RATE_W[1]), 1500)
     modes = coupled._open.modes(coupled.h) + coupled._closed.modes(coupled.h)
+    modes_a = continuous_modes(a_ol) + continuous_modes(a)
+    w = lm.refined_grid(*RATE_W, 1500, modes + modes_a)          # the plot shows the needles too
     loop = Loop("rate", w, coupled.loop_gain(w), coupled.closed(w),
                 _margins(coupled.loop_gain, coupled.closed, *RATE_W, points, modes))
-    modes = continuous_modes(a_ol) + continuous_modes(a)
-    loop.analytic = {"L": L_a(w), "cl": cl_a(w), "margins": _margins(L_a, cl_a, *RATE_W, points, modes)}
+    loop.analytic = {"L": L_a(w), "cl": cl_a(w), "margins": _margins(L_a, cl_a, *RATE_W, points, modes_a)}
     return loop
 
 
-def _position(plant, ctrl, w, points):
+def _position(plant, ctrl):
+    """(L, cl, modes) of the position loop: loop gain broken at the encoder, closed loop R -> Y,
+    and the poles of both, as functions of w [rad/s]."""
     from antenna_servo.validation import linear_model as lm
     from antenna_servo.validation import position_loop as pl
     a_c, b_c, c_c, d_c = (np.asarray(ctrl[k], float) for k in ("a", "b", "c", "d"))
     phi, gam, cy = plant
     T = SAMPLE_PERIOD
-
     k_y, p_y = Response(a_c, b_c[:, :1], c_c[:1]), Response(phi, gam, cy)
 
     def L(ws):
@@ -158,20 +159,20 @@ def _position(plant, ctrl, w, points):
         return -(k_y(z) + d_c[0, 0]) * p_y(z)                   # K_Y [deg/s per deg] * P [deg per deg/s]
     closed = Response(*pl.closed_loop(a_c, b_c, c_c, d_c, lm.SPEC_AZ, sampled_plant=plant))
     cl = lambda ws: closed(np.exp(1j * np.asarray(ws) * T))                            # noqa: E731
-    hi = 0.999 * math.pi / T
-    modes = k_y.modes(T) + p_y.modes(T) + closed.modes(T)
-    return L(w), cl(w), _margins(L, cl, 1e-3, hi, points, modes)
+    return L, cl, k_y.modes(T) + p_y.modes(T) + closed.modes(T)
 
 
 def position_loop(coupled, spec, points=4000):
     """Loop 'position': the 50 ms controller around the coupled FMUs' rate loop, and around the
     analytic rate loop (validation.position_loop.plant)."""
+    from antenna_servo.validation import linear_model as lm
     from antenna_servo.validation import position_loop as pl
-    w = np.logspace(-3, math.log10(0.999 * math.pi / SAMPLE_PERIOD), 1500)
-    L, cl, m = _position(coupled.sampled_plant(), coupled.case.controller, w, points)
-    loop = Loop("position", w, L, cl, m)
-    La, cla, ma = _position(pl.plant(spec), coupled.case.controller, w, points)
-    loop.analytic = {"L": La, "cl": cla, "margins": ma}
+    band = (1e-3, 0.999 * math.pi / SAMPLE_PERIOD)
+    L, cl, modes = _position(coupled.sampled_plant(), coupled.case.controller)
+    La, cla, modes_a = _position(pl.plant(spec), coupled.case.controller)
+    w = lm.refined_grid(*band, 1500, modes + modes_a)            # the plot shows the needles too
+    loop = Loop("position", w, L(w), cl(w), _margins(L, cl, *band, points, modes))
+    loop.analytic = {"L": La(w), "cl": cla(w), "margins": _margins(La, cla, *band, points, modes_a)}
     return loop
 
 
@@ -254,9 +255,12 @@ def bode(loops, path, title):
                 ax.axvline(m["phase_crossover"], color="tab:red", lw=0.6, ls=":")
             ax.grid(True, which="both", lw=0.3)
         mag.axhline(0.0, color="k", lw=0.5)
-        mag.set_title(f"{lp.name} loop: GM {m['gain_margin_db']:.2f} dB at "
-                      f"{m['phase_crossover']:.4g} rad/s, PM {m['phase_margin']:.1f} deg at "
+        first = phase_crossings(lp)[:1]
+        gm1 = f"GM {first[0][3]:.2f} dB at {first[0][2]:.4g} rad/s (worst " if first else "GM ("
+        mag.set_title(f"{lp.name} loop: {gm1}{m['gain_margin_db']:.2f} dB at "
+                      f"{m['phase_crossover']:.4g} rad/s),\nPM {m['phase_margin']:.1f} deg at "
                       f"{m['crossover']:.4g} rad/s", fontsize=8)
+        ph.axhline(-180.0, color="k", lw=0.5)
         mag.set_ylabel("|L| [dB]")
         ph.set_ylabel("phase of L [deg]")
         ph.set_xlabel("frequency [rad/s]")

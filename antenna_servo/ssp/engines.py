@@ -34,7 +34,7 @@ from .topology import SYSTEM_OUTPUTS, engine_ssd_path
 # Recorded by default: the five Fig. 9 signals plus what the tests compare on.
 DEFAULT_RECORD = tuple(dict.fromkeys(
     [f"{c}.{v}" for c, v, _ in SYSTEM_OUTPUTS.values()]
-    + ["structure.encoder_counts", "motor.motor_rate", "dac.voltage"]))
+    + ["structure.encoder_rate", "structure.encoder_counts", "motor.motor_rate", "dac.voltage"]))
 
 
 class EngineError(RuntimeError):

@@ -223,6 +223,16 @@ def margins(p=SPEC_AZ, w_min=0.05, w_max=2000.0, points=8000):
     return out
 
 
+def refined_grid(w_min, w_max, points, modes=()):
+    """A log grid w_min..w_max [rad/s] of `points`, plus 49 points across +-6 half-power widths
+    of each mode (frequency [rad/s], decay rate [1/s]) inside it."""
+    w = np.logspace(math.log10(w_min), math.log10(w_max), points)
+    fine = [wk + abs(sk) * np.linspace(-6, 6, 49) for wk, sk in modes if w_min < wk < w_max]
+    if fine:
+        w = np.unique(np.clip(np.concatenate([w, *fine]), w_min, w_max))
+    return w
+
+
 def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
     """Margins of a loop from its loop gain L and closed-loop response cl (complex functions of
     an array of w [rad/s]; negative feedback) on a log grid w_min..w_max: the keys of margins(),
@@ -231,10 +241,7 @@ def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
     modes: (frequency [rad/s], decay rate [1/s]) of the responses' poles; the grid is refined
     across each one's half-power width, so a lightly damped mode narrower than the log grid's
     spacing is not stepped over."""
-    w = np.logspace(math.log10(w_min), math.log10(w_max), points)
-    fine = [wk + abs(sk) * np.linspace(-6, 6, 49) for wk, sk in modes if w_min < wk < w_max]
-    if fine:
-        w = np.unique(np.clip(np.concatenate([w, *fine]), w_min, w_max))
+    w = refined_grid(w_min, w_max, points, modes)
     at = lambda f: (lambda x: f(np.array([x]))[0])  # noqa: E731  (scalar form, for brentq)
     Ls, cls = at(L), at(cl)
     Lw, clw = np.asarray(L(w)), np.abs(np.asarray(cl(w)))
