@@ -71,7 +71,8 @@ def _check_worker_environment():
     """Run on each worker: can it import what the tasks need?"""
     import importlib
     missing = []
-    for name in ("antenna_servo.orchestrator", "antenna_servo.studies", "fmpy", "numpy"):
+    for name in ("antenna_servo.orchestrator", "antenna_servo.servo.system", "antenna_servo.studies",
+                 "fmpy", "numpy"):
         try:
             importlib.import_module(name)
         except Exception as exc:
