@@ -236,7 +236,7 @@ def refined_grid(w_min, w_max, points, modes=()):
 def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
     """Margins of a loop from its loop gain L and closed-loop response cl (complex functions of
     an array of w [rad/s]; negative feedback) on a log grid w_min..w_max: the keys of margins(),
-    closed_loop_dc being |cl| at the low end (1e-5 rad/s, or w_min if higher).
+    closed_loop_dc and dc_loop_gain being |cl| and |L| at 1e-5 rad/s.
 
     modes: (frequency [rad/s], decay rate [1/s]) of the responses' poles; the grid is refined
     across each one's half-power width, so a lightly damped mode narrower than the log grid's
@@ -254,7 +254,7 @@ def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
     wp = [x for x in _crossings(lambda x: Ls(x).imag, w, Lw.imag)
           if Ls(x).real < 0 and abs(Ls(x)) < 1]
     gms = [-20 * math.log10(abs(Ls(x))) for x in wp]
-    w_dc = max(1e-5, w_min)
+    w_dc = 1e-5                  # rad/s: 'DC'
     cl_dc = abs(cls(w_dc))
     bw = _crossings(lambda x: abs(cls(x)) / cl_dc - 1 / math.sqrt(2), w, clw / cl_dc - 1 / math.sqrt(2))
     peak = float(clw.max()) / cl_dc
