@@ -7,7 +7,7 @@ loaded system applies it (parameter set and overrides included).
 """
 import math
 
-from antenna_servo.orchestrator.units import make_unit
+from antenna_servo.fmi.units import make_unit
 
 #: blocks that carry the encoder resolution, in the order they are asked
 ENCODER_BLOCKS = ("structure", "controller")
