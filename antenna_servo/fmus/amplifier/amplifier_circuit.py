@@ -150,6 +150,7 @@ class Amplifier:
         self.a_lim = limiter_gain / limiter_time_constant     # small-signal pole [rad/s]
         self.slew = acceleration_clamp / limiter_time_constant  # [V/s]
         self.delta = self.slew / self.a_lim                    # error at which slewing starts [V]
+        self._slew_tol = self.delta * (1 + 1e-9)
         self.rate_clamp = rate_clamp
         self.current_limit = current_limit
         self.k_c = k_c
@@ -175,31 +176,26 @@ class Amplifier:
             elif regime == SLEW_DOWN:
                 b[0, 2] = -self.slew
             self.regimes.append(DiscretizationCache(a, b))
-        # zu = [z; V_RC; omega_m; 1]: a whole step in one regime is one product [Ad Bd] zu.
-        self._zu = np.zeros(8)
-        self._zu[7] = 1.0
-        self.z = self._zu[:5]
-        self._u = self._zu[5:]
-        self._next = np.zeros(5)
-        self._full = {}
+        # The state as plain floats: a 5-state step is cheaper unrolled than as numpy calls.
+        self.z0 = self.z1 = self.z2 = self.z3 = self.z4 = 0.0
+        self._full = [{} for _ in self.regimes]    # per regime: step length -> coefficients
 
     def _full_step(self, regime, h):
-        key = (regime, h)
-        m = self._full.get(key)
-        if m is None:
-            ad, bd = self.regimes[regime].get(h)
-            m = np.ascontiguousarray(np.hstack([ad, bd]))
-            if len(self._full) > 16:
-                self._full.clear()
-            self._full[key] = m
-        return m
+        """[Ad Bd] of a whole step h in one regime, as 40 floats in row order (zu = [z; V_RC;
+        omega_m; 1])."""
+        ad, bd = self.regimes[regime].get(h)
+        cache = self._full[regime]
+        if len(cache) > 8:
+            cache.clear()
+        coef = cache[h] = tuple(np.hstack([ad, bd]).ravel().tolist())
+        return coef
 
     # -------------------------------------------------------------- limiter
     def _regime(self, v, v_rc):
         lim = self.rate_clamp
         if (v >= lim and v_rc >= lim) or (v <= -lim and v_rc <= -lim):
             return CLAMPED
-        tol = self.delta * (1 + 1e-9)
+        tol = self._slew_tol
         dv = v_rc - v
         if dv > tol:
             return SLEW_UP
@@ -233,43 +229,69 @@ class Amplifier:
     # ------------------------------------------------------------ stepping
     def step(self, v_rc, omega_m, h):
         """Advance by h [s] with V_RC [V] and omega_m [rad/s] held."""
-        u = self._u
-        u[0], u[1] = v_rc, omega_m
-        regime = self._regime(self.z[0], v_rc)
-        duration, v_end = self._segment(regime, self.z[0], v_rc, h)
+        z0 = self.z0
+        regime = self._regime(z0, v_rc)
+        if regime == SLEW_UP or regime == SLEW_DOWN or (
+                regime == LINEAR and (v_rc > self.rate_clamp or -v_rc > self.rate_clamp)):
+            duration = self._segment(regime, z0, v_rc, h)[0]
+        else:                   # clamped, or linear inside the clamp: one piece (_segment)
+            duration = h
         if duration == h:       # the usual case: no regime change inside the step
-            np.dot(self._full_step(regime, h), self._zu, out=self._next)
-            self.z[:] = self._next
+            c = self._full[regime].get(h)
+            if c is None:
+                c = self._full_step(regime, h)
+            (a00, a01, a02, a03, a04, b00, b01, b02, a10, a11, a12, a13, a14, b10, b11, b12,
+             a20, a21, a22, a23, a24, b20, b21, b22, a30, a31, a32, a33, a34, b30, b31, b32,
+             a40, a41, a42, a43, a44, b40, b41, b42) = c
+            z1, z2, z3, z4 = self.z1, self.z2, self.z3, self.z4
+            self.z0 = (a00 * z0 + a01 * z1 + a02 * z2 + a03 * z3 + a04 * z4
+                       + b00 * v_rc + b01 * omega_m + b02)
+            self.z1 = (a10 * z0 + a11 * z1 + a12 * z2 + a13 * z3 + a14 * z4
+                       + b10 * v_rc + b11 * omega_m + b12)
+            self.z2 = (a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + a24 * z4
+                       + b20 * v_rc + b21 * omega_m + b22)
+            self.z3 = (a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + a34 * z4
+                       + b30 * v_rc + b31 * omega_m + b32)
+            self.z4 = (a40 * z0 + a41 * z1 + a42 * z2 + a43 * z3 + a44 * z4
+                       + b40 * v_rc + b41 * omega_m + b42)
             return
+        z = np.array([z0, self.z1, self.z2, self.z3, self.z4])
+        u = np.array([v_rc, omega_m, 1.0])
         remaining = h
         for _ in range(8):     # at most slew -> linear -> clamp and back within one step
-            regime = self._regime(self.z[0], v_rc)
-            duration, v_end = self._segment(regime, self.z[0], v_rc, remaining)
+            regime = self._regime(z[0], v_rc)
+            duration, v_end = self._segment(regime, z[0], v_rc, remaining)
             if duration > 0:
                 cache = self.regimes[regime]
                 ad, bd = discretize(cache.a, cache.b, duration)
-                self.z[:] = ad @ self.z + bd @ u
+                z = ad @ z + bd @ u
             if v_end is not None:
-                self.z[0] = v_end   # land exactly on the regime boundary
+                z[0] = v_end    # land exactly on the regime boundary
             remaining -= duration
             if remaining <= 1e-15 * max(h, 1.0):
                 break
+        self.z0, self.z1, self.z2, self.z3, self.z4 = z.tolist()
+
+    @property
+    def z(self):
+        """The state [V_RL, V_AT, xc1, xc2, i] (a fresh list)."""
+        return [self.z0, self.z1, self.z2, self.z3, self.z4]
 
     @property
     def valve_current(self):
-        i, lim = self.z[4], self.current_limit
+        i, lim = self.z4, self.current_limit
         return lim if i > lim else (-lim if i < -lim else i)
 
     @property
     def tach_voltage(self):
-        return self.z[1]
+        return self.z1
 
     @property
     def limiter_voltage(self):
-        return self.z[0]
+        return self.z0
 
     def get_state(self):
-        return {"z": self.z.tolist()}
+        return {"z": self.z}
 
     def set_state(self, s):
-        self.z[:] = s["z"]
+        self.z0, self.z1, self.z2, self.z3, self.z4 = (float(v) for v in s["z"])

@@ -22,6 +22,7 @@ name, so two FMUs in one process never share (or shadow) its code.
 """
 import hashlib
 import inspect
+import keyword
 import math
 import uuid
 from functools import partial
@@ -272,39 +273,39 @@ class ServoSlave(Fmi2Slave):
     # ------------------------------------------------- native layer fast path
     def native_bind(self, values):
         """Take the native layer's value buffer (array('d') indexed by value reference, see
-        fmus/native/fmi2_adapter.py): native_step reads the inputs from it and writes every
-        output into it, so a step is one Python call and get/set never enter Python."""
-        vr = {v.name: r for r, v in self.vars.items()}
-        self._native_buffer = values
-        self._native_inputs = {vr[n]: n for n in self._inputs}
-        held = self._output_attributes
-        self._native_held_vrs = [vr[n] for n in held]
-        self._native_held = (attrgetter(*held) if len(held) > 1 else
-                      (lambda s, g=attrgetter(held[0]): (g(s),)) if held else (lambda s: ()))
-        self._native_demand = [(vr[n], g) for n, g in self._outputs if n in self._on_demand]
+        fmus/native/fmi2_adapter.py) and return this instance's step for it, native_step(t, h):
+        it reads every input from the buffer and writes every output into it, so a step is one
+        Python call and get/set never enter Python.  Same checks and result as do_step.
 
-    def native_step(self, t, h, changed):
-        """doStep for the native layer: `changed` holds the value references of the inputs set
-        since the last call (their values are in the buffer); the outputs go to the buffer.
-        Same checks and result as do_step."""
-        values, inputs = self._native_buffer, self._native_inputs
-        for vr in changed:
-            x = values[vr]
-            if x - x != 0.0:           # NaN or infinite: refused below
-                self._bad_input = vr
-            setattr(self, inputs[vr], x)
-        if not self._advance_checked(t, h):
-            return False
-        held = self._native_held(self)
-        total = sum(held)
-        for vr, x in zip(self._native_held_vrs, held):
-            values[vr] = x
-        for vr, getter in self._native_demand:
-            x = values[vr] = getter()
-            total += x
-        if total - total != 0.0:
-            return self._refuse_output()
-        return True
+        The step is straight-line code written for this block's variables (value references
+        as constants, attributes by name), compiled once: a loop over the variables costs
+        more than the physics of the small blocks."""
+        vr = {v.name: r for r, v in self.vars.items()}
+        names = list(self._inputs) + [n for n, _ in self._outputs]
+        bad = [n for n in names if not n.isidentifier() or keyword.iskeyword(n)]
+        if bad:
+            raise ValueError(f"variables {bad} are not attribute names")
+        lines = ["def native_step(t, h):"]
+        for name in self._inputs:
+            lines += [f"    x = values[{vr[name]}]",
+                      f"    if x - x != 0.0: self._bad_input = {vr[name]}",   # NaN or inf
+                      f"    self.{name} = x"]
+        lines += ["    if not advance_checked(t, h): return False",
+                  "    total = 0.0"]
+        for name, _ in self._outputs:
+            if name in self._on_demand:
+                continue
+            lines += [f"    x = values[{vr[name]}] = self.{name}", "    total += x"]
+        for i, name in enumerate(self._on_demand):
+            lines += [f"    x = values[{vr[name]}] = demand{i}()", "    total += x"]
+        # one sum tells whether any output is NaN or infinite (x - x is then NaN)
+        lines += ["    if total - total != 0.0: return refuse_output()", "    return True"]
+        scope = {"values": values, "self": self, "advance_checked": self._advance_checked,
+                 "refuse_output": self._refuse_output}
+        scope.update((f"demand{i}", g) for i, g in enumerate(self._output_getters))
+        exec(compile("\n".join(lines), f"<{type(self).__name__}.native_step>", "exec"), scope)
+        self.native_step = scope["native_step"]
+        return self.native_step
 
     def _refuse_input(self, t):
         bad = self.vars[self._bad_input].name

@@ -96,14 +96,13 @@ class Adapter:
                         self._refresh_getters.append((vr, var.getter))
             flags[vr] = f
         self.flags = bytes(flags)
-        # A block that offers native_step (the servo blocks' glue) steps from the buffer in
-        # one call (between steps only inputs can be set: the glue declares no tunable
-        # parameters).
+        # A block that offers native_bind (the servo blocks' glue) steps from the buffer in
+        # one call: it reads all its inputs there (between steps only inputs can be set: the
+        # glue declares no tunable parameters), so the dirty list is not needed (the native
+        # side clears it after each doStep).
         bind = getattr(slave, "native_bind", None)
-        self._native_step = None
         if bind is not None:
-            bind(self.values)
-            self._native_step = slave.native_step
+            self.do_step = self._fast_do_step(bind(self.values))
         self._push(self._getters)
 
     # ------------------------------------------------------------ buffer
@@ -189,22 +188,28 @@ class Adapter:
 
     def do_step(self, t, h):
         try:
-            native_step = self._native_step
-            if native_step is not None:
-                dirty = self.dirty
-                n = dirty[0]
-                changed = dirty[1:n + 1] if n else ()
-                dirty[0] = 0
-                ok = native_step(t, h, changed)
-            else:
-                self._pull()
-                ok = self.slave.do_step(t, h)
-                self._push(self._output_getters)
+            self._pull()
+            ok = self.slave.do_step(t, h)
+            self._push(self._output_getters)
         except Exception as exc:
             return self._failed(exc)
         if self.slave.log_queue:
             return (OK if ok or ok is None else ERROR) | LOG_PENDING
         return OK if ok or ok is None else ERROR
+
+    def _fast_do_step(self, native_step):
+        """do_step through the block's own native_step(t, h) -> True/False."""
+        slave, failed = self.slave, self._failed
+
+        def do_step(t, h):
+            try:
+                ok = native_step(t, h)
+            except Exception as exc:
+                return failed(exc)
+            if slave.log_queue:
+                return (OK if ok else ERROR) | LOG_PENDING
+            return OK if ok else ERROR
+        return do_step
 
     def terminate(self):
         try:

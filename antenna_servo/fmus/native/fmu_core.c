@@ -126,6 +126,7 @@ int core_do_step(FmuCore *core, double t, double h)
     PY.f_Py_DecRef(args[0]);
     PY.f_Py_DecRef(args[1]);
     int status = reply(core, "doStep", r, NULL);
+    core->dirty[0] = 0;     /* consumed (a block stepping from the buffer reads all inputs) */
     core->stale = 0;
     gil_give(&gil);
     return status;
