@@ -74,6 +74,19 @@ def test_every_fmu_replays_bit_identically_in_a_host_without_python(host, fmus):
         assert np.array_equal(ours, ref), f"{b}: C host and fmpy differ"
 
 
+def test_threads_instantiating_at_once_start_one_interpreter(host, fmus):
+    """Three threads of a host without Python instantiate at the same moment: two FMUs (two
+    libraries) and a second instance of one of them.  Python must be started once."""
+    args = []
+    for b in ("valve", "dac", "valve"):
+        folder, ident, guid, _, _ = fmus[b]
+        args += [str(folder), ident, guid]
+    for _ in range(3):
+        proc = subprocess.run(["env", "-i", str(host), "--race", *args], capture_output=True,
+                              text=True, timeout=120)
+        assert proc.returncode == 0 and "RACE 3 1" in proc.stdout, proc.stderr[-2000:]
+
+
 def test_under_valgrind_no_memory_error(host, fmus):
     if shutil.which("valgrind") is None:
         pytest.fail("valgrind is needed (Debian package valgrind)")

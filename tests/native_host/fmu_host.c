@@ -2,6 +2,7 @@
  *
  * usage: fmu_host STEPS H {DIR MODEL_ID GUID IN_VRS OUT_VRS}...
  *        fmu_host --bad DIR MODEL_ID GUID BAD_VR BAD_VALUE
+ *        fmu_host --race {DIR MODEL_ID GUID}...
  *   DIR       an extracted FMU; MODEL_ID its modelIdentifier; GUID its guid
  *   IN_VRS    comma-separated Real input value references, driven with u_k(t) = sin((k+1) 7 t)
  *             times the amplitude after a colon (vr:amplitude)
@@ -9,6 +10,9 @@
  *             "OUT MODEL_ID t y..."
  *   --bad     only check that BAD_VALUE of parameter BAD_VR is refused with fmi2Error at
  *             fmi2ExitInitializationMode and the instance can then be freed.
+ *   --race    one thread per FMU given (the same FMU may be given twice), all released at once
+ *             to call fmi2Instantiate at the same time in this process without Python: the
+ *             interpreter must be started once, and every instance must initialize and step.
  * Several FMUs run one after the other in the one process (all their libraries loaded).
  *
  * Sequence: instantiate A, initialize, STEPS steps printing "OUT t y..." lines; save its state
@@ -175,6 +179,68 @@ static int bad_parameter(const char *dir, const char *id, const char *guid, cons
     return failures ? 1 : 0;
 }
 
+/* --race: threads instantiating at the same moment (the first call starts the interpreter) */
+struct racer {
+    const char *dir, *id, *guid;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2SetupExperimentTYPE *setup;
+    fmi2EnterInitializationModeTYPE *enter;
+    fmi2ExitInitializationModeTYPE *exit_init;
+    fmi2DoStepTYPE *step;
+    fmi2FreeInstanceTYPE *free_instance;
+    char uri[4200];
+    int ok;
+};
+static pthread_barrier_t race_start;
+
+static void *race_thread(void *arg)
+{
+    struct racer *r = arg;
+    pthread_barrier_wait(&race_start);
+    fmi2Component c = r->instantiate(r->id, fmi2CoSimulation, r->guid, r->uri, &callbacks,
+                                     fmi2False, fmi2True);
+    if (!c) return NULL;
+    r->ok = r->setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK &&
+            r->enter(c) == fmi2OK && r->exit_init(c) <= fmi2Warning &&
+            r->step(c, 0.0, 1e-3, fmi2True) == fmi2OK;
+    r->free_instance(c);
+    return NULL;
+}
+
+static int race(int n, char **args)
+{
+    struct racer r[8];
+    pthread_t th[8];
+    if (n > 8) n = 8;
+    for (int i = 0; i < n; i++) {
+        memset(&r[i], 0, sizeof r[i]);
+        r[i].dir = args[3 * i];
+        r[i].id = args[3 * i + 1];
+        r[i].guid = args[3 * i + 2];
+        char path[4096];
+        snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", r[i].dir, r[i].id);
+        snprintf(r[i].uri, sizeof r[i].uri, "file://%s/resources", r[i].dir);
+        void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        if (!lib) { fprintf(stderr, "FAIL: %s\n", dlerror()); return 1; }
+        r[i].instantiate = sym(lib, "fmi2Instantiate");
+        r[i].setup = sym(lib, "fmi2SetupExperiment");
+        r[i].enter = sym(lib, "fmi2EnterInitializationMode");
+        r[i].exit_init = sym(lib, "fmi2ExitInitializationMode");
+        r[i].step = sym(lib, "fmi2DoStep");
+        r[i].free_instance = sym(lib, "fmi2FreeInstance");
+    }
+    pthread_barrier_init(&race_start, NULL, (unsigned)n);
+    for (int i = 0; i < n; i++) pthread_create(&th[i], NULL, race_thread, &r[i]);
+    int all = 1;
+    for (int i = 0; i < n; i++) {
+        pthread_join(th[i], NULL);
+        EXPECT(r[i].ok, "thread %d (%s): instantiate, initialize and step failed", i, r[i].id);
+        all = all && r[i].ok;
+    }
+    printf("RACE %d %d\n", n, all);
+    return all ? 0 : 1;
+}
+
 static void check_fmu(const char *dir, const char *id, const char *guid)
 {
     char uri[4200];
@@ -253,9 +319,12 @@ int main(int argc, char **argv)
 {
     if (argc == 7 && !strcmp(argv[1], "--bad"))
         return bad_parameter(argv[2], argv[3], argv[4], argv[5], argv[6]);
+    if (argc >= 5 && !strcmp(argv[1], "--race") && (argc - 2) % 3 == 0)
+        return race((argc - 2) / 3, argv + 2);
     if (argc < 8 || (argc - 3) % 5) {
         fprintf(stderr, "usage: %s STEPS H {DIR MODEL_ID GUID IN_VRS OUT_VRS}...\n"
-                "       %s --bad DIR MODEL_ID GUID BAD_VR BAD_VALUE\n", argv[0], argv[0]);
+                "       %s --bad DIR MODEL_ID GUID BAD_VR BAD_VALUE\n"
+                "       %s --race {DIR MODEL_ID GUID}...\n", argv[0], argv[0], argv[0]);
         return 2;
     }
     steps = atoi(argv[1]);

@@ -80,7 +80,7 @@ class Motor:
         self.moving = DiscretizationCache(np.array([[-d / c, -v / c], [v / (12.0 * j), 0.0]]), b)
         self.sticking = DiscretizationCache(np.array([[-d / c, 0.0], [0.0, 0.0]]),
                                             np.array([[1.0 / c, 0.0, 0.0], [0.0, 0.0, 0.0]]))
-        self._coefficients = {}
+        self._coefficients = ({}, {})   # sticking, moving: duration [ns] -> floats
         self.p = 0.0                 # differential pressure [psi]
         self.w = 0.0                 # motor shaft rate [rad/s]
         self.stuck = True
@@ -91,14 +91,14 @@ class Motor:
 
     def _coef(self, cache, duration_ns):
         """Discretization over duration_ns as plain floats (a 2x2 system is faster unrolled)."""
-        key = (cache is self.moving, duration_ns)
-        coef = self._coefficients.get(key)
+        table = self._coefficients[cache is self.moving]
+        coef = table.get(duration_ns)
         if coef is None:
             ad, bd = cache.get(duration_ns * 1e-9)
             coef = (*ad.ravel().tolist(), *bd.ravel().tolist())
-            if len(self._coefficients) > 16:
-                self._coefficients.clear()
-            self._coefficients[key] = coef
+            if len(table) > 16:
+                table.clear()
+            table[duration_ns] = coef
         return coef
 
     # ------------------------------------------------------------ friction
@@ -161,7 +161,9 @@ class Motor:
             a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = self._coef(cache, duration_ns)
         else:       # event-split pieces have arbitrary lengths: not worth caching
             ad, bd = discretize(cache.a, cache.b, duration_ns * 1e-9)
-            a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = (*ad.ravel(), *bd.ravel())
+            # as floats: numpy scalars would make every later step's arithmetic slower
+            a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = (*ad.ravel().tolist(),
+                                                                *bd.ravel().tolist())
         p, w = self.p, self.w
         self.p = a00 * p + a01 * w + b00 * flow + b01 * load_torque + b02 * friction
         self.w = a10 * p + a11 * w + b10 * flow + b11 * load_torque + b12 * friction
@@ -169,19 +171,24 @@ class Motor:
     def step(self, flow, load_torque, h):
         """Advance by h [s] with the flow [in^3/s] and load torque [ft.lbf] held."""
         load_torque += self.bias
-        step_ns = round(h * 1e9)
-        end = self.tick + step_ns
+        end = self.tick + round(h * 1e9)
         hf = self.interval_ns
+        sticking, moving = self._coefficients
         while self.tick < end:
-            if self.tick % hf == 0:
+            tick = self.tick
+            if tick % hf == 0:
                 self._sample(flow, load_torque)
-            seg_end = min(end, (self.tick // hf + 1) * hf)
-            seg_ns = seg_end - self.tick
-            full = True      # grid segments: a few distinct lengths, all cached
+            seg_end = (tick // hf + 1) * hf
+            if seg_end > end:
+                seg_end = end
+            seg_ns = seg_end - tick
+            # grid segments: a few distinct lengths, all cached
             if self.mode == STICK:
                 t_b = self._time_to_break_away(flow, load_torque, seg_ns * 1e-9)
                 if t_b is None:
-                    self._advance(self.sticking, seg_ns, flow, load_torque, 0.0, full)
+                    coef, friction = sticking.get(seg_ns), 0.0
+                    if coef is None:
+                        coef = self._coef(self.sticking, seg_ns)
                 else:
                     t_b_ns = t_b * 1e9
                     if t_b_ns > 0:
@@ -189,10 +196,18 @@ class Motor:
                     self._break_away(self.applied_torque(load_torque))
                     self._advance(self.moving, seg_ns - t_b_ns, flow, load_torque,
                                   self.friction, False)
+                    coef = None
             else:
-                self._advance(self.moving, seg_ns, flow, load_torque, self.friction, full)
+                coef, friction = moving.get(seg_ns), self.friction
+                if coef is None:
+                    coef = self._coef(self.moving, seg_ns)
+            if coef is not None:        # _advance of a whole grid segment, inlined
+                a00, a01, a10, a11, b00, b01, b02, b10, b11, b12 = coef
+                p, w = self.p, self.w
+                self.p = a00 * p + a01 * w + b00 * flow + b01 * load_torque + b02 * friction
+                self.w = a10 * p + a11 * w + b10 * flow + b11 * load_torque + b12 * friction
             self.tick = seg_end
-            if self.stop_at is not None and self.tick >= self.stop_at:
+            if self.stop_at is not None and seg_end >= self.stop_at:
                 self.w = 0.0
                 self.stuck, self.mode, self.stop_at = True, STICK, None
 

@@ -12,11 +12,23 @@
  *     path, started, and the GIL released.  PYTHONMALLOC=malloc|malloc_debug selects Python's
  *     allocator (for memory checkers); no other environment variable is read.
  * The interpreter is never finalized: other FMUs, the host or its threads may still use it.
+ *
+ * Starting is serialized twice: within this library by a mutex, and between the libraries of
+ * one process (every FMU carries its own copy of this file, each with its own mutex) by an
+ * exclusive flock on the recorded libpython file, held from the probe for a running
+ * interpreter until the new one is started.  Two FMUs instantiated at once by two threads of
+ * a host without Python therefore start one interpreter, and the second one joins it.  (The
+ * lock is the kernel's, so it also makes other processes starting the same runtime wait for
+ * that moment; it is released with the file, also if the process dies.)
  */
 #define _GNU_SOURCE
 #include "fmu_python.h"
 
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -70,6 +82,9 @@ static int read_runtime_file(char *why, size_t size)
         library_dir(dir, sizeof dir);
         snprintf(cfg.file, sizeof cfg.file, "%s/python.cfg", dir);
     }
+    for (int i = 0; i < cfg.npaths; i++) free(cfg.paths[i]);     /* a retry reads it again */
+    cfg.npaths = 0;
+    cfg.library[0] = cfg.home[0] = cfg.prefix[0] = cfg.executable[0] = 0;
     FILE *f = fopen(cfg.file, "r");
     if (!f) {
         snprintf(why, size, "cannot read the runtime file %s%s", cfg.file,
@@ -186,17 +201,18 @@ static int start_own(char *why, size_t size)
 
 static int start_locked(char *why, size_t size)
 {
+    char file_error[1024];
+    int have_file = read_runtime_file(file_error, sizeof file_error) == 0;
     void *probe = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (probe && ((int (*)(void))probe)()) {
+        /* the recorded folders, if any, are appended to the host's sys.path (by the adapter) */
         if (resolve(RTLD_DEFAULT, why, size, "the host's Python") ||
             version_matches(why, size, "the host's Python"))
             return -1;
-        /* the recorded folders, if any, are appended to the host's sys.path */
-        char ignored[256];
-        read_runtime_file(ignored, sizeof ignored);
         return 0;
     }
-    if (read_runtime_file(why, size)) {
+    if (!have_file) {
+        snprintf(why, size, "%s", file_error);
         char more[1024];
         snprintf(more, sizeof more, "no Python runtime: the host has no initialized interpreter "
                  "(Py_IsInitialized %s) and %s", probe ? "false" : "not found", why);
@@ -220,11 +236,27 @@ static int start_locked(char *why, size_t size)
     return start_own(why, size);
 }
 
+/* The lock between the libraries of a process (see the top): an open file with flock held,
+ * or -1 when the runtime file names no readable library (then nothing is started anyway). */
+static int lock_runtime(void)
+{
+    char ignored[1024];
+    if (read_runtime_file(ignored, sizeof ignored)) return -1;
+    int fd = open(cfg.library, O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return -1;
+    while (flock(fd, LOCK_EX) != 0) {
+        if (errno != EINTR) { close(fd); return -1; }
+    }
+    return fd;
+}
+
 int runtime_start(char *why, size_t size)
 {
     pthread_mutex_lock(&start_lock);
     if (!started && !start_error[0]) {
+        int fd = lock_runtime();
         if (start_locked(start_error, sizeof start_error) == 0) started = 1;
+        if (fd >= 0) close(fd);         /* releases the flock */
         else if (!start_error[0]) snprintf(start_error, sizeof start_error, "no Python runtime");
     }
     int ok = started;

@@ -57,10 +57,10 @@ class StructureFMU(ServoSlave):
         self.model.step(self.motor_rate, self.disturbance_torque, h)
 
     def update_outputs(self):
-        y = self.model.outputs()
+        y = self.model.output_values()
         self.bullgear_angle = y[BULLGEAR]
-        self.encoder_angle = y[ENCODER]
+        self.encoder_angle = angle = y[ENCODER]
         self.ira_angle = y[IRA]
         self.reaction_torque = y[REACTION]
         self.encoder_rate = y[ENCODER_RATE]
-        self.encoder_counts = self.model.encoder_counts()
+        self.encoder_counts = self.model.encoder_counts(angle)

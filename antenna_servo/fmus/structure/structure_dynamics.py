@@ -153,20 +153,32 @@ class Structure:
         self.cache = DiscretizationCache(a, b)
         self.c = c
         self.count_angle = 2.0 * math.pi / params["counts_per_rev"]
-        # xu = [x; u] and one matrix G = [[Ad, Bd], [C Ad, C Bd]] per step length: a step is
-        # then a single matrix-vector product giving the new state and the outputs together.
-        self._xu = np.zeros(N_STATES + 2)
-        self._out = np.zeros(N_STATES + 5)
-        self.x = self._xu[:N_STATES]
-        self.y = self._out[N_STATES:]
+        # Two buffers v = [x; u; y], used in turn: one matrix G per step length maps [x; u] of
+        # one buffer to [x+; 0; y+] in the other (G = [[Ad, Bd], [0, 0], [C Ad, C Bd]]), so a
+        # step is a single matrix-vector product and no copy.
+        size = N_STATES + 2 + 5
+        self._bufs = (np.zeros(size), np.zeros(size))
+        self._heads = tuple(v[:N_STATES + 2] for v in self._bufs)   # [x; u] views
+        self._ys = tuple(v[N_STATES + 2:] for v in self._bufs)      # y views
+        self._cur = 0
         self._h = None
         self._g = None
         self._g_by_h = {}      # a few step lengths (a master with a variable step reuses them)
 
+    @property
+    def x(self):
+        """The state (a view of the current buffer)."""
+        return self._bufs[self._cur][:N_STATES]
+
+    @property
+    def y(self):
+        """The outputs of the current state (a view of the current buffer)."""
+        return self._ys[self._cur]
+
     def _step_matrix(self, h):
         ad, bd = self.cache.get(h)
         top = np.hstack([ad, bd])
-        return np.ascontiguousarray(np.vstack([top, self.c @ top]))
+        return np.ascontiguousarray(np.vstack([top, np.zeros((2, N_STATES + 2)), self.c @ top]))
 
     def step(self, motor_rate, disturbance_torque, h):
         if h != self._h:
@@ -176,18 +188,20 @@ class Structure:
                     self._g_by_h.clear()
                 g = self._g_by_h[h] = self._step_matrix(h)
             self._g, self._h = g, h
-        xu = self._xu
-        xu[N_STATES] = motor_rate
-        xu[N_STATES + 1] = disturbance_torque
+        cur = self._cur
+        v = self._bufs[cur]
+        v[N_STATES] = motor_rate
+        v[N_STATES + 1] = disturbance_torque
         if self.axis_friction:
             self._axis_friction_step()
             return
-        np.dot(self._g, xu, out=self._out)
-        xu[:N_STATES] = self._out[:N_STATES]
+        np.dot(self._g, self._heads[cur], out=self._bufs[1 - cur])
+        self._cur = 1 - cur
 
     def _axis_friction_step(self):
         """One step with the axis-side Coulomb friction decided by prediction (see module doc)."""
-        xu, g, f = self._xu, self._g, self.axis_friction
+        cur = self._cur
+        xu, g, f = self._heads[cur], self._g, self.axis_friction
         row = g[_WB]
         w = xu[_WB]
         w_free = float(row @ xu)                  # end-of-step bull-gear rate without friction
@@ -201,19 +215,25 @@ class Structure:
             if not stop:
                 t_f = math.copysign(f, t_f)       # breaks away / goes through zero against F
         xu[N_STATES + 1] -= t_f
-        np.dot(g, xu, out=self._out)
-        xu[:N_STATES] = self._out[:N_STATES]
-        xu[N_STATES + 1] += t_f
+        np.dot(g, xu, out=self._bufs[1 - cur])
+        self._cur = 1 - cur
         if stop:
-            xu[_WB] = 0.0
+            self.x[_WB] = 0.0
             self.refresh_outputs()
 
     def outputs(self):
         """Outputs of the current state (after a step they are already up to date)."""
         return self.y
 
-    def encoder_counts(self):
-        return float(math.floor(self.y[ENCODER] / self.count_angle + 0.5))
+    def output_values(self):
+        """The outputs as a list of floats (in the order of the constants above)."""
+        return self._ys[self._cur].tolist()
+
+    def encoder_counts(self, angle=None):
+        """Encoder reading [counts] of the encoder angle [rad] (default: the current one)."""
+        if angle is None:
+            angle = float(self.y[ENCODER])
+        return float(math.floor(angle / self.count_angle + 0.5))
 
     def refresh_outputs(self):
         self.y[:] = self.c @ self.x
