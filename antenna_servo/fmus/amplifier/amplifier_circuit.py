@@ -180,14 +180,24 @@ class Amplifier:
         self.z0 = self.z1 = self.z2 = self.z3 = self.z4 = 0.0
         self._full = [{} for _ in self.regimes]    # per regime: step length -> coefficients
 
+    # [Ad Bd] entries (row, column of zu = [z; V_RC; omega_m; 1]) that are zero in exact
+    # arithmetic: the limiter (z0) and the tachometer filter (z1) are scalar lags of their own
+    # inputs, and the driver current (z4) feeds nothing back.  expm leaves rounding noise of
+    # ~1e-16 in some of them; step() leaves them out.
+    STRUCTURAL_ZEROS = ((0, 1), (0, 2), (0, 3), (0, 4), (0, 6), (1, 0), (1, 2), (1, 3), (1, 4),
+                        (1, 5), (1, 7), (2, 4), (3, 4))
+
     def _full_step(self, regime, h):
-        """[Ad Bd] of a whole step h in one regime, as 40 floats in row order (zu = [z; V_RC;
-        omega_m; 1])."""
+        """The nonzero entries of [Ad Bd] of a whole step h in one regime, as floats in the
+        order step() unpacks them."""
         ad, bd = self.regimes[regime].get(h)
+        m = np.hstack([ad, bd])
+        skip = set(self.STRUCTURAL_ZEROS)
         cache = self._full[regime]
         if len(cache) > 8:
             cache.clear()
-        coef = cache[h] = tuple(np.hstack([ad, bd]).ravel().tolist())
+        coef = cache[h] = tuple(float(m[i, j]) for i in range(5) for j in range(8)
+                                if (i, j) not in skip)
         return coef
 
     # -------------------------------------------------------------- limiter
@@ -240,19 +250,15 @@ class Amplifier:
             c = self._full[regime].get(h)
             if c is None:
                 c = self._full_step(regime, h)
-            (a00, a01, a02, a03, a04, b00, b01, b02, a10, a11, a12, a13, a14, b10, b11, b12,
-             a20, a21, a22, a23, a24, b20, b21, b22, a30, a31, a32, a33, a34, b30, b31, b32,
+            (a00, b00, b02, a11, b11,
+             a20, a21, a22, a23, b20, b21, b22, a30, a31, a32, a33, b30, b31, b32,
              a40, a41, a42, a43, a44, b40, b41, b42) = c
-            z1, z2, z3, z4 = self.z1, self.z2, self.z3, self.z4
-            self.z0 = (a00 * z0 + a01 * z1 + a02 * z2 + a03 * z3 + a04 * z4
-                       + b00 * v_rc + b01 * omega_m + b02)
-            self.z1 = (a10 * z0 + a11 * z1 + a12 * z2 + a13 * z3 + a14 * z4
-                       + b10 * v_rc + b11 * omega_m + b12)
-            self.z2 = (a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + a24 * z4
-                       + b20 * v_rc + b21 * omega_m + b22)
-            self.z3 = (a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + a34 * z4
-                       + b30 * v_rc + b31 * omega_m + b32)
-            self.z4 = (a40 * z0 + a41 * z1 + a42 * z2 + a43 * z3 + a44 * z4
+            z1, z2, z3 = self.z1, self.z2, self.z3
+            self.z0 = a00 * z0 + b00 * v_rc + b02
+            self.z1 = a11 * z1 + b11 * omega_m
+            self.z2 = a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + b20 * v_rc + b21 * omega_m + b22
+            self.z3 = a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + b30 * v_rc + b31 * omega_m + b32
+            self.z4 = (a40 * z0 + a41 * z1 + a42 * z2 + a43 * z3 + a44 * self.z4
                        + b40 * v_rc + b41 * omega_m + b42)
             return
         z = np.array([z0, self.z1, self.z2, self.z3, self.z4])

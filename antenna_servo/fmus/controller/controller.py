@@ -95,7 +95,7 @@ class Controller(ServoSlave):
     def _now(self):
         if self.model is None:
             return (0.0, 0.0)
-        if self._at_sample():
+        if self._tick % self._period_ns == 0:       # _at_sample(), inlined: read every step
             return self.model.output(self.encoder_counts, self.position_command)
         return self._held
 
@@ -108,7 +108,7 @@ class Controller(ServoSlave):
     def advance(self, t, h):
         end = round((t + h) * 1e9)
         law, period = self.model, self._period_ns
-        if self._at_sample():
+        if self._tick % period == 0:                # _at_sample()
             self._held = law.commit(self.encoder_counts, self.position_command)
         # Further sample instants inside a long step see the held inputs.
         k = self._tick // period + 1
