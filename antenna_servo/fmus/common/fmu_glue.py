@@ -242,20 +242,23 @@ class ServoSlave(Fmi2Slave):
             return self._refuse_output()
         return True
 
-    def _advance_checked(self, current_time, step_size):
-        """Check the step's start and size and the inputs, then advance; False if refused."""
+    # A step is refused (the reason is found in _refuse_step) if this holds for t0 = self.time,
+    # the start t and the size h: one test on the hot path, no builtin calls.  The one
+    # definition of the test: compiled into _advance_checked below and into native_step.
+    _STEP_REFUSED = ("self.model is None or not h > 0 or self._bad_input is not None or "
+                     "not -1e-9 <= (t - t0) / (t0 if t0 > 1.0 else -t0 if t0 < -1.0 else 1.0) "
+                     "<= 1e-9")
+    exec(f"""def _advance_checked(self, t, h):
+        \"\"\"Check the step's start and size and the inputs, then advance; False if refused.\"\"\"
         t0 = self.time
-        # one test on the hot path (no builtin calls); the reason is found in _refuse_step
-        if (self.model is None or not step_size > 0 or self._bad_input is not None
-                or not -1e-9 <= (current_time - t0) / (t0 if t0 > 1.0 else -t0 if t0 < -1.0
-                                                        else 1.0) <= 1e-9):
-            return self._refuse_step(current_time, step_size)
-        if step_size > self._step_limit:
-            self._warn_step(step_size)
-        self.advance(current_time, step_size)
-        self.time = current_time + step_size
+        if {_STEP_REFUSED}:
+            return self._refuse_step(t, h)
+        if h > self._step_limit:
+            self._warn_step(h)
+        self.advance(t, h)
+        self.time = t + h
         self.update_outputs()
-        return True
+        return True""")
 
     def _refuse_step(self, current_time, step_size):
         if self.model is None:
@@ -290,8 +293,16 @@ class ServoSlave(Fmi2Slave):
             lines += [f"    x = values[{vr[name]}]",
                       f"    if x - x != 0.0: self._bad_input = {vr[name]}",   # NaN or inf
                       f"    self.{name} = x"]
-        lines += ["    if not advance_checked(t, h): return False",
-                  "    total = 0.0"]
+        # _advance_checked, inlined (one frame less); hooks the block leaves empty are skipped
+        lines += ["    t0 = self.time",
+                  f"    if ({self._STEP_REFUSED}):",
+                  "        return self._refuse_step(t, h)",
+                  "    if h > self._step_limit: self._warn_step(h)",
+                  "    self.advance(t, h)",
+                  "    self.time = t + h"]
+        if type(self).update_outputs is not ServoSlave.update_outputs:
+            lines.append("    self.update_outputs()")
+        lines.append("    total = 0.0")
         for name, _ in self._outputs:
             if name in self._on_demand:
                 continue
@@ -300,8 +311,7 @@ class ServoSlave(Fmi2Slave):
             lines += [f"    x = values[{vr[name]}] = demand{i}()", "    total += x"]
         # one sum tells whether any output is NaN or infinite (x - x is then NaN)
         lines += ["    if total - total != 0.0: return refuse_output()", "    return True"]
-        scope = {"values": values, "self": self, "advance_checked": self._advance_checked,
-                 "refuse_output": self._refuse_output}
+        scope = {"values": values, "self": self, "refuse_output": self._refuse_output}
         scope.update((f"demand{i}", g) for i, g in enumerate(self._output_getters))
         exec(compile("\n".join(lines), f"<{type(self).__name__}.native_step>", "exec"), scope)
         self.native_step = scope["native_step"]
