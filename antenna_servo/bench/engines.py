@@ -165,6 +165,10 @@ def main(argv=None):
             extra += f"  (limit cycle: pressure {best['pressure_p2p']:.0f} psi p-p)"
         print(f"  {name:<46} {best['wall']:8.3f} {STOP / best['wall']:12.1f} {ratio:8.2f} "
               f"{best['rss_mb']:8.0f}{extra}")
+    ours, stock = (results.get(k) for k in list(CASES)[:2])
+    if ours and stock:
+        print(f"  native layer against pythonfmu's stock binary in this run: "
+              f"{stock['wall'] / ours['wall']:.2f}x faster; {STOP / ours['wall']:.1f}x real time")
     with tempfile.TemporaryDirectory() as tmp:
         short, err_s = run_case(MEMORY, ssp, STOP, csv=str(Path(tmp) / "short.csv"))
         long_, err_l = run_case(MEMORY, ssp, args.long, csv=str(Path(tmp) / "long.csv"))

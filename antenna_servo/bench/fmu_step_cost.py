@@ -12,7 +12,10 @@ Two measures per case, each in a fresh interpreter:
 * instructions per step under valgrind's callgrind (they repeat exactly): all six blocks in one
   interpreter; callgrind's counters are zeroed before each block's measured loop and dumped,
   named, after it (client requests from bench/callgrind_marks.c, compiled here with gcc), so a
-  dump counts the loop alone (--callgrind-steps steps).
+  dump counts the loop alone (--callgrind-steps steps).  Of these, "in FMU" are the
+  instructions inside the FMU's own functions (libffi's ffi_call, inclusive: everything the
+  three calls run once they reach the FMU's library); the rest is the host's (the loop and
+  ctypes), the same for both binaries.
 
 Usage: python -m antenna_servo.bench.fmu_step_cost [--steps N] [--repeats R] [--callgrind-steps M]
        [--fmus build/fmus] [--stock build/fmus_stock] [--no-callgrind]
@@ -180,7 +183,19 @@ def instructions(code, timeout=3600):
             summary = re.search(r"^summary: (\d+)", text, re.M)
             if trigger and summary:
                 counts[trigger.group(1)] = int(summary.group(1))
+                counts[trigger.group(1) + " in FMU"] = inside_fmu(part)
         return counts
+
+
+def inside_fmu(part):
+    """Instructions of a callgrind dump spent inside foreign functions (ffi_call, inclusive)."""
+    proc = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(part)],
+                          capture_output=True, text=True)
+    for line in proc.stdout.splitlines():
+        m = re.match(r"\s*([\d,]+)\s.*:ffi_call\s", line)
+        if m:
+            return int(m.group(1).replace(",", ""))
+    return float("nan")
 
 
 def main(argv=None):
@@ -200,10 +215,11 @@ def main(argv=None):
           f"{args.repeats} x {args.steps} steps"
           + (f"; instructions per step from callgrind over {args.callgrind_steps} steps" if use_cg
              else ""))
-    head = f"  {'block':<11}" + "".join(f"{n + ' us':>11}" for n, _, _ in cases)
+    head = f"  {'block':<11}" + "".join(f"{n + ' us':>11}" for n, _, _ in cases) + f"{'stock/nat':>10}"
     if use_cg:
         head += "".join(f"{n + ' Ir':>12}" for n, _, _ in cases)
-    print(head + f"{'stock/native':>13}")
+        head += f"{'native FMU':>11}{'stock FMU':>11}{'stock/nat':>10}"
+    print(head)
     n = args.callgrind_steps
     ir = {}
     if use_cg:
@@ -214,6 +230,10 @@ def main(argv=None):
             except Exception as exc:      # noqa: BLE001 - one case failing must not stop the table
                 print(f"  ({name} callgrind: {exc})", file=sys.stderr)
     totals = {}
+
+    def cell(table, key, width):
+        return f"{table[key]:{width}.0f}" if key in table else f"{'failed':>{width}}"
+
     for block in BLOCKS:
         row = f"  {block:<11}"
         cost = {}
@@ -225,25 +245,33 @@ def main(argv=None):
             except Exception as exc:      # noqa: BLE001
                 row += f"{'failed':>11}"
                 print(f"  ({block} {name}: {exc})", file=sys.stderr)
-        if use_cg:
-            row += "".join(f"{ir[n][block]:12.0f}" if block in ir.get(n, {}) else f"{'failed':>12}"
-                           for n, _, _ in cases)
-        ratio = {n: ir[n][block] for n in ir if block in ir[n]} or cost
-        if "stock" in ratio and "native" in ratio:
-            row += f"{ratio['stock'] / ratio['native']:13.2f}"
+        row += f"{cost['stock'] / cost['native']:10.2f}" if {"stock", "native"} <= set(cost) \
+            else f"{'':>10}"
         for k, v in cost.items():
             totals[k] = totals.get(k, 0.0) + v
-        for k in ratio if ir else ():
-            totals[k + " Ir"] = totals.get(k + " Ir", 0.0) + ratio[k]
+        if use_cg:
+            row += "".join(cell(ir.get(name, {}), block, 12) for name, _, _ in cases)
+            row += cell(ir.get("native", {}), block + " in FMU", 11)
+            row += cell(ir.get("stock", {}), block + " in FMU", 11)
+            if block in ir.get("stock", {}) and block in ir.get("native", {}):
+                row += f"{ir['stock'][block] / ir['native'][block]:10.2f}"
+            for name in ir:
+                for key in (block, block + " in FMU"):
+                    if key in ir[name]:
+                        suffix = " in FMU" if key != block else ""
+                        totals[name + " Ir" + suffix] = totals.get(name + " Ir" + suffix, 0.0) + \
+                            ir[name][key]
         print(row, flush=True)
-    row = f"  {'all six':<11}" + "".join(f"{totals.get(n, float('nan')) * 1e6:11.2f}"
-                                         for n, _, _ in cases)
+    nan = float("nan")
+    row = f"  {'all six':<11}" + "".join(f"{totals.get(n, nan) * 1e6:11.2f}" for n, _, _ in cases)
+    row += f"{totals.get('stock', nan) / totals.get('native', nan):10.2f}"
     if use_cg:
-        row += "".join(f"{totals.get(n + ' Ir', float('nan')):12.0f}" for n, _, _ in cases)
-        if "stock Ir" in totals and "native Ir" in totals:
-            row += f"{totals['stock Ir'] / totals['native Ir']:13.2f}"
+        row += "".join(f"{totals.get(n + ' Ir', nan):12.0f}" for n, _, _ in cases)
+        row += f"{totals.get('native Ir in FMU', nan):11.0f}{totals.get('stock Ir in FMU', nan):11.0f}"
+        row += f"{totals.get('stock Ir', nan) / totals.get('native Ir', nan):10.2f}"
     print(row)
-    print("  (physics: the block's Python work without FMI; Ir: instructions per step)")
+    print("  (physics: the block's Python work without FMI; us: wall time per step; Ir: "
+          "instructions per step; FMU: of those, inside the FMU's functions)")
     return 0
 
 
