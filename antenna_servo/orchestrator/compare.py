@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from antenna_servo.servo.limit_cycle import oscillation
+
 from .errors import StimulusError, UnknownReferenceError
-from .observers import oscillation
 from .outputs import replace_with
 from .stimuli import read_csv_columns
 

@@ -8,6 +8,8 @@ that dies leaves a readable file with everything recorded up to then (as
 
 import numpy as np
 
+from antenna_servo.servo.limit_cycle import oscillation  # the one definition of the period
+
 from .outputs import PartialFile, check_path
 
 
@@ -66,39 +68,6 @@ class RowBuffer:
             order = np.arange(self.count - self.capacity, self.count) % self.capacity
             return times[order], data[order]
         return times[:n], data[:n]
-
-
-def oscillation(t, y, reference=None):
-    """Peak-to-peak of `y` over the last half of the run and its period.
-
-    The period is the mean spacing of same-direction crossings of the mean of
-    `reference` (default `y`) over the last half.  Returns a dict with
-    peak_to_peak, period (s or None) and sustained (False when the signal
-    decays: the last quarter's peak-to-peak is below half the third
-    quarter's, or fewer than two full periods fit in the last half).
-    """
-    t, y = np.asarray(t, float), np.asarray(y, float)
-    ref = y if reference is None else np.asarray(reference, float)
-    if len(t) < 8:
-        return {"peak_to_peak": float("nan"), "period": None, "sustained": False}
-    t_mid = t[0] + (t[-1] - t[0]) / 2
-    half = t >= t_mid
-    p2p = float(np.ptp(y[half]))
-    q3 = (t >= t_mid) & (t < t_mid + (t[-1] - t_mid) / 2)
-    q4 = t >= t_mid + (t[-1] - t_mid) / 2
-    r = ref[half]
-    rt = t[half]
-    period = None
-    if np.ptp(r) > 0:
-        m = r.mean()
-        up = np.nonzero((r[:-1] < m) & (r[1:] >= m))[0]
-        if len(up) >= 3:
-            # crossing instants by linear interpolation
-            tc = rt[up] + (m - r[up]) * (rt[up + 1] - rt[up]) / (r[up + 1] - r[up])
-            period = float(np.mean(np.diff(tc)))
-    p3, p4 = (float(np.ptp(y[q])) if q.any() else 0.0 for q in (q3, q4))
-    sustained = bool(p2p > 0 and period is not None and p4 >= 0.5 * p3)
-    return {"peak_to_peak": p2p, "period": period, "sustained": sustained}
 
 
 def limit_cycle_summary(result, signals):

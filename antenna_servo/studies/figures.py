@@ -17,11 +17,14 @@ Metrics:
                 interpolated; NaN when fewer than three crossings
   sustained     1 if the oscillation persists (peak-to-peak of the last quarter
                 of the run >= half that of the third quarter, and a period
-                exists), else 0
+                exists over the run's second half), else 0
+period and sustained are antenna_servo/servo/limit_cycle.py's (one definition).
 """
 import math
 
 import numpy as np
+
+from antenna_servo.servo import limit_cycle
 
 METRICS = ("peak_to_peak", "amplitude", "max", "min", "mean", "rms", "max_abs", "final",
            "period", "sustained")
@@ -39,16 +42,9 @@ DEFAULT_FIGURES = [
 
 
 def crossing_period(t, y):
-    """Mean spacing (s) of upward crossings of mean(y); NaN with fewer than three crossings."""
-    t, y = np.asarray(t, float), np.asarray(y, float)
-    if len(y) < 2 or not np.ptp(y) > 0:
-        return math.nan
-    m = y.mean()
-    up = np.nonzero((y[:-1] < m) & (y[1:] >= m))[0]
-    if len(up) < 3:
-        return math.nan
-    tc = t[up] + (m - y[up]) * (t[up + 1] - t[up]) / (y[up + 1] - y[up])
-    return float(np.mean(np.diff(tc)))
+    """Mean spacing (s) of upward crossings of mean(y); NaN with fewer than three crossings
+    (servo/limit_cycle.py: the project's one definition)."""
+    return limit_cycle.period(t, y)
 
 
 def window(t, start, stop, t0=None, t1=None):
@@ -86,15 +82,8 @@ def metric(name, t, y, start, stop, t0=None, t1=None, ref=None):
         r = y if ref is None else np.asarray(ref, float)
         return crossing_period(tw, r[w])
     if name == "sustained":
-        mid = start + (stop - start) / 2
-        q = mid + (stop - mid) / 2
-        p3 = y[(t >= mid) & (t < q)]
-        p4 = y[t >= q]
-        if not len(p3) or not len(p4):
-            return 0.0
-        ok = np.ptp(p4) > 0 and np.ptp(p4) >= 0.5 * np.ptp(p3) and \
-            not math.isnan(crossing_period(t[t >= mid], y[t >= mid]))
-        return 1.0 if ok else 0.0
+        run = (t >= start) & (t <= stop)
+        return 1.0 if limit_cycle.sustained(t[run], y[run]) else 0.0
     raise ValueError(f"unknown metric {name!r}")
 
 

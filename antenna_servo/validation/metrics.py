@@ -3,13 +3,16 @@ import math
 
 import numpy as np
 
+from antenna_servo.servo import limit_cycle as lc
+
 from .cases import COUNT_DEG
 
 
 def limit_cycle(r, start=15.0):
     """Amplitudes and period of a sustained oscillation after `start` [s].
 
-    Period [s]: mean spacing of the upward zero crossings of the differential pressure.
+    Period [s]: mean spacing of the upward crossings of the differential pressure's mean
+    (servo/limit_cycle.py, the project's one definition); cycles: the full cycles between them.
     Amplitudes: max and min of pressure [psi], axis rate [deg/s], valve current [mA],
     encoder counts (relative to the final command) and their half peak-to-peak.
     """
@@ -17,10 +20,8 @@ def limit_cycle(r, start=15.0):
     sel = t >= start
     p = r["pressure"][sel]
     ts = t[sel]
-    up = np.where((p[:-1] < 0) & (p[1:] >= 0))[0]
-    # sub-sample crossing times by linear interpolation
-    tc = ts[up] - p[up] * (ts[up + 1] - ts[up]) / (p[up + 1] - p[up])
-    period = float(np.mean(np.diff(tc))) if len(tc) > 2 else math.nan
+    tc = lc.crossings(ts, p)
+    period = lc.period(ts, p)
     target = round(math.degrees(r["position_command"][-1]) / COUNT_DEG)
     out = {"period": period, "cycles": max(len(tc) - 1, 0),
            "period_spread": float(np.std(np.diff(tc))) if len(tc) > 2 else math.nan}
