@@ -2,9 +2,9 @@
 import argparse
 import sys
 
-from antenna_servo.bench import accuracy, engines, fmu_step_cost, sweep
+from antenna_servo.bench import accuracy, diagnosis, engines, fmu_step_cost, sweep
 
-PARTS = ("steps", "engines", "studies", "accuracy")
+PARTS = ("steps", "engines", "studies", "accuracy", "diagnosis")
 
 
 def main(argv=None, prog="python -m antenna_servo.bench"):
@@ -15,14 +15,17 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
-                        "accuracy = holds and error-controlled step against the reference")
+                        "accuracy = holds and error-controlled step against the reference, "
+                        "diagnosis = one six-parameter diagnosis on 2 workers")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
              ("engines", "Orchestrator against libcosim, ecos and fmpy",
               lambda: engines.main(["--ssp", args.ssp])),
              ("studies", "Studies on Dask", lambda: sweep.main(["--ssp", args.ssp])),
              ("accuracy", "Accuracy per cost: holds and error-controlled step",
-              lambda: accuracy.main(["--ssp", args.ssp])))
+              lambda: accuracy.main(["--ssp", args.ssp])),
+             ("diagnosis", "Diagnosis from a trace: six parameters, 2 workers",
+              lambda: diagnosis.main(["--ssp", args.ssp, "--workers", "2"])))
     for key, title, run in parts:
         if args.only and key not in args.only:
             continue

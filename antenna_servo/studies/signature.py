@@ -2,36 +2,49 @@
 
 A trace is {signal: (t [s], values)} in the model's units: pressure [psi], axis_rate [deg/s],
 valve_current [mA], encoder_counts [count] (any subset; pressure is required: it times the
-cycles).  The signature, computed the same way on a measured trace and on a simulated one:
+cycles).  The trace is cut into cycles at the pressure's upward crossings of its mid level
+(servo/limit_cycle.py on a 100 ms moving average); every feature is measured on each cycle and
+averaged, with its standard error over the cycles (`<feature>_se`), so the start phase and the
+length drop out and noise averages down.  Pressure features (Hill 1988, Fig. 10; in psi unless
+said):
 
-  period           mean spacing of the pressure's upward crossings of its mid level [s]
-  <signal>_max/min extremes of the signal's mean cycle (the cycles folded on the pressure's
-                   crossings and averaged: noise averages out, phase and length drop out)
-  dwell            fraction of the cycle the axis is at rest (|axis rate| < 10 % of its peak
-                   on the mean cycle), when the axis rate is in the trace
-  <signal>_wave    the mean cycle itself at PHASES points, phase-aligned at the crossing,
-                   for the waveform distance
+  period                 the cycle's length [s]
+  pressure_peak_hi/lo    the break-away peaks (max/min of the 50 ms moving average): the static
+                         friction level, shifted by the bias
+  pressure_level_hi/lo   the friction plateaus (median of the upper/lower half of the cycle):
+                         where the shaft slid to a stop, the Coulomb level shifted by the bias;
+                         hi and lo differ by twice the friction, their mean is the asymmetry
+                         the bias torque makes (+594/-281 psi for DSS-14's 150 psi)
+  pressure_dwell_hi/lo   the fraction of the cycle spent within 10 % of the peak-to-peak of the
+                         plateau: the dwell at the friction levels (the ramps between them are
+                         set by the valve: flow gain, deadband, hysteresis)
+  pressure_wave          the mean cycle, phase-aligned at the crossing, at PHASES points (the
+                         waveform distance)
+
+Each other signal gives <signal>_max/min (its mean cycle's extremes) and <signal>_wave; the axis
+rate also `dwell` (the fraction of the cycle at rest, |rate| < 10 % of its peak).
 
 Refused (SignatureError): fewer than MIN_CYCLES cycles; pressure noise (about its moving
 average) above a quarter of the cycle's peak-to-peak, or above NOISE_FRACTION of it once
-averaged over the cycles (the extremes would then be uncertain by more than a friction
-tolerance).
-
-Crossings are found on a 100 ms (centred) moving average with hysteresis (the pressure must
-drop below mid - 50 % of its half range between two upward crossings), so noise does not add
-cycles.
+averaged over the cycles (the levels would then be uncertain by more than a friction tolerance).
 """
 import math
 
 import numpy as np
 
+from antenna_servo.servo import limit_cycle as lc
+
 SIGNALS = ("pressure", "axis_rate", "valve_current", "encoder_counts")
 UNITS = {"pressure": "psi", "axis_rate": "deg/s", "valve_current": "mA", "encoder_counts": "count"}
-PHASES = 24
+PHASES = 32
 MIN_CYCLES = 3
-NOISE_FRACTION = 0.05          # the mean cycle's extremes must be known to 5 % of the cycle
+NOISE_FRACTION = 0.05          # the features must be known to 5 % of the cycle
 SMOOTH = 0.025                 # s: moving average that separates noise from the signal
+SMOOTH_PEAK = 0.05             # s: moving average the peaks and plateaus are read on
 SMOOTH_CROSSING = 0.1          # s: moving average the crossings are timed on
+BAND = 0.10                    # plateau band, fraction of the peak-to-peak
+PRESSURE_FEATURES = ("period", "pressure_peak_hi", "pressure_peak_lo", "pressure_level_hi",
+                     "pressure_level_lo", "pressure_dwell_hi", "pressure_dwell_lo")
 
 
 class SignatureError(ValueError):
@@ -39,51 +52,59 @@ class SignatureError(ValueError):
 
 
 def _smooth(t, y, width=SMOOTH):
+    """Centred moving average of `width` seconds (the ends padded with the end values)."""
     dt = float(np.median(np.diff(t)))
     n = max(1, int(round(width / dt)))
     if n == 1:
-        return y
-    k = np.ones(n) / n
-    return np.convolve(y, k, mode="same")
+        return np.asarray(y, float)
+    y = np.asarray(y, float)
+    pad = np.concatenate([np.full(n, y[0]), y, np.full(n, y[-1])])
+    return np.convolve(pad, np.ones(n) / n, mode="same")[n:-n]
 
 
 def crossings(t, p):
-    """Times [s] of the pressure's upward crossings of its mid level (with hysteresis)."""
+    """Times [s] of the pressure's upward crossings of its mid level: servo/limit_cycle.py's
+    crossings of the 100 ms moving average at the middle of its 2 %..98 % range."""
     ps = _smooth(t, p, SMOOTH_CROSSING)
-    core = slice(len(ps) // 50, len(ps) - len(ps) // 50 or None)   # edges of the moving average
-    lo, hi = np.percentile(ps[core], [2, 98])
-    mid, arm = (lo + hi) / 2, 0.5 * (hi - lo) / 2
-    out, armed = [], False
-    for k in range(1, len(ps)):
-        if ps[k] < mid - arm:
-            armed = True
-        elif armed and ps[k - 1] < mid <= ps[k]:
-            out.append(t[k - 1] + (mid - ps[k - 1]) * (t[k] - t[k - 1]) / (ps[k] - ps[k - 1]))
-            armed = False
-    return np.array(out)
+    lo, hi = np.percentile(ps, [2, 98])
+    return lc.crossings(t, ps, level=(lo + hi) / 2)
 
 
 def noise_level(t, y):
     """Std of the signal about its 25 ms moving average (an estimate of measurement noise)."""
-    r = y - _smooth(t, y)
+    r = np.asarray(y, float) - _smooth(t, y)
     n = len(r) // 20
     return float(np.std(r[n:len(r) - n])) if len(r) > 40 else 0.0
 
 
+def _cycles(t, y, tc):
+    """The samples of each cycle [(t, y)] between consecutive crossings."""
+    out = []
+    for a, b in zip(tc[:-1], tc[1:]):
+        k = (t >= a) & (t < b)
+        if np.count_nonzero(k) > 4:
+            out.append((t[k], y[k]))
+    return out
+
+
 def mean_cycle(t, y, tc):
     """The signal folded on the crossings tc and averaged: PHASES values over one cycle."""
-    shapes = []
-    for a, b in zip(tc[:-1], tc[1:]):
-        ph = a + (b - a) * np.arange(PHASES) / PHASES
-        shapes.append(np.interp(ph, t, y))
+    shapes = [np.interp(a + (b - a) * np.arange(PHASES) / PHASES, t, y)
+              for a, b in zip(tc[:-1], tc[1:])]
     return np.mean(shapes, axis=0)
 
 
+def _put(out, name, per_cycle):
+    v = np.asarray(per_cycle, float)
+    out[name] = float(np.mean(v))
+    out[name + "_se"] = float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
 def signature(trace):
-    """{feature: value} of a trace (see the module doc); raises SignatureError."""
+    """{feature: value, feature_se: its standard error, <signal>_wave: mean cycle, ...}."""
     if "pressure" not in trace:
         raise SignatureError("the trace has no pressure column: it times the cycles")
-    t, p = trace["pressure"]
+    t, p = (np.asarray(x, float) for x in trace["pressure"])
     if len(t) < 50:
         raise SignatureError(f"too short to decide: {len(t)} samples")
     lo, hi = np.percentile(_smooth(t, p), [2, 98])
@@ -96,47 +117,85 @@ def signature(trace):
     if len(tc) < MIN_CYCLES + 1:
         raise SignatureError(f"too short to decide: {max(len(tc) - 1, 0)} full limit cycles "
                              f"in {t[-1] - t[0]:.1f} s; at least {MIN_CYCLES} are needed")
-    if noise / math.sqrt(len(tc) - 1) > NOISE_FRACTION * (hi - lo):
-        raise SignatureError(too_noisy + f" over {len(tc) - 1} cycles")
-    out = {"period": float(np.mean(np.diff(tc))), "cycles": len(tc) - 1,
-           "period_spread": float(np.std(np.diff(tc)))}
+    n = len(tc) - 1
+    if noise / math.sqrt(n) > NOISE_FRACTION * (hi - lo):
+        raise SignatureError(too_noisy + f" over {n} cycles")
+    out = {"cycles": n, "pressure_p2p": float(hi - lo), "pressure_noise": noise}
+    _put(out, "period", np.diff(tc))
+    band = BAND * (hi - lo)
+    mid = (lo + hi) / 2
+    feats = {k: [] for k in PRESSURE_FEATURES[1:]}
+    for tt, y in _cycles(t, _smooth(t, p, SMOOTH_PEAK), tc):
+        up, dn = y[y >= mid], y[y < mid]
+        if not len(up) or not len(dn):
+            continue
+        lh, ll = float(np.median(up)), float(np.median(dn))
+        feats["pressure_peak_hi"].append(y.max())
+        feats["pressure_peak_lo"].append(y.min())
+        feats["pressure_level_hi"].append(lh)
+        feats["pressure_level_lo"].append(ll)
+        feats["pressure_dwell_hi"].append(np.mean(np.abs(y - lh) < band))
+        feats["pressure_dwell_lo"].append(np.mean(np.abs(y - ll) < band))
+    for k, v in feats.items():
+        _put(out, k, v)
+    out["pressure_wave"] = mean_cycle(t, _smooth(t, p, SMOOTH_PEAK), tc)
     for name, (ts, y) in trace.items():
-        shape = mean_cycle(ts, y, tc)
-        cyc = [(y[(ts >= a) & (ts < b)].max(), y[(ts >= a) & (ts < b)].min())
-               for a, b in zip(tc[:-1], tc[1:]) if np.any((ts >= a) & (ts < b))]
-        out[f"{name}_spread"] = float(np.max(np.std(cyc, axis=0))) if len(cyc) > 1 else 0.0
-        out[f"{name}_max"], out[f"{name}_min"] = float(shape.max()), float(shape.min())
-        out[f"{name}_wave"] = shape
-        out[f"{name}_noise"] = noise_level(ts, y) if len(ts) > 40 else 0.0
-    if "axis_rate" in trace:
-        shape = out["axis_rate_wave"]
-        out["dwell"] = float(np.mean(np.abs(shape) < 0.1 * np.max(np.abs(shape))))
+        if name == "pressure":
+            continue
+        ts, y = np.asarray(ts, float), np.asarray(y, float)
+        ys = y if name == "encoder_counts" else _smooth(ts, y, SMOOTH_PEAK)
+        cyc = _cycles(ts, ys, tc)
+        if len(cyc) < 2:
+            continue
+        _put(out, f"{name}_max", [c.max() for _, c in cyc])
+        _put(out, f"{name}_min", [c.min() for _, c in cyc])
+        out[f"{name}_p2p"] = float(np.ptp(ys))
+        out[f"{name}_wave"] = mean_cycle(ts, ys, tc)
+        if name == "axis_rate":
+            peak = max(abs(out["axis_rate_max"]), abs(out["axis_rate_min"]), 1e-12)
+            _put(out, "dwell", [np.mean(np.abs(c) < 0.1 * peak) for _, c in cyc])
     return out
 
 
-def residuals(model, measured):
-    """Weighted residual vector between two signatures (dimensionless, ~1 per tolerance).
+# residual floors: how far the signature of one parameter set moves from one window of the
+# cycle to another (the cycle is not strictly periodic: 1-count encoder, DAC steps, 5 ms
+# friction sampling): measured 0.6 % on the period, 5..10 psi (~1 %) on the plateaus
+FLOOR = {"period": 0.0075, "peak": 0.015, "dwell": 0.015, "wave": 0.04}
+WAVE_WEIGHT = 4            # the waveform weighs like this many scalar features
 
-    Scales: period 1 % (or its cycle-to-cycle spread over sqrt(cycles), if larger); extremes and
-    waveform points 2 % of the measured signal's peak-to-peak, or the noise they average, or
-    the cycle-to-cycle spread of the signal's extremes, whichever is largest (a signal whose
-    cycles differ from one another says little); dwell 0.02."""
+
+def _floor(name, measured):
+    if name == "period":
+        return FLOOR["period"] * measured["period"]
+    if "dwell" in name:
+        return FLOOR["dwell"]
+    signal = name.rsplit("_", 2)[0] if name.startswith("pressure") else name.rsplit("_", 1)[0]
+    return FLOOR["peak"] * max(measured.get(f"{signal}_p2p", 0.0), 1e-12)
+
+
+def residual_names(model, measured):
+    """The scalar features both signatures have, in a fixed order."""
+    names = [k[:-3] for k in measured if k.endswith("_se")]
+    return [k for k in names if k in model]
+
+
+def residuals(model, measured):
+    """Weighted residual vector between two signatures (dimensionless; ~N(0, 1) per feature
+    when the model fits): each scalar feature's difference over sqrt(se_measured^2 +
+    se_model^2 + floor^2); each signal's mean-cycle points over the same for the waveform
+    (floor: 4 % of the measured peak-to-peak), weighted so the waveform counts like
+    WAVE_WEIGHT features."""
     r = []
-    per = measured["period"]
-    s = max(0.01 * per, measured["period_spread"] / math.sqrt(measured["cycles"]))
-    r.append((model["period"] - per) / s)
+    for k in residual_names(model, measured):
+        s = math.sqrt(measured[k + "_se"] ** 2 + model[k + "_se"] ** 2 + _floor(k, measured) ** 2)
+        r.append((model[k] - measured[k]) / s)
     for name in SIGNALS:
-        if f"{name}_max" not in measured or f"{name}_max" not in model:
+        key = f"{name}_wave"
+        if key not in measured or key not in model:
             continue
-        p2p = measured[f"{name}_max"] - measured[f"{name}_min"]
-        scale = max(0.02 * p2p, measured[f"{name}_noise"] / math.sqrt(measured["cycles"]),
-                    measured[f"{name}_spread"], 1e-12)
-        r.append((model[f"{name}_max"] - measured[f"{name}_max"]) / scale)
-        r.append((model[f"{name}_min"] - measured[f"{name}_min"]) / scale)
-        wave = (np.asarray(model[f"{name}_wave"]) - np.asarray(measured[f"{name}_wave"])) / scale
-        r.extend((wave / math.sqrt(PHASES)).tolist())   # the waveform weighs like one feature
-    if "dwell" in measured and "dwell" in model:
-        r.append((model["dwell"] - measured["dwell"]) / 0.02)
+        s = max(FLOOR["wave"] * measured[f"{name}_p2p"], 1e-12)
+        d = (np.asarray(model[key]) - np.asarray(measured[key])) / s
+        r.extend((d * math.sqrt(WAVE_WEIGHT / PHASES)).tolist())
     return np.array(r)
 
 
