@@ -31,6 +31,10 @@ def test_period_of_an_analytic_cycle_and_its_crossings():
     # a level that the signal does not reach, or two crossings only: no period
     assert math.isnan(lc.period(t, y, level=1e4))
     assert math.isnan(lc.period(t[t < 7.0], y[t < 7.0]))
+    # a rise that was never below the arming level is no crossing (a step's first response)
+    ramp = np.where(t < 2.0, 0.9, 1.1)
+    ramp[-1] = 0.0                        # mean ~1.09, arming level ~0.55: 0.9 is above it
+    assert len(lc.crossings(t, ramp)) == 0 and math.isnan(lc.period(t, ramp))
 
 
 def test_hysteresis_keeps_noise_at_the_level_from_adding_cycles():

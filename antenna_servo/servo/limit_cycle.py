@@ -39,7 +39,9 @@ def crossings(t, y, level=None, hysteresis=HYSTERESIS):
         if last_below[k] > prev:
             keep.append(k)
             prev = k
-    k = np.array(keep)
+    k = np.array(keep, dtype=int)
+    if not len(k):
+        return np.empty(0)
     return t[k] + (m - y[k]) * (t[k + 1] - t[k]) / (y[k + 1] - y[k])
 
 
