@@ -1,5 +1,5 @@
-"""Observers of a run: CSV recorder and row buffer; the oscillation measure (the progress bar:
-progress.py; the limit-cycle summary: antenna_servo.servo.summary).
+"""Observers of a run: CSV recorder and row buffer (the progress bar: progress.py; the oscillation
+measure: limit_cycle.py; the servo's limit-cycle summary: antenna_servo.servo.summary).
 
 The CSV has a header `time [s],<component>.<variable> [<unit>],...` (values in
 each variable's FMU unit; no brackets for a variable without one) and is flushed after every row, so a run
@@ -69,34 +69,3 @@ class RowBuffer:
         return times[:n], data[:n]
 
 
-def oscillation(t, y, reference=None):
-    """Peak-to-peak of `y` over the last half of the run and its period.
-
-    The period is the mean spacing of same-direction crossings of the mean of
-    `reference` (default `y`) over the last half.  Returns a dict with
-    peak_to_peak, period (s or None) and sustained (False when the signal
-    decays: the last quarter's peak-to-peak is below half the third
-    quarter's, or fewer than two full periods fit in the last half).
-    """
-    t, y = np.asarray(t, float), np.asarray(y, float)
-    ref = y if reference is None else np.asarray(reference, float)
-    if len(t) < 8:
-        return {"peak_to_peak": float("nan"), "period": None, "sustained": False}
-    t_mid = t[0] + (t[-1] - t[0]) / 2
-    half = t >= t_mid
-    p2p = float(np.ptp(y[half]))
-    q3 = (t >= t_mid) & (t < t_mid + (t[-1] - t_mid) / 2)
-    q4 = t >= t_mid + (t[-1] - t_mid) / 2
-    r = ref[half]
-    rt = t[half]
-    period = None
-    if np.ptp(r) > 0:
-        m = r.mean()
-        up = np.nonzero((r[:-1] < m) & (r[1:] >= m))[0]
-        if len(up) >= 3:
-            # crossing instants by linear interpolation
-            tc = rt[up] + (m - r[up]) * (rt[up + 1] - rt[up]) / (r[up + 1] - r[up])
-            period = float(np.mean(np.diff(tc)))
-    p3, p4 = (float(np.ptp(y[q])) if q.any() else 0.0 for q in (q3, q4))
-    sustained = bool(p2p > 0 and period is not None and p4 >= 0.5 * p3)
-    return {"peak_to_peak": p2p, "period": period, "sustained": sustained}

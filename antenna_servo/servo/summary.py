@@ -3,10 +3,10 @@
 Peak-to-peak of pressure [psi], axis rate [deg/s] (Fig. 9(b): the bullgear rate, motor rate /
 gear ratio; docs/model.md), encoder rate [deg/s] (the structure's rate at the encoder, named
 apart from it), valve current [mA] and encoder counts [count] over the last half of the run, and the period of the pressure (mean spacing of its
-upward crossings of the mean; orchestrator.observers.oscillation).  Angles and rates in deg
+upward crossings of the mean; orchestrator.limit_cycle.oscillation).  Angles and rates in deg
 (the paper's units).
 """
-from antenna_servo.orchestrator.observers import oscillation
+from antenna_servo.orchestrator.limit_cycle import oscillation
 
 from .figure import DISPLAY, column
 
