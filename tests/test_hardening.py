@@ -339,8 +339,8 @@ def test_study_files_are_bounded_and_names_stay_inside(package, tmp_path, name, 
 
 # ---------------------------------------------------------------------- the fuzzer
 def test_seeded_fuzzer_over_every_reader(tmp_path):
-    """A few thousand mutated inputs; each ends in success or a documented one-line error."""
-    cases = int(os.environ.get("FUZZ_CASES", "1500"))
+    """600 mutated inputs (`make fuzz` runs 20000); each ends in success or a documented one-line error."""
+    cases = int(os.environ.get("FUZZ_CASES", "600"))
     campaign = fuzz_inputs.Campaign(tmp_path, ROOT / "build" / "fmus", seed=20261216)
     tally, failures = campaign.run(cases)
     summary = ", ".join(f"{k} {t['cases']}" for k, t in sorted(tally.items()))
