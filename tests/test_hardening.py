@@ -181,7 +181,8 @@ def test_row_buffer_grows_and_rings():
 # ---------------------------------------------------------------------- outputs
 def test_two_runs_never_splice_one_csv(package, tmp_path):
     out = tmp_path / "same.csv"
-    first = subprocess.Popen([PY, "-m", "antenna_servo.orchestrator", "run", package, "--stop-time", "30",
+    # long enough to be still running when the second run starts (SIGINT ends it below)
+    first = subprocess.Popen([PY, "-m", "antenna_servo.orchestrator", "run", package, "--stop-time", "3000",
                               "--quiet", "--csv", out], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(out.with_name("same.csv.partial"))
     code, _, err = cli("run", package, "--stop-time", "1", "--quiet", "--csv", out)
