@@ -2,9 +2,9 @@
 import argparse
 import sys
 
-from antenna_servo.bench import accuracy, diagnosis, engines, fmu_step_cost, sweep
+from antenna_servo.bench import accuracy, case_cost, diagnosis, engines, fmu_step_cost, sweep
 
-PARTS = ("steps", "engines", "studies", "accuracy", "diagnosis")
+PARTS = ("steps", "case", "engines", "studies", "accuracy", "diagnosis")
 
 
 def main(argv=None, prog="python -m antenna_servo.bench"):
@@ -12,15 +12,20 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     p.add_argument("--fmus", default="build/fmus", help="folder of the built FMUs (default build/fmus)")
     p.add_argument("--ssp", default="build/antenna_servo.ssp",
                    help="the system package (default build/antenna_servo.ssp)")
+    p.add_argument("--stock-ssp", default="build/antenna_servo_stock.ssp",
+                   help="the package on pythonfmu's stock binary (default build/antenna_servo_stock.ssp)")
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
+                        "case = the AZ case's instructions per ms, native and stock binary, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
                         "accuracy = holds and error-controlled step against the reference, "
                         "diagnosis = one six-parameter diagnosis on 2 workers")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
+             ("case", "The AZ case in instructions: native layer against the stock binary",
+              lambda: case_cost.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("engines", "Orchestrator against libcosim, ecos and fmpy",
-              lambda: engines.main(["--ssp", args.ssp])),
+              lambda: engines.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("studies", "Studies on Dask", lambda: sweep.main(["--ssp", args.ssp])),
              ("accuracy", "Accuracy per cost: holds and error-controlled step",
               lambda: accuracy.main(["--ssp", args.ssp])),
