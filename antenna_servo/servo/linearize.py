@@ -16,13 +16,14 @@ its block's linear law (the case's A, B, C, D in deg and deg/s, validation.posit
 which the controller FMU reproduces: tests/test_controller.py), without quantization or rate
 limit.  Broken at the encoder: L(w) = -K_Y(z) P(z) at z = exp(j w T), w below pi/T.
 
-Margins (validation.linear_model.loop_margins): gain margin [dB] and the phase crossover [rad/s]
-where it is taken, phase margin [deg] at the last gain crossover [rad/s], -3 dB bandwidth
+Margins (validation.margins.loop_margins, the grid refined across every pole): the worst gain
+margin over all phase crossovers [dB] and where it is [rad/s], the gain margin at the first phase
+crossover (the classical figure), phase margin [deg] at the last gain crossover [rad/s], -3 dB bandwidth
 [rad/s] of the closed loop, its peak relative to DC.  The co-simulation's responses differ from
 the continuous model's by the coupling's zero-order holds (of order w h): `--step` sets h.
 
 Command line: antenna-servo linearize [--parameter-set az|el|az_appendix] [--step S]
-[--plot BODE.png] [--csv TABLE.csv] [--table TABLE.md]; exit codes 0 ok, 2 usage, 3 FMUs missing.
+[--damping ZETA] [--plot BODE.png] [--csv TABLE.csv] [--table TABLE.md]; exit codes 0 ok, 2 usage, 3 FMUs missing.
 The time-domain counterpart: `antenna-servo run ... --input position_command=chirp:...`
 (orchestrator/stimuli.py).
 """
@@ -35,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from antenna_servo.validation.margins import Response, continuous_modes, loop_margins, refined_grid
+
 SETS = ("az", "el", "az_appendix")
 RATE_W = (0.05, 2000.0)         # rad/s (linear_model.margins' grid)
 SAMPLE_PERIOD = 0.05            # s, the controller's (Hill 1988: 50 ms)
@@ -42,33 +45,13 @@ DEFAULT_STEP = 1e-4             # s
 OUTPUTS = (("motor", "motor_rate"), ("motor", "bullgear_rate"), ("structure", "encoder_angle"))
 QUANTITIES = (("gain_margin_db", "gain margin (worst phase crossover)", "dB"),
               ("phase_crossover", "its phase crossover", "rad/s"),
+              ("gain_margin_first_db", "gain margin at the first phase crossover (classical)", "dB"),
+              ("phase_crossover_first", "the first phase crossover", "rad/s"),
               ("phase_margin", "phase margin (worst gain crossover)", "deg"),
               ("crossover", "last gain crossover", "rad/s"),
               ("bandwidth_first", "closed-loop bandwidth (first -3 dB)", "rad/s"),
               ("bandwidth", "last -3 dB crossing", "rad/s"),
               ("closed_loop_peak", "closed-loop peak / DC", "1"))
-
-
-class Response:
-    """z -> c (zI - a)^-1 b (SISO) at an array of complex z, in a's modal form (computed once)."""
-
-    def __init__(self, a, b, c):
-        self.lam, v = np.linalg.eig(a)
-        self.r = (np.asarray(c) @ v)[0] * np.linalg.solve(v, np.asarray(b))[:, 0]
-
-    def __call__(self, z):
-        z = np.atleast_1d(np.asarray(z))[:, None]
-        return (self.r / (z - self.lam)).sum(axis=1)
-
-    def modes(self, period):
-        """(frequency [rad/s], decay rate [1/s]) of the poles of this sampled response."""
-        lam = self.lam[np.abs(self.lam) > 0]
-        return [(abs(np.angle(z)) / period, math.log(abs(z)) / period) for z in lam]
-
-
-def continuous_modes(a):
-    """(frequency [rad/s], decay rate [1/s]) of the eigenvalues of a continuous system matrix."""
-    return [(abs(x.imag), x.real) for x in np.linalg.eigvals(a)]
 
 
 @dataclass
@@ -85,10 +68,13 @@ class Loop:
 class CoupledRateLoop:
     """The rate loop as the coupled FMUs give it at step h [s] (module docstring)."""
 
-    def __init__(self, parameter_set="az", h=DEFAULT_STEP):
-        from antenna_servo.validation import cases
+    def __init__(self, parameter_set="az", h=DEFAULT_STEP, damping=None):
+        from antenna_servo.validation import cases, damping as dmp
         from antenna_servo.validation.linearize_fmus import RateLoopFmus
-        self.case = cases.limit_cycle_case(1.0, axis=parameter_set, overrides=cases.NO_FRICTION)
+        overrides = dict(cases.NO_FRICTION)
+        if damping is not None:                     # structure.modal_damping = base_damping
+            overrides["structure"] = dmp.structure_overrides(damping)
+        self.case = cases.limit_cycle_case(1.0, axis=parameter_set, overrides=overrides)
         self.h = h
         fmus = RateLoopFmus(self.case)
         try:
@@ -122,11 +108,6 @@ class CoupledRateLoop:
         return p[:n, :n], p[:n, n:], math.degrees(1.0) * self.c_enc
 
 
-def _margins(L, cl, w_lo, w_hi, points, modes):
-    from antenna_servo.validation.linear_model import loop_margins
-    return loop_margins(L, cl, w_lo, w_hi, points, modes)
-
-
 def rate_loop(coupled, spec, points=8000):
     """Loop 'rate': the coupled FMUs' rate loop and the analytic one (linear_model)."""
     from antenna_servo.validation import linear_model as lm
@@ -137,50 +118,34 @@ def rate_loop(coupled, spec, points=8000):
     cl_a = lambda w: closed_a(1j * np.asarray(w)) * spec["dac_scale"]                # noqa: E731
     modes = coupled._open.modes(coupled.h) + coupled._closed.modes(coupled.h)
     modes_a = continuous_modes(a_ol) + continuous_modes(a)
-    w = lm.refined_grid(*RATE_W, 1500, modes + modes_a)          # the plot shows the needles too
+    w = refined_grid(*RATE_W, 1500, modes + modes_a)             # the plot shows the needles too
     loop = Loop("rate", w, coupled.loop_gain(w), coupled.closed(w),
-                _margins(coupled.loop_gain, coupled.closed, *RATE_W, points, modes))
-    loop.analytic = {"L": L_a(w), "cl": cl_a(w), "margins": _margins(L_a, cl_a, *RATE_W, points, modes_a)}
+                loop_margins(coupled.loop_gain, coupled.closed, *RATE_W, points, modes))
+    loop.analytic = {"L": L_a(w), "cl": cl_a(w),
+                     "margins": loop_margins(L_a, cl_a, *RATE_W, points, modes_a)}
     return loop
-
-
-def _position(plant, ctrl):
-    """(L, cl, modes) of the position loop: loop gain broken at the encoder, closed loop R -> Y,
-    and the poles of both, as functions of w [rad/s]."""
-    from antenna_servo.validation import linear_model as lm
-    from antenna_servo.validation import position_loop as pl
-    a_c, b_c, c_c, d_c = (np.asarray(ctrl[k], float) for k in ("a", "b", "c", "d"))
-    phi, gam, cy = plant
-    T = SAMPLE_PERIOD
-    k_y, p_y = Response(a_c, b_c[:, :1], c_c[:1]), Response(phi, gam, cy)
-
-    def L(ws):
-        z = np.exp(1j * np.asarray(ws) * T)
-        return -(k_y(z) + d_c[0, 0]) * p_y(z)                   # K_Y [deg/s per deg] * P [deg per deg/s]
-    closed = Response(*pl.closed_loop(a_c, b_c, c_c, d_c, lm.SPEC_AZ, sampled_plant=plant))
-    cl = lambda ws: closed(np.exp(1j * np.asarray(ws) * T))                            # noqa: E731
-    return L, cl, k_y.modes(T) + p_y.modes(T) + closed.modes(T)
 
 
 def position_loop(coupled, spec, points=4000):
     """Loop 'position': the 50 ms controller around the coupled FMUs' rate loop, and around the
     analytic rate loop (validation.position_loop.plant)."""
-    from antenna_servo.validation import linear_model as lm
     from antenna_servo.validation import position_loop as pl
-    band = (1e-3, 0.999 * math.pi / SAMPLE_PERIOD)
-    L, cl, modes = _position(coupled.sampled_plant(), coupled.case.controller)
-    La, cla, modes_a = _position(pl.plant(spec), coupled.case.controller)
-    w = lm.refined_grid(*band, 1500, modes + modes_a)            # the plot shows the needles too
-    loop = Loop("position", w, L(w), cl(w), _margins(L, cl, *band, points, modes))
-    loop.analytic = {"L": La(w), "cl": cla(w), "margins": _margins(La, cla, *band, points, modes_a)}
+    band = pl.BAND
+    L, cl, modes = pl.loop_responses(coupled.sampled_plant(), coupled.case.controller)
+    La, cla, modes_a = pl.loop_responses(pl.plant(spec), coupled.case.controller)
+    w = refined_grid(*band, 1500, modes + modes_a)               # the plot shows the needles too
+    loop = Loop("position", w, L(w), cl(w), loop_margins(L, cl, *band, points, modes))
+    loop.analytic = {"L": La(w), "cl": cla(w), "margins": loop_margins(La, cla, *band, points, modes_a)}
     return loop
 
 
-def measure(parameter_set="az", h=DEFAULT_STEP, points=8000):
-    """[rate Loop, position Loop] of `parameter_set` from the coupled FMUs at step h [s]."""
-    from antenna_servo.validation import linear_model as lm
-    coupled = CoupledRateLoop(parameter_set, h)
-    spec = lm.SPECS[parameter_set]
+def measure(parameter_set="az", h=DEFAULT_STEP, points=8000, damping=None):
+    """[rate Loop, position Loop] of `parameter_set` from the coupled FMUs at step h [s];
+    damping: the structure's modal and base damping ratio [1] (None: the parameter set's, 0),
+    set alike in the FMUs and in the analytic model."""
+    from antenna_servo.validation import damping as dmp, linear_model as lm
+    coupled = CoupledRateLoop(parameter_set, h, damping)
+    spec = lm.SPECS[parameter_set] if damping is None else dmp.damped(lm.SPECS[parameter_set], damping)
     return [rate_loop(coupled, spec, points), position_loop(coupled, spec, points)]
 
 
@@ -218,8 +183,9 @@ def table_rows(loops):
     return rows
 
 
-def markdown(loops, parameter_set, h):
-    lines = [f"Loop margins, parameter set {parameter_set}, coupled FMUs at h = {h * 1e3:g} ms "
+def markdown(loops, parameter_set, h, damping=None):
+    zeta = "" if damping is None else f", structural damping ratio {damping:g}"
+    lines = [f"Loop margins, parameter set {parameter_set}{zeta}, coupled FMUs at h = {h * 1e3:g} ms "
              "against the analytic linear model", "",
              "| loop | quantity | unit | coupled FMUs | analytic | difference |", "|---|---|---|---|---|---|"]
     for loop, label, unit, a, b in table_rows(loops):
@@ -255,10 +221,9 @@ def bode(loops, path, title):
                 ax.axvline(m["phase_crossover"], color="tab:red", lw=0.6, ls=":")
             ax.grid(True, which="both", lw=0.3)
         mag.axhline(0.0, color="k", lw=0.5)
-        first = phase_crossings(lp)[:1]
-        gm1 = f"GM {first[0][3]:.2f} dB at {first[0][2]:.4g} rad/s (worst " if first else "GM ("
-        mag.set_title(f"{lp.name} loop: {gm1}{m['gain_margin_db']:.2f} dB at "
-                      f"{m['phase_crossover']:.4g} rad/s),\nPM {m['phase_margin']:.1f} deg at "
+        mag.set_title(f"{lp.name} loop: GM {m['gain_margin_first_db']:.2f} dB at the first phase "
+                      f"crossover {m['phase_crossover_first']:.4g} rad/s,\nworst {m['gain_margin_db']:.2f} dB "
+                      f"at {m['phase_crossover']:.4g} rad/s; PM {m['phase_margin']:.1f} deg at "
                       f"{m['crossover']:.4g} rad/s", fontsize=8)
         ph.axhline(-180.0, color="k", lw=0.5)
         mag.set_ylabel("|L| [dB]")
@@ -280,6 +245,10 @@ def main(argv=None, prog="python -m antenna_servo.servo.linearize", out=None):
     ap.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
                     help=f"communication step h of the coupled FMUs in s (default {DEFAULT_STEP:g}); "
                          "it must divide the controller's 50 ms")
+    ap.add_argument("--damping", type=float, metavar="ZETA",
+                    help="damping ratio of the structure's flexible and pedestal/alidade modes "
+                         "(structure.modal_damping and base_damping; default the set's, 0), in "
+                         "the FMUs and the analytic model alike")
     ap.add_argument("--plot", metavar="PNG", help="write the Bode plot")
     ap.add_argument("--csv", metavar="FILE", help="write the margins table as CSV")
     ap.add_argument("--table", metavar="FILE", help="write the margins table as markdown")
@@ -287,6 +256,9 @@ def main(argv=None, prog="python -m antenna_servo.servo.linearize", out=None):
     h = args.step
     if not (h > 0 and math.isfinite(h)) or h > 1e-3 or abs(SAMPLE_PERIOD / h - round(SAMPLE_PERIOD / h)) > 1e-6:
         print(f"error: --step {h:g}: must be positive, at most 1 ms and divide 50 ms", file=sys.stderr)
+        return 2
+    if args.damping is not None and not 0.0 <= args.damping < 1.0:
+        print(f"error: --damping {args.damping:g}: must be a damping ratio in [0, 1)", file=sys.stderr)
         return 2
     if args.plot and not args.plot.lower().endswith(".png"):
         print(f"error: --plot {args.plot}: must end in .png", file=sys.stderr)
@@ -298,8 +270,8 @@ def main(argv=None, prog="python -m antenna_servo.servo.linearize", out=None):
         print(f"error: {physics.BUILD_FMUS}: FMUs {', '.join(missing)} not found (build them: "
               "antenna-servo build-fmus)", file=sys.stderr)
         return 3
-    loops = measure(args.parameter_set, h)
-    text = markdown(loops, args.parameter_set, h)
+    loops = measure(args.parameter_set, h, damping=args.damping)
+    text = markdown(loops, args.parameter_set, h, args.damping)
     print(text, file=out)
     for path, write in ((args.table, lambda p: Path(p).write_text(text + "\n", encoding="utf-8")),
                         (args.csv, lambda p: write_csv(loops, p)),

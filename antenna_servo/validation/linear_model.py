@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 from scipy import signal
-from scipy.optimize import brentq
 
 # ---- spec values (Hill 1988 Fig. 3, appendix, Table 1) -----------------------------------
 # The amplifier sets (docs/model.md): Fig. 3, the report's simulation diagram; the appendix's
@@ -50,6 +49,7 @@ SPEC_AZ = {
     "K_i": [2.238e9, 4.516e9, 3.651e9, 1.233e9, 0.564e9],
     "w2_i": [63.47, 69.09, 97.81, 189.0, 285.68],
     "J_P": [2.105e8, 1.74e8], "w2_P": [3.0936e4, 4.063e4],
+    "zeta": 0.0,                          # flexible modes' damping ratio [assumed 0, as the paper]
     "zeta_P": 0.0,                        # pedestal damping ratio [assumed 0, as the paper]
     "dac_scale": 19.48,                   # V per deg/s at the rate-command input
 }
@@ -92,6 +92,8 @@ def structure_matrices(p=SPEC_AZ):
     for i, (ki, w2) in enumerate(zip(p["K_i"], p["w2_i"]), start=1):
         m[i, i] = ki / w2                 # J_i = K_i / omega_i^2
         k[np.ix_([0, i], [0, i])] += ki * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        ci = 2.0 * p.get("zeta", 0.0) * math.sqrt(w2) * ki / w2     # c_i = 2 zeta omega_i J_i
+        dmp[np.ix_([0, i], [0, i])] += ci * np.array([[1.0, -1.0], [-1.0, 1.0]])
     for j, (jp, w2) in enumerate(zip(p["J_P"], p["w2_P"]), start=1 + nm):
         m[j, j] = jp
         k[j, j] += jp * w2
@@ -191,81 +193,20 @@ def freq_response(a, b, c, w):
     return np.array([(c @ np.linalg.solve(1j * wk * eye - a, b)).item() for wk in w])
 
 
-def _crossings(f, w, values=None):
-    """Roots of the real function f on the grid w (values: f on w, if known), each refined by
-    brentq."""
-    v = np.array([f(x) for x in w]) if values is None else np.asarray(values)
-    k = np.where(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
-    return [brentq(f, w[i], w[i + 1], xtol=1e-12) for i in k]
-
-
 def margins(p=SPEC_AZ, w_min=0.05, w_max=2000.0, points=8000):
-    """Rate-loop stability margins and bandwidth (lightly damped structural modes make |L|
-    cross 1 several times, so every crossing is found and the worst one reported).
-
-    Returns dict (frequencies rad/s, phases deg, gains dB):
-      dc_loop_gain     |L(0)|
-      crossovers       every frequency where |L| falls through 1, phase_margins at each
-      crossover        the last of them (beyond it |L| < 1 for good)
-      phase_margin     the smallest phase margin over them
-      gain_margin_db   the smallest 1/|L| over the phase crossovers (Im L = 0, Re L < 0)
-                       where |L| < 1, with phase_crossover its frequency
-      bandwidth        last frequency where the closed loop V_RC -> axis rate is within -3 dB
-                       of its DC value; bandwidth_first the first -3 dB crossing
-      closed_loop_dc   axis deg/s per deg/s of rate command (at 19.48 V per deg/s)
-      closed_loop_peak peak of the closed-loop magnitude relative to DC
-    """
+    """Rate-loop stability margins and bandwidth of the spec p, by margins.loop_margins (its
+    keys; the grid refined across every open- and closed-loop pole, so the needle-thin
+    resonances of the undamped pedestal modes are not stepped over): gain_margin_db is the
+    worst over all phase crossovers, gain_margin_first_db the first's (the classical figure).
+    Loop broken at the tachometer (L = V_AT / e); closed loop V_RC -> axis rate, scaled to
+    axis deg/s per deg/s of rate command (closed_loop_dc, at 19.48 V per deg/s)."""
+    from .margins import Response, continuous_modes, loop_margins
     a_ol, b_ol, c_ol = open_loop(p)
     a, b, c, _ = rate_loop(p)
-    out = loop_margins(lambda ws: freq_response(a_ol, b_ol, c_ol, ws),
-                       lambda ws: freq_response(a, b, c[1:2], ws), w_min, w_max, points)
-    out["closed_loop_dc"] *= p["dac_scale"]
-    return out
-
-
-def refined_grid(w_min, w_max, points, modes=()):
-    """A log grid w_min..w_max [rad/s] of `points`, plus 49 points across +-6 half-power widths
-    of each mode (frequency [rad/s], decay rate [1/s]) inside it."""
-    w = np.logspace(math.log10(w_min), math.log10(w_max), points)
-    fine = [wk + abs(sk) * np.linspace(-6, 6, 49) for wk, sk in modes if w_min < wk < w_max]
-    if fine:
-        w = np.unique(np.clip(np.concatenate([w, *fine]), w_min, w_max))
-    return w
-
-
-def loop_margins(L, cl, w_min, w_max, points=8000, modes=()):
-    """Margins of a loop from its loop gain L and closed-loop response cl (complex functions of
-    an array of w [rad/s]; negative feedback) on a log grid w_min..w_max: the keys of margins(),
-    closed_loop_dc and dc_loop_gain being |cl| and |L| at 1e-5 rad/s.
-
-    modes: (frequency [rad/s], decay rate [1/s]) of the responses' poles; the grid is refined
-    across each one's half-power width, so a lightly damped mode narrower than the log grid's
-    spacing is not stepped over."""
-    w = refined_grid(w_min, w_max, points, modes)
-    at = lambda f: (lambda x: f(np.array([x]))[0])  # noqa: E731  (scalar form, for brentq)
-    Ls, cls = at(L), at(cl)
-    Lw, clw = np.asarray(L(w)), np.abs(np.asarray(cl(w)))
-    # gain crossovers where |L| falls through 1 (the rising ones are the far sides of the
-    # narrow dips at the structural antiresonances)
-    wc = [x for x in _crossings(lambda x: abs(Ls(x)) - 1.0, w, np.abs(Lw) - 1.0)
-          if abs(Ls(x * 1.0001)) < 1.0]
-    pms = [((math.degrees(np.angle(Ls(x))) + 180.0) % 360.0) for x in wc]
-    pms = [m - 360.0 if m > 180.0 else m for m in pms]
-    wp = [x for x in _crossings(lambda x: Ls(x).imag, w, Lw.imag)
-          if Ls(x).real < 0 and abs(Ls(x)) < 1]
-    gms = [-20 * math.log10(abs(Ls(x))) for x in wp]
-    w_dc = 1e-5                  # rad/s: 'DC'
-    cl_dc = abs(cls(w_dc))
-    bw = _crossings(lambda x: abs(cls(x)) / cl_dc - 1 / math.sqrt(2), w, clw / cl_dc - 1 / math.sqrt(2))
-    peak = float(clw.max()) / cl_dc
-    kg = int(np.argmin(gms)) if gms else None
-    return {"dc_loop_gain": abs(Ls(w_dc)), "crossovers": wc, "phase_margins": pms,
-            "phase_crossovers": wp, "gain_margins_db": gms,
-            "crossover": wc[-1] if wc else math.nan, "phase_margin": min(pms) if pms else math.nan,
-            "gain_margin_db": gms[kg] if gms else math.inf,
-            "phase_crossover": wp[kg] if gms else math.inf,
-            "bandwidth": bw[-1] if bw else math.nan, "bandwidth_first": bw[0] if bw else math.nan,
-            "closed_loop_peak": peak, "closed_loop_dc": cl_dc}
+    open_r, closed_r = Response(a_ol, b_ol, c_ol), Response(a, b, c[1:2])
+    return loop_margins(lambda ws: open_r(1j * np.asarray(ws)),
+                        lambda ws: closed_r(1j * np.asarray(ws)) * p["dac_scale"], w_min, w_max,
+                        points, continuous_modes(a_ol) + continuous_modes(a))
 
 
 def reduced_rate_loop(p=SPEC_AZ, w_fit=1.0):

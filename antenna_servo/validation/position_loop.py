@@ -119,3 +119,35 @@ def linear_metrics(a_c, b_c, c_c, d_c, step_deg=0.01, duration=20.0):
         out[f"ramp_{rate}"] = {"max_abs_error_deg": float(np.abs(e[late]).max()),
                                "peak_error_deg": float(np.abs(e).max())}
     return out
+
+
+#: rad/s: the position loop's frequency band, up to just below the 50 ms Nyquist frequency
+BAND = (1e-3, 0.999 * math.pi / T)
+
+
+def loop_responses(plant_maps, controller):
+    """(L, cl, modes) of the sampled position loop: the loop gain broken at the encoder
+    L(w) = -K_Y(z) P(z) at z = exp(jwT) (K_Y [deg/s per deg] the controller from Y, P [deg per
+    deg/s] the plant), the closed loop R -> Y, as functions of an array of w [rad/s], and the
+    poles of both as (frequency [rad/s], decay rate [1/s]).  plant_maps: (Phi, Gamma, Cy) of
+    plant()'s form; controller: a dict with the law's a, b, c, d (cases.pid_controller())."""
+    from .margins import Response
+    a_c, b_c, c_c, d_c = (np.asarray(controller[k], float) for k in ("a", "b", "c", "d"))
+    phi, gam, cy = plant_maps
+    k_y, p_y = Response(a_c, b_c[:, :1], c_c[:1]), Response(phi, gam, cy)
+
+    def L(ws):
+        z = np.exp(1j * np.asarray(ws) * T)
+        return -(k_y(z) + d_c[0, 0]) * p_y(z)
+    closed = Response(*closed_loop(a_c, b_c, c_c, d_c, sampled_plant=plant_maps))
+    cl = lambda ws: closed(np.exp(1j * np.asarray(ws) * T))                            # noqa: E731
+    return L, cl, k_y.modes(T) + p_y.modes(T) + closed.modes(T)
+
+
+def margins(p=linear_model.SPEC_AZ, controller=None, points=4000):
+    """margins.loop_margins of the position loop: the controller (default the PID equivalent,
+    cases.pid_controller()) around the analytic rate loop of the spec p."""
+    from .cases import pid_controller
+    from .margins import loop_margins
+    L, cl, modes = loop_responses(plant(p), controller or pid_controller())
+    return loop_margins(L, cl, *BAND, points, modes)

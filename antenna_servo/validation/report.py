@@ -57,18 +57,22 @@ def eigen_section(out):
     lines += ["", f"- Phase margin (smallest) **{m['phase_margin']:.1f} deg** at "
               f"{m['crossovers'][int(np.argmin(m['phase_margins']))]:.2f} rad/s; "
               f"last crossover {m['crossover']:.1f} rad/s.",
-              f"- Gain margin **{m['gain_margin_db']:.1f} dB** at the phase crossover "
-              f"{m['phase_crossover']:.1f} rad/s.",
+              f"- Gain margin, worst over all phase crossovers: **{m['gain_margin_db']:.2f} dB** at "
+              f"{m['phase_crossover']:.1f} rad/s (an undamped pedestal mode, below); at the first "
+              f"phase crossover (the classical figure): **{m['gain_margin_first_db']:.2f} dB** at "
+              f"{m['phase_crossover_first']:.1f} rad/s.",
               f"- Closed-loop rate bandwidth (V_RC -> axis rate, -3 dB of DC, last crossing) "
               f"**{m['bandwidth']:.1f} rad/s**; a narrow dip below -3 dB first at "
               f"{m['bandwidth_first']:.2f} rad/s (hydraulic/structural antiresonance); "
               f"closed-loop DC {m['closed_loop_dc']:.4f} (deg/s)/(deg/s), peak "
               f"{m['closed_loop_peak']:.2f} x DC.", ""]
+    lines += margins_lines(out)
     lines += zeros_lines(out)
     lines += ["### The amplifier sets (docs/model.md)", "",
-              "| set | amplifier | DC loop gain | gain margin [dB] at [rad/s] | smallest phase "
+              "| set | amplifier | DC loop gain | worst gain margin [dB] at [rad/s] | gain margin at "
+              "the first phase crossover [dB] at [rad/s] | smallest phase "
               "margin [deg] | last crossover [rad/s] | closed-loop bandwidth [rad/s] |",
-              "|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|"]
     labels = {"az": "Fig. 3 (the report's simulation set)", "az_appendix": "appendix, AZ",
               "el": "appendix formulas, EL (Table 1 EL structure)"}
     out["margins_by_set"] = {}
@@ -77,10 +81,64 @@ def eigen_section(out):
         out["margins_by_set"][name] = ms
         lines.append(f"| {name} | {labels[name]} | {ms['dc_loop_gain']:.2f} | "
                      f"{ms['gain_margin_db']:.2f} at {ms['phase_crossover']:.1f} | "
+                     f"{ms['gain_margin_first_db']:.2f} at {ms['phase_crossover_first']:.1f} | "
                      f"{ms['phase_margin']:.1f} | {ms['crossover']:.1f} | {ms['bandwidth']:.1f} |")
     lines.append("")
     out["eigen"] = {"all_agree": bool(ok.all()), "max_abs_diff": float(np.max(np.abs(ref - lam)))}
     out["margins"] = m
+    return lines
+
+
+def margins_lines(out):
+    """Both loops' margins for AZ and EL, and their sensitivity to the assumed structural
+    damping (validation/damping.py), with a check on the coupled FMUs."""
+    from . import damping
+    lines = ["### Loop margins: worst over all phase crossovers, and at the first", "",
+             "Margins by validation/margins.py: the frequency grid is refined across the half-power "
+             "width of every open- and closed-loop pole, so the needle-thin resonances of the "
+             "undamped structural modes are not stepped over. *Worst*: the smallest gain margin "
+             "over every phase crossover (Im L = 0, Re L < 0). *First*: the gain margin at the "
+             "lowest-frequency phase crossover, the classical figure of a Bode plot. Position loop: "
+             "the 50 ms PID equivalent (kp = ki = 1) around the analytic rate loop, broken at the "
+             "encoder, below the 62.8 rad/s Nyquist frequency.", "",
+             "| axis | loop | worst gain margin [dB] | at [rad/s] | first-crossover gain margin [dB] | "
+             "at [rad/s] | smallest phase margin [deg] |", "|---|---|---|---|---|---|---|"]
+    out["loop_margins"] = {}
+    for axis, p in damping.AXES:
+        for name, ms in (("rate", linear_model.margins(p)), ("position", position_loop.margins(p))):
+            out["loop_margins"][f"{axis}_{name}"] = ms
+            lines.append(f"| {axis.upper()} | {name} | {ms['gain_margin_db']:.2f} | "
+                         f"{ms['phase_crossover']:.1f} | {ms['gain_margin_first_db']:.2f} | "
+                         f"{ms['phase_crossover_first']:.1f} | {ms['phase_margin']:.1f} |")
+    rows = damping.table()
+    lines += ["", "**Against the assumed structural damping.** The paper's structure has no modal "
+              "damping (structure.modal_damping, the five flexible modes, and "
+              "structure.base_damping, the pedestal/alidade modes, default 0): the AZ pedestal "
+              "modes at 178.6 and 205.1 rad/s are damped only through the axis damping "
+              "(zeta about 5e-6), and the worst AZ rate-loop margin sits on one of them. "
+              "Analytic model, damping ratio zeta on every structural mode and on the base "
+              "modes only:", "", *damping.table_lines(rows), ""]
+    fmu = damping.fmu_check()
+    lines += ["Checked on the coupled FMUs (servo/linearize.py at h = 0.1 ms, the same damping set "
+              "in the structure FMU); analytic in brackets:", "",
+              "| axis | zeta (all modes) | rate loop: worst GM [dB] at [rad/s] | position loop: worst "
+              "GM [dB] at [rad/s] |", "|---|---|---|---|"]
+    for r in fmu:
+        g = lambda m, a: f"{m['gain_margin_db']:.2f} at {m['phase_crossover']:.2f} ({a['gain_margin_db']:.2f} at {a['phase_crossover']:.2f})"  # noqa: E731,E501
+        lines.append(f"| {r['axis'].upper()} | {r['zeta']:g} | {g(r['rate'], r['analytic_rate'])} | "
+                     f"{g(r['position'], r['analytic_position'])} |")
+    az = out["loop_margins"]["az_rate"]
+    base = next(r for r in rows if r["axis"] == "az" and r["which"] == "base" and r["zeta"] > 0)
+    lines += ["", f"The model with undamped structural modes is {az['gain_margin_db']:.1f} dB from "
+              f"instability at {az['phase_crossover']:.1f} rad/s in the AZ rate loop; "
+              f"{base['zeta'] * 100:g} % of critical damping on the pedestal modes alone gives "
+              f"{base['rate']['gain_margin_db']:.2f} dB at {base['rate']['phase_crossover']:.1f} "
+              "rad/s: the needle no longer reaches the negative real axis, and the first "
+              "crossover's margin is the worst. The AZ position loop's first crossover, at 7.8 rad/s, "
+              "sits on the first flexible mode (7.97 rad/s alone): it moves with the flexible "
+              "modes' damping only. The coupled FMUs differ from the continuous model by the "
+              "coupling's zero-order holds (of order w h), most on the needles.", ""]
+    out["damping"] = {"analytic": rows, "fmus": fmu}
     return lines
 
 
@@ -394,8 +452,10 @@ def elevation_section(out, fig_dir):
              f"- Rate-loop eigenvalues, coupled FMUs (extrapolated as in section 1) against the "
              f"analytic model: all {len(ref)} agree: **{bool(ok.all())}**, largest difference "
              f"{np.max(np.abs(ref - lam)):.1e} 1/s.",
-             f"- DC loop gain {m['dc_loop_gain']:.2f}; gain margin **{m['gain_margin_db']:.2f} dB** "
-             f"at {m['phase_crossover']:.1f} rad/s; smallest phase margin {m['phase_margin']:.1f} "
+             f"- DC loop gain {m['dc_loop_gain']:.2f}; gain margin, worst over all phase "
+             f"crossovers, **{m['gain_margin_db']:.2f} dB** at {m['phase_crossover']:.1f} rad/s; at "
+             f"the first phase crossover (the classical figure) {m['gain_margin_first_db']:.2f} dB "
+             f"at {m['phase_crossover_first']:.1f} rad/s; smallest phase margin {m['phase_margin']:.1f} "
              f"deg; last crossover {m['crossover']:.1f} rad/s; closed-loop bandwidth "
              f"{m['bandwidth']:.1f} rad/s.", ""]
     rows = elevation.alidade_sensitivity()
@@ -407,7 +467,7 @@ def elevation_section(out, fig_dir):
               f" ft.lbf/rad, softer than the {linear_model.SPEC_EL['K_G']:.3g} gearbox), whose "
               "coupling to the drive is assumed (structure_dynamics). "
               "Alidade stiffness J_A omega_A^2 scaled, inertia kept:", "",
-              "| alidade | stiffness scale mode 1 / mode 2 | gain margin [dB] | at [rad/s] | "
+              "| alidade | stiffness scale mode 1 / mode 2 | worst gain margin [dB] | at [rad/s] | "
               "smallest phase margin [deg] |", "|---|---|---|---|---|"]
     for label, s1, s2, ms in rows:
         scale = "-" if label == "rigid" else f"{s1:g} / {s2:g}"
