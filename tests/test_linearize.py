@@ -31,8 +31,11 @@ def loops(fmu_paths):
 def test_rate_loop_margins_of_the_coupled_fmus_match_the_linear_model(loops):
     lp = loops["rate"]
     (wa, ga, wm, gm), *narrow = linearize.phase_crossings(lp)
-    ref = lm.margins(points=2000)   # the report's figure: 11.0 dB at 71.0 rad/s (docs/model.md)
-    assert ga == pytest.approx(ref["gain_margin_db"], abs=1e-6) and wa == pytest.approx(71.0, abs=0.1)
+    ref = lm.margins(points=2000)   # the first phase crossover's: 11.0 dB at 71.0 rad/s (docs/model.md)
+    assert ga == pytest.approx(ref["gain_margin_first_db"], abs=1e-6) and wa == pytest.approx(71.0, abs=0.1)
+    assert lp.margins["gain_margin_first_db"] == gm and lp.margins["phase_crossover_first"] == wm
+    # the worst, on the undamped pedestal mode: the same as the validation report's
+    assert lp.analytic["margins"]["gain_margin_db"] == pytest.approx(ref["gain_margin_db"], abs=1e-6)
     assert gm == pytest.approx(ga, abs=0.1) and wm == pytest.approx(wa, rel=5e-3)
     m, a = lp.margins, lp.analytic["margins"]
     assert m["phase_margin"] == pytest.approx(a["phase_margin"], abs=0.1)
@@ -55,6 +58,21 @@ def test_position_loop_margins_and_bandwidth(loops):
     sys_ = pl.closed_loop(*(np.asarray(c[k]) for k in "abcd"))
     assert a["bandwidth_first"] == pytest.approx(pl.bandwidth(sys_)[0], rel=1e-6)
     assert m["bandwidth_first"] == pytest.approx(a["bandwidth_first"], rel=1e-3)
+
+
+def test_structural_damping_reaches_the_fmus_and_moves_the_margins_as_in_the_analytic_model(loops):
+    """1 % damping on every structural mode (structure.modal_damping and base_damping in the
+    FMU, zeta and zeta_P in the analytic model) removes the pedestal needle from the rate loop
+    and lifts the position loop's first-mode margin (docs/model.md's table)."""
+    rate, pos = linearize.measure("az", 1e-4, damping=0.01)
+    m, a = rate.margins, rate.analytic["margins"]
+    assert m["gain_margin_db"] == pytest.approx(a["gain_margin_db"], abs=0.1)
+    assert a["gain_margin_db"] == pytest.approx(10.99, abs=0.01) and a["phase_crossover"] == pytest.approx(71.0, abs=0.1)
+    assert loops["rate"].margins["gain_margin_db"] < 2.0        # undamped: the 178.6 rad/s needle
+    m, a = pos.margins, pos.analytic["margins"]
+    assert m["gain_margin_db"] == pytest.approx(a["gain_margin_db"], abs=0.05)
+    assert a["gain_margin_db"] == pytest.approx(12.89, abs=0.01)
+    assert loops["position"].margins["gain_margin_db"] < 5.0
 
 
 def test_table_lists_every_loop_and_writes_csv(loops, tmp_path):
@@ -105,6 +123,11 @@ def _cli(*args, env=None):
     p = subprocess.run([sys.executable, "-m", "antenna_servo", "linearize", *map(str, args)],
                        cwd=ROOT, capture_output=True, text=True, env={**os.environ, **(env or {})})
     return p.returncode, p.stdout, p.stderr
+
+
+def test_linearize_refuses_a_damping_ratio_out_of_range(capsys):
+    assert linearize.main(["--damping", "-0.1"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --damping -0.1: must be a damping ratio in [0, 1)"
 
 
 def test_console_linearize_refuses_a_bad_step_and_missing_fmus(tmp_path):
