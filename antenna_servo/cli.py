@@ -52,7 +52,7 @@ def _validate(argv):
 
 def _linearize(argv):
     os.environ.setdefault("ANTENNA_SERVO_BUILD", str(Path("build").resolve()))
-    from antenna_servo.servo.linearize import main
+    from antenna_servo.validation.linearize import main
     return main(argv, prog=f"{PROG} linearize")
 
 

@@ -13,6 +13,7 @@ FORBIDDEN = {
     "fmi": {"ssp", "orchestrator", "studies", "validation", "bench", "servo", "fmus", "cli"},
     "orchestrator": {"studies", "validation", "bench", "ssp", "servo"},
     "ssp": {"orchestrator", "studies", "validation", "bench"},
+    "servo": {"studies", "validation", "bench"},
 }
 
 

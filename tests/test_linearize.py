@@ -16,7 +16,7 @@ import pytest
 from antenna_servo.orchestrator import errors
 from antenna_servo.orchestrator.stimuli import Converter, parse
 from antenna_servo.fmi.units import KNOWN
-from antenna_servo.servo import linearize
+from antenna_servo.validation import linearize
 from antenna_servo.validation import cases, linear_model as lm, position_loop as pl
 from fmus_for_tests.fixtures import ROOT
 

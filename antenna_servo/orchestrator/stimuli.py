@@ -149,7 +149,7 @@ def _hz(text, what, conv):
 
 def chirp(name, spec, body, t0, target_unit, conv, what):
     """A linear frequency sweep (module docstring): the stimulus for measuring a frequency
-    response in the time domain (antenna_servo.servo.linearize)."""
+    response in the time domain (antenna_servo.validation.linearize)."""
     parts = body.split(",")
     if len(parts) != 4:
         raise StimulusError(f"{what}: chirp needs AMP,F0_HZ,F1_HZ,DURATION")

@@ -9,7 +9,7 @@ flexible modes, structure.base_damping for the pedestal/alidade modes; the analy
 zeta and zeta_P) default to 0, as the paper.  This module varies them together and reports the
 worst and the first (classical) gain margin of the rate loop and the position loop, analytic
 (validation.linear_model, position_loop) and, at chosen points, from the coupled FMUs
-(servo.linearize).
+(validation.linearize).
 """
 from . import linear_model, position_loop
 
@@ -55,8 +55,8 @@ def table(zetas=ZETAS, axes=AXES, which=WHICH):
 
 def fmu_check(points=FMU_POINTS, h=1e-4):
     """Rows {axis, zeta, rate, position, analytic_rate, analytic_position} of the same margins
-    measured on the coupled FMUs at step h [s] (servo.linearize.measure)."""
-    from antenna_servo.servo import linearize
+    measured on the coupled FMUs at step h [s] (linearize.measure)."""
+    from antenna_servo.validation import linearize
     rows = []
     for axis, z in points:
         rate, pos = linearize.measure(axis, h, damping=z)

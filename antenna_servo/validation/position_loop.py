@@ -28,7 +28,7 @@ def plant(p=linear_model.SPEC_AZ):
 
 def closed_loop(a_c, b_c, c_c, d_c, p=linear_model.SPEC_AZ, sampled_plant=None):
     """(Az, Bz, Cz): z(n+1) = Az z + Bz R(n), Y(n) = Cz z(n)  (deg).  sampled_plant: another
-    (Phi, Gamma, Cy) in plant()'s form (the coupled FMUs', servo.linearize) instead of p's."""
+    (Phi, Gamma, Cy) in plant()'s form (the coupled FMUs', linearize.py) instead of p's."""
     return _closed_loop(a_c, b_c, c_c, d_c, p, sampled_plant)
 
 

@@ -119,7 +119,7 @@ def margins_lines(out):
               "Analytic model, damping ratio zeta on every structural mode and on the base "
               "modes only:", "", *damping.table_lines(rows), ""]
     fmu = damping.fmu_check()
-    lines += ["Checked on the coupled FMUs (servo/linearize.py at h = 0.1 ms, the same damping set "
+    lines += ["Checked on the coupled FMUs (validation/linearize.py at h = 0.1 ms, the same damping set "
               "in the structure FMU); analytic in brackets:", "",
               "| axis | zeta (all modes) | rate loop: worst GM [dB] at [rad/s] | position loop: worst "
               "GM [dB] at [rad/s] |", "|---|---|---|---|"]

@@ -235,7 +235,7 @@ def bode(loops, path, title):
     return save(fig, path)
 
 
-def main(argv=None, prog="python -m antenna_servo.servo.linearize", out=None):
+def main(argv=None, prog="python -m antenna_servo.validation.linearize", out=None):
     out = out or sys.stdout
     ap = argparse.ArgumentParser(prog=prog, description="Rate-loop and position-loop frequency "
                                  "responses and margins from the coupled FMUs (Hill 1988), beside "
