@@ -14,10 +14,10 @@ process's peak RSS.  Cases:
   system-level connections), stepped 40 000 times in one call;
 * fmpy's simulate_ssp (Jacobi, every block at 1 ms, no parameter bindings: the FMUs' defaults
   are the AZ values), with the position step on its system input;
-* memory: ours over 40 s and over 1 h simulated, recording to CSV with a bounded in-memory
+* memory: ours over 40 s and over 10 min simulated (15 times as long), recording to CSV with a bounded in-memory
   window (`keep`), peak RSS of each.
 
-Usage: python -m antenna_servo.bench.engines [--ssp build/antenna_servo.ssp] [--repeats 3] [--long 3600]
+Usage: python -m antenna_servo.bench.engines [--ssp build/antenna_servo.ssp] [--repeats 3] [--long 600]
 """
 import argparse
 import json
@@ -146,8 +146,8 @@ def main(argv=None):
     parser.add_argument("--stock-ssp", default="build/antenna_servo_stock.ssp",
                         help="the same package with pythonfmu's stock binary in the FMUs")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--long", type=float, default=3600.0,
-                        help="simulated s of the memory run (default 3600)")
+    parser.add_argument("--long", type=float, default=600.0,
+                        help="simulated s of the memory run (default 600)")
     args = parser.parse_args(argv)
     ssp = Path(args.ssp).resolve()
     print(f"40 s AZ limit-cycle case, 3-count step, 1 ms base step; best of {args.repeats}")
