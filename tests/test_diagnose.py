@@ -1,13 +1,15 @@
 """Diagnosis from a field trace (studies/diagnose.py, diagnose_fit.py, signature.py): the trace's
 limit-cycle signature, reading a measured CSV, and end-to-end fits on the Dask engine of traces
-made by the co-simulation with known faults (static friction +20 %, a 150 psi bias torque, a
-0.05 mA valve deadband), with measurement noise, another start phase, another sampling and
-another length than the fit's runs.  Each fit estimates the faulty parameter and one plausible
-confounder; the six-parameter default runs in `make bench` (bench/diagnosis.py).
+made by the co-simulation with known faults (static friction +20 % with a 150 psi bias torque,
+a 0.05 mA valve deadband), with measurement noise, another start phase, another sampling and
+another length than the fit's runs.  Each fit estimates the faulty parameters and the valve
+hysteresis, the confounder a pressure-only trace sees worst (its true value 0); the
+six-parameter default runs in `make bench` (bench/diagnosis.py).
 
 Tolerances stated in docs/studies.md: static friction within 5 %, bias within 10 psi
-(1.27 ft.lbf), deadband within 0.01 mA of the injected value, and every injected value within
-3 sigma of its estimate (the uncertainties are not too small)."""
+(1.27 ft.lbf), deadband within 0.01 mA of the injected value; every true value within 3 sigma
+of its estimate (the uncertainties are not too small); no parameter at its nominal value
+declared out of tolerance; the faults declared out of tolerance."""
 import subprocess
 import sys
 from pathlib import Path
@@ -22,8 +24,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SSP = ROOT / "build" / "antenna_servo.ssp"
 STC, V12 = 53.48, 1.528 / 12.0
 NOISE = {"pressure": 5.0, "axis_rate": 2e-5, "valve_current": 2e-3, "encoder_counts": 0.0}
-FAULTS = {"nominal": {}, "static": {"motor.static_friction": 1.2 * STC},
-          "bias": {"motor.bias_torque": 150 * V12}, "deadband": {"valve.deadband": 0.05}}
+FAULTS = {"nominal": {},
+          "static_bias": {"motor.static_friction": 1.2 * STC, "motor.bias_torque": 150 * V12},
+          "deadband": {"valve.deadband": 0.05}}
+FRICTION = ["motor.static_friction", "motor.bias_torque", "valve.hysteresis"]
+VALVE = ["valve.deadband", "valve.hysteresis"]
 TRACE = (30.0, 7.3, 0.002)          # stop, kept from, sampling [s]; the fit's runs: 5 s .. , 5 ms
 
 
@@ -44,16 +49,25 @@ def client(fmu_paths):
 
 @pytest.fixture(scope="module")
 def friction_fit(client):
-    """Static friction and its plausible confounder, the bias (both move the pressure peaks)."""
-    d = dg.Diagnoser(SSP, ["motor.static_friction", "motor.bias_torque"], client=client,
-                     samples=2, iterations=1, stop_time=26.0)
+    """Static friction, the bias (both move the pressure peaks) and the valve hysteresis; one
+    Diagnoser for the faulty and the nominal trace, so they share the global search's runs."""
+    d = dg.Diagnoser(SSP, FRICTION, client=client, samples=2, iterations=1, stop_time=26.0)
+    yield d
+    d.close()
+
+
+@pytest.fixture(scope="module")
+def valve_fit(client):
+    """The deadband against its physical kin, the spool's hysteresis (both lost motion between
+    current and flow).  Its fixed window lets the short trace's fit share the global runs."""
+    d = dg.Diagnoser(SSP, VALVE, client=client, samples=2, iterations=1, stop_time=29.0)
     yield d
     d.close()
 
 
 @pytest.fixture(scope="module")
 def traces(friction_fit):
-    """The four traces, made in parallel on the cluster."""
+    """The three traces, made in parallel on the cluster."""
     out = friction_fit.traces([(v, *TRACE) for v in FAULTS.values()])
     return dict(zip(FAULTS, out))
 
@@ -65,15 +79,18 @@ def test_signature_does_not_depend_on_start_phase_length_or_noise(traces):
         assert other["period"] == pytest.approx(full["period"], rel=0.02)
         for k in sg.PRESSURE_FEATURES[1:5]:
             assert other[k] == pytest.approx(full[k], abs=10.0), k
-    # the faults are visible where the physics puts them: static friction +20 % (84 psi) raises
-    # the break-away peaks, not the plateaus; the bias shifts peaks and plateaus alike (the
-    # asymmetry); the deadband lengthens the cycle (the valve must travel through it)
-    f, b, d = (sg.signature(traces[k]) for k in ("static", "bias", "deadband"))
-    assert f["pressure_peak_hi"] - full["pressure_peak_hi"] > 50
-    assert full["pressure_peak_lo"] - f["pressure_peak_lo"] > 50
-    assert abs(f["pressure_level_hi"] - full["pressure_level_hi"]) < 40
-    for k in sg.PRESSURE_FEATURES[1:5]:
-        assert b[k] - full[k] == pytest.approx(150, abs=40), k
+    # the faults are visible where the physics puts them: the bias shifts peaks and plateaus
+    # alike, by its 150 psi (the asymmetry); static friction +20 % (84 psi) moves the
+    # break-away peaks apart, not the plateaus; the deadband lengthens the cycle (the valve
+    # must travel through it)
+    f, d = (sg.signature(traces[k]) for k in ("static_bias", "deadband"))
+    for k in sg.PRESSURE_FEATURES[3:5]:
+        assert f[k] - full[k] == pytest.approx(150, abs=40), k
+    shift = {k: f[f"pressure_{k}_hi"] - full[f"pressure_{k}_hi"] for k in ("peak", "level")}
+    lower = {k: f[f"pressure_{k}_lo"] - full[f"pressure_{k}_lo"] for k in ("peak", "level")}
+    assert (shift["peak"] + lower["peak"]) / 2 == pytest.approx(150, abs=40)
+    assert (shift["peak"] - lower["peak"]) / 2 == pytest.approx(84, abs=30)
+    assert abs(shift["level"] - lower["level"]) / 2 < 30
     assert d["period"] > full["period"] + 0.4
 
 
@@ -112,39 +129,65 @@ def test_trace_csv_with_units_and_the_command_line_errors(traces, tmp_path):
 
 
 def _honest(d, truth):
-    """Every injected value within 3 sigma of its estimate, and sigma > 0."""
+    """Every true value within 3 sigma of its estimate, and sigma > 0."""
     for n, v in truth.items():
         assert 0 < d.sigma[n], n
         assert abs(d.estimate[n] - v) <= 3 * d.sigma[n], (n, d.estimate[n], v, d.sigma[n])
 
 
-@pytest.mark.parametrize("name", ["static", "bias", "nominal"])
+def _verdicts(d, faults):
+    """The faults out of tolerance; no parameter at its nominal value out of tolerance."""
+    for n in d.names:
+        if n in faults:
+            assert d.verdicts[n].startswith("out of tolerance by"), (n, d.verdicts[n])
+        else:
+            assert not d.verdicts[n].startswith("out of tolerance"), (n, d.verdicts[n])
+
+
+def _truth(names, faults):
+    return {n: faults.get(n, dg.PARAMETERS[n][0]) for n in names}
+
+
+@pytest.mark.parametrize("name", ["static_bias", "nominal"])
 def test_diagnosis_of_friction_and_bias(traces, friction_fit, name):
-    truth = {"motor.static_friction": STC, "motor.bias_torque": 0.0, **FAULTS[name]}
+    """Static friction +20 % with the DSS-14's 150 psi bias: both found, and the hysteresis
+    (which a pressure trace hardly sees, and the fit's jitter once read as 0.046 mA out of
+    tolerance) not declared out of tolerance.  The nominal trace: the frictions in tolerance."""
+    truth = _truth(FRICTION, FAULTS[name])
     d = friction_fit.diagnose(noisy(traces[name], seed=3))
     est = d.estimate
     assert est["motor.static_friction"] == pytest.approx(truth["motor.static_friction"], rel=0.05)
     assert est["motor.bias_torque"] == pytest.approx(truth["motor.bias_torque"], abs=10 * V12)
     _honest(d, truth)
-    fault = next(iter(FAULTS[name]), None)
-    for n in d.names:
-        assert d.verdicts[n].startswith("out of tolerance" if n == fault else "in tolerance"), \
-            (n, d.verdicts[n])
+    _verdicts(d, FAULTS[name])
+    if name == "nominal":
+        for n in ("motor.static_friction", "motor.bias_torque"):
+            assert d.verdicts[n] == "in tolerance", (n, d.verdicts[n])
     assert not d.pairs                      # peaks and asymmetry separate the two
-    assert {r["stage"] for r in d.runs} >= ({"jacobian"} if name != "nominal" else set())
+    assert {r["stage"] for r in d.runs} >= {"global-friction", "profile"}
 
 
-def test_diagnosis_of_the_valve_deadband(traces, client):
-    """The deadband against its physical kin, the spool's hysteresis (both lost motion between
-    current and flow): the deadband lengthens the cycle, a hysteresis of the same width hardly
-    does (docs/studies.md), so the deadband is found and the hysteresis is not mistaken for it."""
-    d = dg.Diagnoser(SSP, ["valve.deadband", "valve.hysteresis"], client=client, samples=2,
-                     iterations=1)
-    try:
-        dd = d.diagnose(noisy(traces["deadband"], seed=5))
-    finally:
-        d.close()
+def test_diagnosis_of_the_valve_deadband(traces, valve_fit):
+    """The deadband lengthens the cycle, a hysteresis of the same width hardly does
+    (docs/studies.md), so the deadband is found and the hysteresis is not mistaken for it."""
+    dd = valve_fit.diagnose(noisy(traces["deadband"], seed=5))
     assert dd.estimate["valve.deadband"] == pytest.approx(0.05, abs=0.01)
-    _honest(dd, {"valve.deadband": 0.05, "valve.hysteresis": 0.0})
-    assert dd.verdicts["valve.deadband"].startswith("out of tolerance by +0.0")
+    _honest(dd, _truth(VALVE, FAULTS["deadband"]))
+    _verdicts(dd, FAULTS["deadband"])
     assert {r["stage"] for r in dd.runs} >= {"global", "jacobian", "refine"}
+
+
+def test_a_short_noisy_trace_leaves_the_valve_undetermined(traces, valve_fit):
+    """Three cycles of the nominal trace with 60 psi of noise (just inside what the signature
+    accepts): the valve's lost motion, whose deadband the long trace above resolves to better
+    than its 0.01 mA tolerance, is now said to be undetermined, not in or out of tolerance."""
+    t, p = traces["nominal"]["pressure"]
+    keep = t < 26.0
+    rng = np.random.default_rng(11)
+    short = {"pressure": (t[keep], p[keep] + rng.normal(0.0, 12 * NOISE["pressure"], keep.sum()))}
+    d = valve_fit.diagnose(short)
+    assert d.measured["cycles"] == 3
+    _honest(d, _truth(VALVE, {}))
+    assert d.verdicts["valve.hysteresis"].startswith("undetermined: +-"), d.verdicts
+    assert "cannot resolve it" in d.verdicts["valve.hysteresis"]
+    assert not d.verdicts["valve.deadband"].startswith("out of tolerance"), d.verdicts

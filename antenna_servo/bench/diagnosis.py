@@ -64,7 +64,8 @@ def main(argv=None):
     print(f"diagnosis of {len(names)} parameters from {', '.join(signals)} with {args.workers} "
           f"workers: {wall:.0f} s wall, {len(dg.runs)} runs ("
           + ", ".join(f"{k} {v}" for k, v in stages.items()) + f"), fit runs "
-          f"{dg.window[0]:g}..{dg.window[1]:g} s, sigma scale {dg.scale:.2f}, cost {dg.cost:.1f}")
+          f"{dg.window[0]:g}..{dg.window[1]:g} s, sigma scale {dg.scale:.2f}, jitter {dg.jitter:.2f}, "
+          f"cost {dg.cost:.1f}")
     print(f"  {'parameter':<24} {'injected':>10} {'estimate':>10} {'sigma':>9} {'err/sigma':>9}  verdict")
     for n in names:
         truth = args.fault.get(n, fit.PARAMETERS[n][0])

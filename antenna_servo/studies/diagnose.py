@@ -16,9 +16,11 @@ Method (studies/diagnose_fit.py): the signature (studies/signature.py: period, b
 peaks, friction plateaus and their asymmetry, dwell at the friction levels, the phase-aligned
 mean cycle) of runs of the co-simulation is fitted to the trace's: a global search over the
 parameter box on the Dask cluster of studies/execute.py, then Levenberg-Marquardt with
-central-difference Jacobians a tolerance wide; uncertainties from the Jacobian scaled by the
-misfit and the surface's roughness; pairs with |correlation| > 0.9 cannot be told apart.
-Verdicts: in tolerance, out of tolerance by how much, or undetermined.
+central-difference Jacobians a tolerance wide; uncertainties from the Jacobian corrected for the
+runs' jitter, scaled by the misfit, and checked on a profile of the misfit; pairs with
+|correlation| > 0.9 cannot be told apart.  Verdicts: in tolerance, out of tolerance by how much
+(outside the band by more than 2 sigma), or undetermined (sigma above the tolerance, or outside
+the band by less than 2 sigma).
 
 Exit codes: 0 diagnosed (whatever the verdicts), 2 usage, 3 file missing, 4 the trace is not
 readable (column, unit, values), 20 the trace cannot decide (too short, too noisy).
@@ -118,7 +120,8 @@ def report(d, out_dir, trace, package, set_name="az"):
     m = d.measured
     lines = ["# Diagnosis", "",
              f"{len(d.runs)} runs, {d.elapsed:.0f} s; fit runs over {d.window[0]:g}..{d.window[1]:g} s; "
-             f"weighted cost {d.cost:.2f}; sigmas scaled by {d.scale:.2f} (misfit and roughness). "
+             f"weighted cost {d.cost:.2f}; sigmas scaled by {d.scale:.2f} (misfit and jitter); "
+             f"the runs' jitter {d.jitter:.2f} (in the cost's units). "
              f"Measured: {m['cycles']} cycles, period {m['period']:.3f} s, pressure peaks "
              f"{m['pressure_peak_hi']:+.0f}/{m['pressure_peak_lo']:+.0f} psi, plateaus "
              f"{m['pressure_level_hi']:+.0f}/{m['pressure_level_lo']:+.0f} psi.", "",
@@ -132,7 +135,7 @@ def report(d, out_dir, trace, package, set_name="az"):
     (out / "diagnosis.md").write_text("\n".join(lines) + "\n")
     (out / "diagnosis.json").write_text(json.dumps(
         {"estimate": d.estimate, "sigma": d.sigma, "verdicts": d.verdicts,
-         "not_separable": d.pairs, "cost": d.cost, "runs": len(d.runs), "scale": d.scale,
+         "not_separable": d.pairs, "cost": d.cost, "runs": len(d.runs), "scale": d.scale, "jitter": d.jitter,
          "correlation": d.correlation.tolist(), "elapsed_s": d.elapsed,
          "window_s": list(d.window)}, indent=1))
     keys = sorted({k for row in d.runs for k in row})

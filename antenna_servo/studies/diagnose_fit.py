@@ -2,23 +2,34 @@
 signature (studies/signature.py), on the study engine's Dask cluster (studies/execute.py).
 
 1. Global search: the nominal point and a scrambled Sobol sample of the parameter box, every run
-   a task; a linear model of the residuals fitted to these runs gives one more candidate (its
-   bounded least-squares minimum).
+   a task; one run at the frictions and bias the pressure levels point to (Hill 1988, Sec.
+   II.E: peaks at static friction, plateaus at Coulomb friction, both shifted by the bias); a
+   linear model of the residuals fitted to these runs gives one more candidate (its bounded
+   least-squares minimum).
 2. Local refinement: Levenberg-Marquardt from the best run.  The Jacobian is taken by central
    differences with a step of one tolerance (the scale the verdict is about; a smaller step
    would measure the roughness that the encoder's counts and the 5 ms friction sampling give
-   the cost surface), its 2p runs and two trial steps (two damping values) in parallel.
-3. Uncertainty: cov = s^2 (J^T J)^-1 in parameter units with the Jacobian at (or within half a
-   step of) the estimate and s^2 = max(1, chi^2/dof + q): chi^2/dof the misfit left at the
-   estimate, q the mean squared departure of the central-difference runs from the linear model
-   (the curvature or roughness at the step's scale).  Both inflate the covariance when the
-   cost surface is uneven or the model cannot match the trace.  Then a profile check: runs at
-   +-2 sigma along each principal axis of the covariance; where the cost rises less than the
-   linear model predicts (a curved valley, as deadband against flow gain), that axis's variance
-   is stretched by the ratio.
-4. Verdict per parameter: in tolerance when |estimate - nominal| <= tolerance and sigma <= 2
-   tolerances; out of tolerance by the deviation when it exceeds both the tolerance and 2 sigma;
-   otherwise undetermined.  Pairs with |correlation| > PAIR_CORRELATION cannot be told apart.
+   the cost surface; at a bound of the box the two runs one and two steps inside it), its 2p
+   runs and two trial steps (two damping values) in parallel.
+3. Uncertainty: cov = s^2 (J^T J - D)^-1 in parameter units, with the Jacobian at (or within
+   half a step of) the estimate.  The runs' signatures jitter from one parameter point to the
+   next (the encoder's counts, DAC steps and the 5 ms friction sampling make the cycle not
+   strictly periodic): Q, the jitter's power in the residual, is measured from how far each
+   difference's middle run departs from the line through its ends.  That jitter enters
+   every difference quotient, so J^T J overstates the slope of a parameter the trace hardly sees
+   (the valve hysteresis from pressure) by D = diag(2 Q / step_i^2), which is taken off (an
+   errors-in-variables correction); a direction whose corrected curvature is not above the
+   jitter gets the box's own spread (span / sqrt(12)).  s^2 = max(1, chi^2/dof + q): the misfit
+   left at the estimate (the trace's own noise and the model's mismatch, as the residual shows
+   them) and q = Q per residual.  Then a profile of the misfit: runs at +-2 sigma along each
+   principal axis of the covariance (so the correlated parameters move with it, as a re-fit
+   would move them); where the cost rises by less than the 4 s^2 the linear model predicts,
+   after the jitter's own rise Q is taken off, that axis's variance is stretched by the ratio.
+4. Verdict per parameter (tol its tolerance): undetermined when sigma > tol (the trace cannot
+   resolve that tolerance); out of tolerance by the deviation when |estimate - nominal| > tol +
+   2 sigma (outside the band by more than 2 sigma); in tolerance when |estimate - nominal| <=
+   tol; otherwise undetermined (outside the band by less than 2 sigma).  Pairs with
+   |correlation| > PAIR_CORRELATION cannot be told apart.
 """
 import hashlib
 import math
@@ -97,6 +108,7 @@ class Diagnosis:
     fitted: dict = None
     elapsed: float = 0.0
     scale: float = 1.0                            # s: the factor on the sigmas
+    jitter: float = 0.0                           # Q: the runs' jitter power in the residual
     window: tuple = (0.0, 0.0)                    # the fit runs' [start, stop] [s]
 
 
@@ -236,6 +248,10 @@ class Diagnoser:
             sobol = qmc.Sobol(p, scramble=True, seed=self.seed).random(self.samples)
         pts = [nominal] + list(sobol)
         res = evaluate(pts, "global")
+        friction = self._friction_candidate(measured, signals, stop, log)
+        if friction is not None:
+            pts.append(friction)
+            res += evaluate([friction], "global-friction")
         ok = [(u, r) for u, (c, r) in zip(pts, res) if r is not None]
         if len(ok) >= p + 1:       # the linear model's candidate
             a = np.column_stack([np.ones(len(ok)), np.array([u for u, _ in ok])])
@@ -251,10 +267,10 @@ class Diagnoser:
         # 2. local refinement
         h = self.steps()
         lam = 1e-2
-        jac = curv = None
+        jac = jitter = spans = None
         jac_at = None
         for _ in range(self.iterations):
-            jac, curv = self._jacobian(u, r, h, evaluate)
+            jac, jitter, spans = self._jacobian(u, r, h, evaluate)
             jac_at = u.copy()
             a = jac.T @ jac
             g = jac.T @ r
@@ -275,15 +291,14 @@ class Diagnoser:
             if np.all(np.abs(step) < h / 2):
                 break
         if jac is None or np.any(np.abs(u - jac_at) >= h / 2):
-            jac, curv = self._jacobian(u, r, h, evaluate)
+            jac, jitter, spans = self._jacobian(u, r, h, evaluate)
         # 3. uncertainty
         n_eff = len(sig.residual_names(measured, measured)) + sig.WAVE_WEIGHT * sum(
             1 for k in measured if k.endswith("_wave"))
         dof = max(n_eff - p, 1)
-        s2 = max(1.0, c / dof + curv)
-        jv = jac / self.span()                                     # d r / d value
-        cov = np.linalg.pinv(jv.T @ jv) * s2
-        u, c, cov = self._profile(u, c, cov, s2, evaluate)
+        s2 = max(1.0, c / dof + jitter / n_eff)
+        cov = self._covariance(jac, jitter, spans, s2)
+        u, c, cov = self._profile(u, c, cov, s2, jitter, evaluate)
         sd = np.sqrt(np.abs(np.diag(cov)))
         corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(p)
         est = self.values(u)
@@ -293,13 +308,48 @@ class Diagnoser:
         [best] = self.signatures([u], signals, stop, "estimate", log)
         return Diagnosis(self.names, est, dict(zip(self.names, sd.tolist())), corr, verdicts,
                          pairs, c, log, measured, best.get("signature"),
-                         time.perf_counter() - t0, math.sqrt(s2), (start, stop))
+                         time.perf_counter() - t0, math.sqrt(s2), float(jitter), (start, stop))
 
-    def _profile(self, u, c, cov, s2, evaluate):
+    def _friction_candidate(self, measured, signals, stop, log):
+        """One more start (unit point): the nominal run moved by what the pressure levels say
+        (Hill 1988, Sec. II.E): static friction by the change of the peaks' half difference,
+        Coulomb friction by that of the plateaus', the bias by the change of their mean, each
+        psi times V12 ft.lbf/psi.  None when none of the three is fitted."""
+        if not {"motor.static_friction", "motor.coulomb_friction",
+                "motor.bias_torque"} & set(self.names):
+            return None
+        nominal = {n: PARAMETERS[n][0] for n in self.names}
+        [o] = self.signatures([self.unit_point(nominal)], signals, stop, "global", log)
+        if o["status"] != "ok":
+            return None
+        m, n = measured, o["signature"]
+
+        def half(sgn, kind):
+            return (m[f"pressure_{kind}_hi"] + sgn * m[f"pressure_{kind}_lo"]
+                    - n[f"pressure_{kind}_hi"] - sgn * n[f"pressure_{kind}_lo"]) / 2
+        shift = {"motor.static_friction": half(-1, "peak"),
+                 "motor.coulomb_friction": half(-1, "level"),
+                 "motor.bias_torque": (half(1, "peak") + half(1, "level")) / 2}
+        v = {k: x + V12 * shift.get(k, 0.0) for k, x in nominal.items()}
+        return np.clip(self.unit_point(v), 0, 1)
+
+    def _covariance(self, jac, jitter, spans, s2):
+        """s^2 (J^T J - D)^-1 in parameter units (module doc, 3.): D = diag(2 Q / step_i^2) is
+        what the jitter Q adds to J^T J through the difference quotients; eigenvalues are kept
+        at least 12 s^2 (sigma at most the box's span / sqrt(12))."""
+        a = jac.T @ jac - np.diag(2.0 * jitter / np.asarray(spans) ** 2)
+        w, v = np.linalg.eigh((a + a.T) / 2)
+        w = np.maximum(w, 12.0 * s2)
+        cov_u = (v / w) @ v.T * s2
+        span = self.span()
+        return cov_u * np.outer(span, span)
+
+    def _profile(self, u, c, cov, s2, jitter, evaluate):
         """Check the covariance along its principal axes: runs at +-2 sigma on each axis; where
-        the cost rises less than the 4 s^2 the linear model predicts (a curved or flat valley),
-        that axis's variance is stretched by the ratio.  A profile run better than the estimate
-        becomes the estimate.  (u, cost, covariance in parameter units.)"""
+        the cost rises less than the 4 s^2 the linear model predicts (a curved or flat valley)
+        once the jitter's own rise is taken off, that axis's variance is stretched by the
+        ratio.  A profile run better than the estimate becomes the estimate.  (u, cost,
+        covariance in parameter units.)"""
         span = self.span()
         w, v = np.linalg.eigh(cov)
         pts, axes = [], []
@@ -316,7 +366,7 @@ class Diagnoser:
         ratio = {}
         for (k, t), (cq, _) in zip(axes, res):
             if math.isfinite(cq) and t > 0.2:
-                ratio.setdefault(k, []).append(max(cq - c, 0.0) / (t * t * s2))
+                ratio.setdefault(k, []).append(max(cq - c - jitter, 0.0) / (t * t * s2))
         for k, rs in ratio.items():
             r = max(float(np.mean(rs)), 0.01)
             if r < 1:
@@ -327,31 +377,42 @@ class Diagnoser:
         return u, c, (v * w) @ v.T
 
     def _jacobian(self, u, r, h, evaluate):
-        """(d r / d u by central differences, q: mean squared departure from linear)."""
+        """(d r / d u by differences, Q, the differences' spans in unit coordinates).
+
+        Central differences u +- h; at a bound of the box, the two runs one and two steps
+        inside it instead (the same number of runs, and a middle run).  Q, the jitter's power
+        (summed over the residual) at one run: the middle run's departure m from the line
+        through the ends has E|m|^2 = 1.5 Q when each run jitters independently; Q is the median
+        over the parameters (a curvature adds to one parameter's m: the median keeps it out)."""
         p = len(u)
-        pts, pairs = [], []
+        pts, triples = [], []
         for i in range(p):
             e = np.eye(p)[i] * h[i]
-            hi, lo = np.clip(u + e, 0, 1), np.clip(u - e, 0, 1)
-            pairs.append((hi, lo))
-            pts += [hi, lo]
-        res = evaluate(pts, "jacobian")
-        cols, dev = [], []
-        for i, (hi, lo) in enumerate(pairs):
-            (ch, rh), (cl, rl) = res[2 * i], res[2 * i + 1]
-            dh, dl = hi[i] - u[i], lo[i] - u[i]
-            if rh is not None and rl is not None and dh > 0 and dl < 0:
-                cols.append((rh - rl) / (dh - dl))
-                lin = r + cols[-1] * dh
-                dev.append(np.mean((rh - lin) ** 2))
-                dev.append(np.mean((rl - (r + cols[-1] * dl)) ** 2))
-            elif rh is not None and dh > 0:
-                cols.append((rh - r) / dh)
-            elif rl is not None and dl < 0:
-                cols.append((rl - r) / dl)
+            if u[i] + e[i] > 1:               # at the upper bound: u - 2h, u - h, u
+                trip = (u - 2 * e, u - e, None)
+            elif u[i] - e[i] < 0:             # at the lower bound: u, u + h, u + 2h
+                trip = (None, u + e, u + 2 * e)
             else:
+                trip = (u - e, None, u + e)
+            triples.append(trip)
+            pts += [q for q in trip if q is not None]
+        res = iter(evaluate(pts, "jacobian"))
+        cols, dev, spans = [], [], []
+        for i, trip in enumerate(triples):
+            rs = [(q, r) if q is None else (q, next(res)[1]) for q in trip]
+            rs = [(u if q is None else q, rr) for q, rr in rs]
+            (ql, rl), (qm, rm), (qh, rh) = rs
+            if rl is None or rm is None or rh is None:
                 cols.append(np.zeros_like(r))
-        return np.array(cols).T, float(np.mean(dev)) if dev else 0.0
+                spans.append(math.inf)
+                continue
+            d = qh[i] - ql[i]
+            cols.append((rh - rl) / d)
+            spans.append(d)
+            w = (qh[i] - qm[i]) / d              # the line through the ends, at the middle
+            dev.append(float(np.sum((rm - (w * rl + (1 - w) * rh)) ** 2)))
+        q = float(np.median(dev)) / 1.5 if dev else 0.0
+        return np.array(cols).T, q, np.array(spans)
 
 
 def verdict(name, estimate, sigma):
@@ -359,8 +420,12 @@ def verdict(name, estimate, sigma):
     nom, _, _, tol, unit = PARAMETERS[name]
     dev = estimate - nom
     rel = f" ({dev / nom * 100:+.0f} %)" if nom else ""
-    if abs(dev) <= tol and sigma <= 2 * tol:
-        return "in tolerance"
-    if abs(dev) > tol and abs(dev) > 2 * sigma:
+    if sigma > tol:
+        return (f"undetermined: +-{sigma:.2g} {unit} against a tolerance of +-{tol:.2g} {unit}"
+                " (the trace cannot resolve it)")
+    if abs(dev) > tol + 2 * sigma:
         return f"out of tolerance by {dev:+.3g} {unit}{rel}"
-    return f"undetermined: +-{sigma:.2g} {unit} against a tolerance of +-{tol:.2g} {unit}"
+    if abs(dev) <= tol:
+        return "in tolerance"
+    return (f"undetermined: {dev:+.3g} {unit}, outside the tolerance of +-{tol:.2g} {unit} "
+            f"by less than 2 sigma ({sigma:.2g} {unit})")
