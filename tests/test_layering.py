@@ -14,6 +14,8 @@ FORBIDDEN = {
     "orchestrator": {"studies", "validation", "bench", "ssp", "servo"},
     "ssp": {"orchestrator", "studies", "validation", "bench"},
     "servo": {"studies", "validation", "bench"},
+    # the blocks stand on the FMI layer only (a variant reads its tables there)
+    "fmus": {"orchestrator", "ssp", "studies", "validation", "bench", "servo", "cli"},
 }
 
 

@@ -5,6 +5,7 @@ instance           an instance's life cycle on fmpy (the one place an FMU2Slave 
 archive            safe extraction of .fmu/.ssp archives into a bounded cache
 steps              the step rule: declared constraints -> base step and per-block factors
 units              SSP/FMI units (SI exponents, factor, offset)
+tables             CSV columns with units, port maps (JSON/TOML)
 names              SSP 1.0 and OSP namespaces and annotation names
 errors             the layer's errors and exit codes
 process            leaving the process when a thread is stuck in an FMU call

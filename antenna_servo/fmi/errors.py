@@ -60,3 +60,8 @@ class LimitError(HostError):
     """A request beyond a documented bound (memory for the kept rows, run length, schedule
     length); the message gives the estimate and the bound."""
     exit_code = 15
+
+
+class StimulusError(HostError):
+    """A stimulus specification or data file (CSV table) that cannot be used."""
+    exit_code = 12

@@ -40,7 +40,7 @@ class VariantError(Exception):
 def read_table(path):
     """(currents mA, flows in3/s) of a measured flow table CSV, strictly increasing current."""
     from antenna_servo.fmi.errors import HostError
-    from antenna_servo.orchestrator.stimuli import read_csv_columns
+    from antenna_servo.fmi.tables import read_csv_columns
     path = Path(path)
     try:
         names, units, data = _read(path, read_csv_columns)
@@ -162,7 +162,7 @@ def main(argv=None):
             raise VariantError(f"{original}: the original's FMU is not built (make fmus)")
         port_map = {}
         if args.port_map:
-            from antenna_servo.orchestrator.system import read_port_map
+            from antenna_servo.fmi.tables import read_port_map
             port_map = read_port_map(args.port_map)
         with tempfile.TemporaryDirectory(prefix="variant_") as tmp:
             if args.kind == "table":

@@ -9,6 +9,7 @@ Python API (the command line, `python -m antenna_servo.orchestrator`, is a thin 
 See system.py for the arguments, docs/orchestrator.md for the conventions.
 """
 from .errors import OrchestratorError
-from .system import Result, System, load
+from .results import Result
+from .system import System, load
 
 __all__ = ["load", "System", "Result", "OrchestratorError"]

@@ -22,6 +22,8 @@ import ctypes
 import math
 from dataclasses import dataclass, field
 
+from .observers import RowList
+
 
 @dataclass
 class StepStats:
@@ -48,16 +50,18 @@ def _pow2(m):
 class StepController:
     """Runs an Engine (built on the tick plan) with a variable step for `variable` components."""
 
-    def __init__(self, engine, variable, tolerances, frame, boundary, min_ticks=1, max_ticks=None,
-                 first_ticks=4):
+    def __init__(self, engine, recording, variable, tolerances, frame, boundary, min_ticks=1,
+                 max_ticks=None, first_ticks=4):
         """
         engine: algorithm.Engine on a plan whose base step is the tick.
+        recording: the engine's observers.Recording (its rows are held until a step is accepted).
         variable: names of the components stepped at the variable step (the continuous ones).
         tolerances: {link index: tolerance in the link destination's unit}.
         frame: ticks between sample instants of the other components (they step then).
         boundary: ticks; no step crosses a multiple of it (sample instants, recorded rows).
         """
         self.e = engine
+        self.recording = recording
         self.variable = [c for c in engine.names if c in set(variable)]
         self.frame, self.boundary = int(frame), int(boundary)
         self.min_ticks, self.max_ticks = int(min_ticks), int(max_ticks or boundary)
@@ -65,7 +69,7 @@ class StepController:
         #: observe(event, tick, component names): 'saved' before a step, 'restored' after a
         #: rejected one was undone (inspection and tests)
         self.observe = None
-        self.afull, self.apart = engine.compile_adaptive(self.variable)
+        self.afull, self.apart = engine.compile_adaptive(self.variable, recording.point_code("rec"))
         self.checks = []
         order = 2
         for l in engine.links:
@@ -91,29 +95,16 @@ class StepController:
                 worst = r if r == r else math.inf
         return worst
 
-    def _save(self):
-        e = self.e
-        return ([list(e.O[c]) for c in e.names], [list(e.I[c]) for c in e.names],
-                [list(x) for x in (e.used, e.defect, e.peak, e.hist[0], e.hist[1])])
-
-    def _load(self, saved):
-        e = self.e
-        outs, ins, lists = saved
-        for c, o, i in zip(e.names, outs, ins):
-            e.O[c][:] = o
-            e.I[c][:] = i
-        for dst, src in zip((e.used, e.defect, e.peak, e.hist[0], e.hist[1]), lists):
-            dst[:] = src
-
     def run(self):
         e = self.e
         num, den = e.plan.base.numerator, e.plan.base.denominator
         insts_all = [(e.idx[c], e.instances[c].raw) for c in e.names]
         insts_var = [(e.idx[c], e.instances[c].raw) for c in self.variable]
         fail = e._fail
-        pending = []
-        deliver = e.on_record
-        e._ns["record"] = lambda k, t: self._hold_row(k, t, pending)
+        # a row at a communication point is delivered only once its step is accepted
+        pending = RowList()
+        deliver = self.recording.sinks
+        self.recording.sinks = [pending]
         k, m, m_prev = 0, self.first, self.first
         st = self.stats
         try:
@@ -124,18 +115,18 @@ class StepController:
                 fn, insts = (self.afull, insts_all) if full else (self.apart, insts_var)
                 room = min(e.n_ticks, (k // self.boundary + 1) * self.boundary) - k
                 m = _pow2(max(1, min(m, room, self.max_ticks)))
-                rec = k % e.record_every == 0
+                rec = k % self.recording.every == 0
                 states = []
                 for n, raw in insts:
                     state = ctypes.c_void_p()
                     if raw.get_state(raw.c, ctypes.byref(state)) > 1:
                         fail(n, "fmi2GetFMUstate", 3, (k * num) / den)
                     states.append(state)
-                saved = self._save()
+                saved = e.save_inputs()
                 if self.observe:
                     self.observe("saved", k, [e.names[n] for n, _ in insts])
                 while True:
-                    pending.clear()
+                    pending.rows.clear()
                     fn(k, ctypes.c_double((m * num) / den), m / (2.0 * m_prev), rec)
                     st.fmu_steps += len(insts)
                     r = self.ratio()
@@ -146,14 +137,15 @@ class StepController:
                             fail(n, "fmi2SetFMUstate", 3, (k * num) / den)
                     if self.observe:
                         self.observe("restored", k, [e.names[n] for n, _ in insts])
-                    self._load(saved)
+                    e.load_inputs(saved)
                     st.rejected += 1
                     m = _pow2(max(self.min_ticks, min(m - 1, int(m * max(0.2, 0.9 * r ** (-1.0 / self.p))))))
                 for (n, raw), state in zip(insts, states):
                     raw.free_state(raw.c, ctypes.byref(state))
-                for row in pending:
-                    deliver(*row)
-                pending.clear()
+                for row in pending.rows:
+                    for sink in deliver:
+                        sink.row(*row)
+                pending.rows.clear()
                 h = (m * num) / den
                 st.taken += 1
                 st.smallest = min(st.smallest, h)
@@ -162,19 +154,8 @@ class StepController:
                 m_prev = m
                 grow = 2.0 if r == 0 else min(2.0, max(0.2, 0.9 * r ** (-1.0 / self.p)))
                 m = max(self.min_ticks, int(m * grow))
-            e._ns["record"] = e._record
+            self.recording.sinks = deliver
             e._final(k)
         finally:
-            e._ns["record"] = e._record
+            self.recording.sinks = deliver
         return st
-
-    def _hold_row(self, k, t, pending):
-        """Record at a communication point, delivered only once its step is accepted."""
-        saved = self.e.on_record
-        rows = []
-        self.e.on_record = lambda kk, tt, row: rows.append((kk, tt, list(row)))
-        try:
-            self.e._record(k, t)
-        finally:
-            self.e.on_record = saved
-        pending.extend(rows)

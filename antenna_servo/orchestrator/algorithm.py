@@ -14,10 +14,10 @@ Conventions (times in s, values in each connector's own unit):
   communication point all due components get the values read then.  Each
   direct-feedthrough link therefore adds one step of delay (what most
   co-simulation engines do).
-* Coupling-error monitor (the 1949 thesis's third test): when an input is
-  renewed, |new value - value the component used over its last step| is the
-  defect of that connection for that step; the run keeps the largest and the
-  largest |value| (to express it relative to the signal).
+
+What a run observes (recording, the coupling monitor, timing, real-time pacing, progress) is
+not part of the algorithm: observers (observers.py) attached to the Engine contribute code
+fragments and callbacks; the Engine places the fragments and calls them.
 
 The per-tick work is compiled once per run into a small Python function
 (straight-line calls on preallocated ctypes arrays), so that the time spent
@@ -28,8 +28,6 @@ into locals by index, so no name or number read from a file or the command
 line ever becomes source text.
 """
 import ctypes
-import math
-import time
 from dataclasses import dataclass
 
 from .errors import AlgebraicLoopError, FmuError, NonFiniteError
@@ -72,11 +70,7 @@ class EngineConfig:
     links: [Link]; feedthrough: {comp: {output: (inputs...)}}.
     algorithm: 'gauss-seidel' or 'jacobi'; start_time: the first communication point.
     n_ticks: base steps to run; stimuli: {system input name: values on the tick grid 0..n_ticks}.
-    columns: ['comp.var', ...] recorded every `record_every` ticks via on_record(k, t, row).
-    realtime: None or the real-time factor (1.0 = wall clock = simulated time).
     extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
-    timing: measure the wall time spent inside FMU calls (Engine.fmu_time[0], s); costs
-        two clock reads per call, which count as master time.
     """
     order: list
     plan: object
@@ -85,13 +79,8 @@ class EngineConfig:
     algorithm: str
     start_time: float
     n_ticks: int
-    record_every: int
-    columns: list
     stimuli: dict
-    on_record: object
-    realtime: object = None
     extra_outputs: tuple = ()
-    timing: bool = False
 
 
 class Engine:
@@ -101,15 +90,15 @@ class Engine:
     POLL_TICKS = 2048
     poll = None
 
-    def __init__(self, instances, config):
-        """instances: {name: fmi.instance.Instance} in SSD order; config: EngineConfig."""
+    def __init__(self, instances, config, observers=()):
+        """instances: {name: fmi.instance.Instance} in SSD order; config: EngineConfig;
+        observers: observers.Observer, attached in this order (their code fragments are
+        placed in this order too)."""
         self.config = config
         c = config
         order, plan, links, feedthrough, algorithm = (c.order, c.plan, c.links, c.feedthrough,
                                                       c.algorithm)
-        start_time, n_ticks, record_every, columns = c.start_time, c.n_ticks, c.record_every, c.columns
-        stimuli, on_record, realtime = c.stimuli, c.on_record, c.realtime
-        extra_outputs, timing = c.extra_outputs, c.timing
+        start_time, n_ticks, stimuli, extra_outputs = c.start_time, c.n_ticks, c.stimuli, c.extra_outputs
         self.instances = instances
         self.names = list(instances)
         self.order = order
@@ -123,19 +112,9 @@ class Engine:
         self.algorithm = algorithm
         self.start = float(start_time)
         self.n_ticks = int(n_ticks)
-        self.record_every = max(1, int(record_every))
-        self.columns = list(columns)
-        self.on_record = on_record
-        self.realtime = realtime
-        self.overruns = 0
-        self.max_lateness = 0.0
-        self.defect = [0.0] * len(links)
-        self.peak = [0.0] * len(links)
-        self.used = [0.0] * len(links)
+        self.used = [0.0] * len(links)       # the value each link's input took over its last step
         # extrapolating holds: each link's last two exchanged source values (q, r)
         self.hist = ([0.0] * len(links), [0.0] * len(links))
-        self.timing = timing
-        self.fmu_time = [0.0]
         self.stimuli = stimuli
         # stimuli are referred to by position (S0, S1, ...), never by their names
         self.stim_names = list(stimuli)
@@ -167,31 +146,9 @@ class Engine:
         self.post_read = {n: bool(outs[n]) and (algorithm == "jacobi" or
                                                  not all(v in fts[n] for v in outs[n]))
                           for n in self.names}
-        # recorded columns: from the buffers where possible, else read at record time
-        self.R = {}
-        self.RV = {}
-        extra = {n: [] for n in self.names}
-        cols = []
-        self.rec_typed = []        # (position, component, variable) of non-Real columns
-        for col in self.columns:
-            comp, var = col.split(".", 1)
-            if vrs[comp][var].type != "Real":
-                self.rec_typed.append((len(cols), comp, var))
-                cols.append((None, 0))
-                continue
-            if var in outs[comp]:
-                cols.append((self.O[comp], outs[comp].index(var)))
-            elif var in ins[comp]:
-                cols.append((self.I[comp], ins[comp].index(var)))
-            else:
-                extra[comp].append(var)
-                cols.append((comp, len(extra[comp]) - 1))
-        for n in self.names:
-            self.RV[n] = (ctypes.c_uint * len(extra[n]))(*[vrs[n][v].vr for v in extra[n]])
-            self.R[n] = (ctypes.c_double * len(extra[n]))()
-        self.rec_cols = [(self.R[c], i) if isinstance(c, str) else ((0.0,), 0) if c is None else
-                         (c, i) for c, i in cols]
-        self.rec_reads = [n for n in self.names if extra[n]]
+        self.vrs = vrs
+        self.observers = list(observers)
+        self.codes = [code for code in (o.attach(self) for o in self.observers) if code is not None]
         self._compile()
 
     # ------------------------------------------------------------------ code generation
@@ -217,15 +174,12 @@ class Engine:
                 src += f" * A{li}"
             if l.offset != 0.0:
                 src += f" + B{li}"
-            # monitor state in fast locals: u = value used, m = largest defect, p = peak |value|
-            lines += [f"v = {src}",
-                      f"d = v - u{li}",
-                      "if d < 0.0: d = -d",
-                      f"if not d <= m{li}:",
-                      f"    if d != d or d == INF: nan({li}, t)",
-                      f"    m{li} = d",
-                      f"if v > p{li}: p{li} = v",
-                      f"elif -v > p{li}: p{li} = -v"]
+            # v = the new value, u<li> = the value used over the last step (fast locals);
+            # observers (the coupling monitor) compare the two
+            lines.append(f"v = {src}")
+            for code in self.codes:
+                if code.exchange is not None:
+                    lines += code.exchange(li)
             if l.hold == 0:
                 lines += [f"u{li} = v", f"I{n}[{j}] = v"]
                 continue
@@ -240,11 +194,16 @@ class Engine:
         return [ind + x for x in lines]
 
     def _call(self, ind, n, fn, what):
-        """Lines for one FMU call `fn` (expression) with status check, optionally timed."""
-        if self.timing:
-            return [ind + "a0 = clock()", ind + f"s = {fn}", ind + "ft += clock() - a0",
-                    ind + f"if s > 1: fail({n}, '{what}', s, t)"]
-        return [ind + f"s = {fn}", ind + f"if s > 1: fail({n}, '{what}', s, t)"]
+        """Lines for one FMU call `fn` (expression) with status check, between the observers'
+        lines around calls (timing)."""
+        before = [x for code in self.codes for x in code.before_call]
+        after = [x for code in self.codes for x in code.after_call]
+        return [ind + x for x in before + [f"s = {fn}"] + after +
+                [f"if s > 1: fail({n}, '{what}', s, t)"]]
+
+    def _fragment(self, field, ind):
+        """The observers' lines of one kind (Code.<field>), indented."""
+        return [ind + x for code in self.codes for x in getattr(code, field)]
 
     def _set_code(self, dst, ind):
         n = self.idx[dst]
@@ -310,30 +269,29 @@ class Engine:
                 code.append(f"        {'if' if i == 0 else 'elif'} p == {i}:")
                 ind = "            "
             body = self._comm_code(due, ind)
-            body.append(ind + "if k % RE == 0: record(k, t)")
+            body += self._fragment("point", ind)
             body += self._step_code(due, ind, tail)
             code += body
-        if self.realtime:
-            code += ["        w = clock() - W[0]",
-                     f"        g = {'' if self.start == 0.0 else '-T0 + '}(((k + 1) * NUM) / DEN) / RT",
-                     "        if w < g: sleep(g - w)",
-                     "        elif w - g > SLACK: late(w - g)"]
+        code += self._fragment("tick", "        ")
         code += ["    finally:"] + self._monitor_epilogue("        ")
         code.append("    return k1")
         return "\n".join(code)
 
     def _monitor_prologue(self, ind):
+        """Lines that load the state kept between calls into fast locals (once per call of a
+        generated function, not per tick)."""
         consts = [ind + f"S{i} = SS[{i}]" for i in range(len(self.stim_names))]
         consts += [ind + f"A{l.index} = FA[{l.index}]" for l in self.links if l.factor != 1.0]
         consts += [ind + f"B{l.index} = FB[{l.index}]" for l in self.links if l.offset != 0.0]
         consts += [ind + f"q{l.index} = Q[{l.index}]; r{l.index} = QR[{l.index}]" for l in self.links if l.hold]
-        return consts + [ind + "ft = FT[0]"] + [ind + f"u{l.index} = U[{l.index}]; m{l.index} = MX[{l.index}]; p{l.index} = PK[{l.index}]"
-                for l in self.links]
+        consts += [ind + f"u{l.index} = U[{l.index}]" for l in self.links]
+        return consts + self._fragment("prologue", ind)
 
     def _monitor_epilogue(self, ind):
+        """Lines that store the fast locals back (in the `finally` of a generated function)."""
         hist = [ind + f"Q[{l.index}] = q{l.index}; QR[{l.index}] = r{l.index}" for l in self.links if l.hold]
-        return [ind + "FT[0] = ft"] + hist + [ind + f"U[{l.index}] = u{l.index}; MX[{l.index}] = m{l.index}; PK[{l.index}] = p{l.index}"
-                for l in self.links] or [ind + "pass"]
+        return (hist + [ind + f"U[{l.index}] = u{l.index}" for l in self.links]
+                + self._fragment("epilogue", ind)) or [ind + "pass"]
 
     def _final_source(self):
         ind = "    "
@@ -342,7 +300,7 @@ class Engine:
         # the last row shows the inputs at t_end under either algorithm (Jacobi too)
         code += self._comm_code(frozenset(self.names), ind)
         code += self._monitor_epilogue(ind)
-        code.append("    record(k, t)")
+        code += self._fragment("final", ind)
         return "\n".join(code)
 
     def _init_source(self):
@@ -361,11 +319,12 @@ class Engine:
         code.append("    return 0")
         return "\n".join(code)
 
-    def adaptive_source(self, variable):
+    def adaptive_source(self, variable, point=()):
         """Two functions for a variable communication step (adaptive.py): at tick k, the
         components in `variable` step by `hm` (c_double, s) with first-order-hold coefficient
         `c`; `afull` also steps every other component (a sample instant of the sampled ones),
-        `apart` only the variable ones.  `rec`: record the row at k."""
+        `apart` only the variable ones.  `point`: the lines at the communication point (the
+        recording's, conditional on the argument `rec`)."""
         variable = frozenset(variable)
         t_expr = "(k * NUM) / DEN" if self.start == 0.0 else "T0 + (k * NUM) / DEN"
         out = []
@@ -375,15 +334,16 @@ class Engine:
                 "    try:", "        if True:", f"            t = {t_expr}", "            ct = dbl(t)"]
             ind = "            "
             code += self._comm_code(due, ind, foh="c")
-            code.append(ind + "if rec: record(k, t)")
+            code += [ind + x for x in point]
             code += self._step_code(due, ind, False, variable)
             code += ["    finally:"] + self._monitor_epilogue("        ") + ["    return 0"]
             out.append("\n".join(code))
         return "\n\n".join(out)
 
-    def compile_adaptive(self, variable):
+    def compile_adaptive(self, variable, point=()):
         """(afull, apart) of `adaptive_source`, compiled in the run's namespace."""
-        exec(compile(self.adaptive_source(variable), f"<adaptive {self.algorithm}>", "exec"), self._ns)
+        exec(compile(self.adaptive_source(variable, point), f"<adaptive {self.algorithm}>", "exec"),
+             self._ns)
         return self._ns["afull"], self._ns["apart"]
 
     def source(self):
@@ -395,14 +355,11 @@ class Engine:
         base = self.plan.base
         _, phase = self._patterns()
         ns = {"NUM": base.numerator, "DEN": base.denominator, "T0": self.start,
-              "L": self.plan.hyperperiod, "PH": tuple(phase), "RE": self.record_every,
-              "KN": self.n_ticks, "MX": self.defect, "PK": self.peak,
-              "fail": self._fail, "nan": self._nan, "record": self._record,
-              "typed": self._typed_exchange,
-              "clock": time.perf_counter, "sleep": time.sleep, "W": [0.0],
-              "RT": self.realtime or 1.0, "SLACK": float(base) / (self.realtime or 1.0),
-              "late": self._late, "min": min, "U": self.used, "INF": math.inf,
-              "dbl": ctypes.c_double, "TRUE": ctypes.c_int(1), "FT": self.fmu_time}
+              "L": self.plan.hyperperiod, "PH": tuple(phase), "KN": self.n_ticks,
+              "fail": self._fail, "nan": self._nan, "typed": self._typed_exchange,
+              "min": min, "U": self.used, "dbl": ctypes.c_double, "TRUE": ctypes.c_int(1)}
+        for code in self.codes:
+            ns.update(code.names)
         for c, n in self.idx.items():
             raw = self.instances[c].raw
             ns.update({f"C{n}": raw.c, f"DS{n}": raw.do_step, f"GR{n}": raw.get_real,
@@ -453,29 +410,6 @@ class Engine:
                              f"{self.O[l.src][self.out_vars[l.src].index(l.src_var)]} at or before "
                              f"t={t:.6g} s (connection {l.label})")
 
-    def _late(self, lateness):
-        self.overruns += 1
-        if lateness > self.max_lateness:
-            self.max_lateness = lateness
-
-    def _record(self, k, t):
-        for c in self.rec_reads:
-            raw = self.instances[c].raw
-            s = raw.get_real(raw.c, self.RV[c], ctypes.c_size_t(len(self.RV[c])), self.R[c])
-            if s > 1:
-                self._fail(self.idx[c], "fmi2GetReal", s, t)
-        row = [a[i] for a, i in self.rec_cols]
-        for pos, comp, var in self.rec_typed:
-            row[pos] = float(self.instances[comp].get_value(var))
-        total = sum(row)
-        if total != total or total - total != 0.0:
-            for name, v in zip(self.columns, row):
-                if not math.isfinite(v):
-                    comp, var = name.split(".", 1)
-                    raise NonFiniteError(f"{comp} ({self.instances[comp].info.path.name}): output "
-                                         f"'{var}' became {v} at or before t={t:.6g} s")
-        self.on_record(k, t, row)
-
     # ------------------------------------------------------------------ running
     #: initialization sweeps at most, and the relative change below which inputs are settled
     INIT_SWEEPS = 100
@@ -501,7 +435,7 @@ class Engine:
             raise AlgebraicLoopError(
                 f"initialization did not converge after {max_sweeps} sweeps; still changing: "
                 + ", ".join(f"{l.label} (by {d:.3g})" for l, d in moving[:5]))
-        self.reset_monitor()
+        self.reset_inputs()
 
     def _moving(self, before):
         """[(link, change)] of the links whose input moved in the last sweep beyond tolerance."""
@@ -514,22 +448,40 @@ class Engine:
                 out.append((l, d))
         return out
 
-    def reset_monitor(self):
-        for i in range(len(self.defect)):
-            self.defect[i] = 0.0
-            self.peak[i] = 0.0
+    def reset_inputs(self):
+        """The inputs in the buffers are the ones used over the next step: restart the holds'
+        history from them and tell the observers (Observer.reset)."""
         for l in self.links:      # the current input value is the one used over the first step
             v = self.I[l.dst][self.in_vars[l.dst].index(l.dst_var)]
             self.used[l.index] = v
-            self.peak[l.index] = abs(v)
             self.hist[0][l.index] = self.hist[1][l.index] = v   # no slope before the first step
+        for o in self.observers:
+            o.reset(self)
+
+    def save_inputs(self):
+        """What an undone step must restore besides the FMUs' state (adaptive.py): the
+        buffers, the holds' history and the observers' state."""
+        return ([list(self.O[c]) for c in self.names], [list(self.I[c]) for c in self.names],
+                [list(x) for x in (self.used, self.hist[0], self.hist[1])],
+                [o.save() for o in self.observers])
+
+    def load_inputs(self, saved):
+        outs, ins, lists, observed = saved
+        for c, o, i in zip(self.names, outs, ins):
+            self.O[c][:] = o
+            self.I[c][:] = i
+        for dst, src in zip((self.used, self.hist[0], self.hist[1]), lists):
+            dst[:] = src
+        for o, state in zip(self.observers, observed):
+            o.load(state)
 
     def run(self, k0=0, k1=None):
         """Step ticks k0..k1-1 (k1 default: the end) and, at the end, evaluate and record t_end."""
         k1 = self.n_ticks if k1 is None else k1
         L = self.plan.hyperperiod
         full = min(k1, (self.n_ticks // L) * L)
-        self._ns["W"][0] = time.perf_counter() - float(k0 * self.plan.base) / (self.realtime or 1.0)
+        for o in self.observers:
+            o.resume(k0)
         if k0 < full:
             if self.poll is None:
                 self._loop(k0, full)
@@ -561,4 +513,4 @@ class Engine:
         for c in self.names:
             self.O[c][:] = outs[c]
             self.I[c][:] = ins[c]
-        self.reset_monitor()
+        self.reset_inputs()

@@ -16,9 +16,9 @@ import numpy as np
 
 from antenna_servo.orchestrator.limit_cycle import oscillation
 
+from ..fmi.tables import read_csv_columns
 from .errors import StimulusError, UnknownReferenceError
 from .outputs import replace_with
-from .stimuli import read_csv_columns
 
 
 class Run:

@@ -11,8 +11,8 @@ FMU calls, limits) are the master's too: they are named here so that this module
 master's complete table of exit codes.
 """
 from ..fmi.errors import (CorruptFileError, FileMissingError, FmuError, HostError,  # noqa: F401
-                          LimitError, MismatchError, StepError, UnknownReferenceError,
-                          UnsafeArchiveError)
+                          LimitError, MismatchError, StepError, StimulusError,
+                          UnknownReferenceError, UnsafeArchiveError)
 
 #: base class of every error the master reports (the FMI layer's included)
 OrchestratorError = HostError
@@ -26,11 +26,6 @@ class AlgebraicLoopError(OrchestratorError):
 class NonFiniteError(OrchestratorError):
     """An FMU output that became NaN or infinite during the run."""
     exit_code = 11
-
-
-class StimulusError(OrchestratorError):
-    """A stimulus specification or input file that cannot be used."""
-    exit_code = 12
 
 
 class UnsupportedError(OrchestratorError):

@@ -1,4 +1,5 @@
-"""What a run leaves beside its rows: a JSON sidecar saying what produced them, and the rows
+"""A run's Result (recorded signals and statistics; CouplingDefect per connection), and what a
+run leaves beside its rows: a JSON sidecar saying what produced them, and the rows
 as a pandas DataFrame, a Parquet file or a MATLAB .mat file.
 
 The sidecar of `out.csv` is `out.json`: the package and its SHA-256, the parameter set, the
@@ -9,9 +10,91 @@ import hashlib
 import json
 import platform
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .outputs import replace_with
+
+
+@dataclass
+class CouplingDefect:
+    """Largest coupling defect of one connection over a run (units of its destination)."""
+    label: str
+    destination_kind: str          # the destination block's step-constraint kind
+    max_defect: float
+    peak: float                    # largest |value| carried
+    unit: str
+    checked: bool                  # held inputs of continuous blocks are checked against the tolerance
+
+    @property
+    def relative(self):
+        return self.max_defect / self.peak if self.peak > 0 else 0.0
+
+
+@dataclass
+class Result:
+    """Recorded signals and run statistics.  Index with a column name ('comp.var') or a
+    system output connector name; `time` is in s."""
+    time: np.ndarray
+    columns: list
+    data: np.ndarray
+    plan: object
+    algorithm: str
+    start_time: float
+    stop_time: float
+    aliases: dict = field(default_factory=dict)   # system output -> (column, factor, offset)
+    units: dict = field(default_factory=dict)     # column or output -> unit
+    wall_time: float = 0.0
+    coupling: list = field(default_factory=list)
+    coupling_tolerance: float = 0.0
+    warnings: list = field(default_factory=list)
+    messages: dict = field(default_factory=dict)  # component -> [(status, message)]
+    step_check: object = None
+    step_stats: object = None    # adaptive.StepStats of an error-controlled run, else None
+    overruns: int = 0
+    max_lateness: float = 0.0
+    complete: bool = False
+    csv_path: object = None
+    fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
+    ended_by: object = None      # the component that ended the simulation itself, if one did
+
+    @property
+    def master_overhead(self):
+        """Fraction of the run's wall time spent outside FMU calls (timing=True), else None."""
+        if self.fmu_time is None or self.wall_time <= 0:
+            return None
+        return max(0.0, 1.0 - self.fmu_time / self.wall_time)
+
+    def __getitem__(self, name):
+        if name in self.aliases:
+            col, f, o = self.aliases[name]
+            return self.data[:, self.columns.index(col)] * f + o
+        if name in self.columns:
+            return self.data[:, self.columns.index(name)]
+        raise KeyError(f"no recorded signal '{name}' (columns: {', '.join(self.columns)})")
+
+    @property
+    def simulated_time(self):
+        return (self.time[-1] - self.start_time) if len(self.time) else 0.0
+
+    @property
+    def realtime_factor(self):
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def to_dataframe(self):
+        """The kept rows as a pandas DataFrame indexed by time (units in .attrs['units'])."""
+        return to_dataframe(self)
+
+    def write_parquet(self, path, meta=None):
+        return write_parquet(self, path, meta)
+
+    def write_mat(self, path):
+        return write_mat(self, path)
+
+    def coupling_warnings(self):
+        return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
 
 
 def project_version():

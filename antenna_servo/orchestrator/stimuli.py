@@ -21,16 +21,15 @@ the FMUs, plus rad, deg, mdeg, arcsec, mrad, s, ms, N.m, ft.lbf, psi, V, mA,
 and the units the caller of `load` defines (the antenna servo's layer adds
 'counts', an encoder count as an angle: antenna_servo.servo.units).
 """
-import csv
 import math
 import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from .errors import FileMissingError, StimulusError
+from ..fmi.tables import read_csv_columns
 from ..fmi.units import make_unit
+from .errors import StimulusError
 
 _NUMBER = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?)\s*$")
 
@@ -165,64 +164,6 @@ def chirp(name, spec, body, t0, target_unit, conv, what):
         on = (tau >= -1e-12) & (tau <= dur + 1e-12)
         return np.where(on, amp * np.sin(2 * math.pi * (f0 * tau + 0.5 * k * tau * tau)), 0.0)
     return Stimulus(name, "chirp", spec, fn)
-
-
-#: a stimulus CSV file may be at most this large
-MAX_CSV_BYTES = 256 << 20
-
-
-def read_csv_columns(path):
-    """(header names, units or None per column, float array rows) of a CSV stimulus file.
-
-    Strict: UTF-8 text; a header row whose first column is `time` (optionally `time [s]`) and
-    whose names are non-empty and distinct; then rows of as many numbers, finite, with time
-    non-decreasing; `#` lines are comments.  Messages name the row and column, never quote the
-    file's content (it may not be a CSV at all).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
-    try:
-        if path.stat().st_size > MAX_CSV_BYTES:
-            raise StimulusError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB")
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = [(i, r) for i, r in enumerate(csv.reader(f), 1)
-                    if r and not r[0].lstrip().startswith("#")]
-    except UnicodeDecodeError:
-        raise StimulusError(f"{path}: not a UTF-8 text file") from None
-    except csv.Error as exc:
-        raise StimulusError(f"{path}: not a valid CSV file ({exc})") from None
-    except OSError as exc:
-        raise StimulusError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    if len(rows) < 2:
-        raise StimulusError(f"{path}: needs a header row and at least one data row")
-    names, units = [], []
-    for h in rows[0][1]:
-        m = re.match(r"^\s*([^\[\]]+?)\s*(?:\[([^\[\]]*)\])?\s*$", h)
-        if not m:
-            raise StimulusError(f"{path}: header column {len(names) + 1} is not a name "
-                                "(optionally followed by [unit])")
-        names.append(m.group(1))
-        units.append(m.group(2) or None)
-    if names[0] != "time" or units[0] not in (None, "s"):
-        raise StimulusError(f"{path}: the first column must be 'time' (in s)")
-    if len(set(names)) != len(names):
-        raise StimulusError(f"{path}: the header repeats a column name")
-    data = np.empty((len(rows) - 1, len(names)))
-    for k, (line, r) in enumerate(rows[1:]):
-        if len(r) != len(names):
-            raise StimulusError(f"{path}: row {line} has {len(r)} columns, the header {len(names)}")
-        for j, x in enumerate(r):
-            try:
-                v = float(x)
-            except ValueError:
-                raise StimulusError(f"{path}: row {line}, column '{names[j]}': not a number") from None
-            if not math.isfinite(v):
-                raise StimulusError(f"{path}: row {line}, column '{names[j]}': not finite")
-            data[k, j] = v
-    if np.any(np.diff(data[:, 0]) < 0):
-        raise StimulusError(f"{path}: time (first column) must be non-decreasing")
-    return names, units, data
 
 
 def from_csv(name, path, column, target_unit, conv):

@@ -1,5 +1,9 @@
 """The Python API: load a system, plan its schedule, run it.
 
+This module resolves a system: spec and FMUs -> checked interfaces, links (with their
+transformations and units), parameters, step constraints, plan, holds, recorded columns and
+stimuli on the tick grid.  Running it is execution.py's job (`System.run` hands over to it).
+
     from antenna_servo import orchestrator
     system = orchestrator.load("build/antenna_servo.ssp", parameter_set="az",
                                swaps={"valve": "variant.fmu"})
@@ -11,118 +15,28 @@
 A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
-import dataclasses
-import dataclasses
 import fnmatch
 import math
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..fmi import steps
-from ..fmi.instance import Instance
 from ..fmi.model_description import read_fmu
+from ..fmi.tables import read_port_map
 from . import holds as holds_mod
 from . import ssp
-from .algorithm import Engine, EngineConfig, Link, SimulationEnded
-from .errors import (AlgebraicLoopError, CorruptFileError, FileMissingError, LimitError,
-                     MismatchError, OptionError, OrchestratorError, StepError, StimulusError,
-                     UnknownReferenceError, UnsupportedError)
+from .algorithm import Link
+from .errors import (FileMissingError, MismatchError, StimulusError, UnknownReferenceError,
+                     UnsupportedError)
+from .execution import RunOptions, execute
 from .graph import break_undeclared_loops, component_order, cycle_text
-from .guard import RunGuard
-from .observers import CsvRecorder, RowBuffer
-from .progress import ProgressBar, simulated_time
-from .stimuli import Converter, Stimulus, parse as parse_stimulus, read_csv_columns
+from .stimuli import Converter, Stimulus, parse as parse_stimulus
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
 #: variable types a run can record (Booleans as 0/1)
 RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
                      "calculatedParameter": "calculatedParameter"}
-
-
-@dataclass
-class CouplingDefect:
-    """Largest coupling defect of one connection over a run (units of its destination)."""
-    label: str
-    destination_kind: str          # the destination block's step-constraint kind
-    max_defect: float
-    peak: float                    # largest |value| carried
-    unit: str
-    checked: bool                  # held inputs of continuous blocks are checked against the tolerance
-
-    @property
-    def relative(self):
-        return self.max_defect / self.peak if self.peak > 0 else 0.0
-
-
-@dataclass
-class Result:
-    """Recorded signals and run statistics.  Index with a column name ('comp.var') or a
-    system output connector name; `time` is in s."""
-    time: np.ndarray
-    columns: list
-    data: np.ndarray
-    plan: object
-    algorithm: str
-    start_time: float
-    stop_time: float
-    aliases: dict = field(default_factory=dict)   # system output -> (column, factor, offset)
-    units: dict = field(default_factory=dict)     # column or output -> unit
-    wall_time: float = 0.0
-    coupling: list = field(default_factory=list)
-    coupling_tolerance: float = 0.0
-    warnings: list = field(default_factory=list)
-    messages: dict = field(default_factory=dict)  # component -> [(status, message)]
-    step_check: object = None
-    step_stats: object = None    # adaptive.StepStats of an error-controlled run, else None
-    overruns: int = 0
-    max_lateness: float = 0.0
-    complete: bool = False
-    csv_path: object = None
-    fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
-    ended_by: object = None      # the component that ended the simulation itself, if one did
-
-    @property
-    def master_overhead(self):
-        """Fraction of the run's wall time spent outside FMU calls (timing=True), else None."""
-        if self.fmu_time is None or self.wall_time <= 0:
-            return None
-        return max(0.0, 1.0 - self.fmu_time / self.wall_time)
-
-    def __getitem__(self, name):
-        if name in self.aliases:
-            col, f, o = self.aliases[name]
-            return self.data[:, self.columns.index(col)] * f + o
-        if name in self.columns:
-            return self.data[:, self.columns.index(name)]
-        raise KeyError(f"no recorded signal '{name}' (columns: {', '.join(self.columns)})")
-
-    @property
-    def simulated_time(self):
-        return (self.time[-1] - self.start_time) if len(self.time) else 0.0
-
-    @property
-    def realtime_factor(self):
-        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
-
-    def to_dataframe(self):
-        """The kept rows as a pandas DataFrame indexed by time (units in .attrs['units'])."""
-        from .results import to_dataframe
-        return to_dataframe(self)
-
-    def write_parquet(self, path, meta=None):
-        from .results import write_parquet
-        return write_parquet(self, path, meta)
-
-    def write_mat(self, path):
-        from .results import write_mat
-        return write_mat(self, path)
-
-    def coupling_warnings(self):
-        return [c for c in self.coupling if c.checked and c.relative > self.coupling_tolerance]
 
 
 class TickStimulus:
@@ -206,7 +120,7 @@ class System:
         self.constraints = {n: self._constraint(n) for n in self.components}
 
     # ------------------------------------------------------------------ checks
-    def _unit(self, comp, name):
+    def unit(self, comp, name):
         """Unit object for unit `name` as seen from component `comp` (None = system)."""
         if name is None:
             return None
@@ -334,7 +248,7 @@ class System:
                                        f"{'start' if ua is None else 'end'} side, so the unit "
                                        f"{ua or ub} is not checked")
             elif ua != ub and tr is None:
-                Ua, Ub = self._unit(a[0], ua), self._unit(b[0], ub)
+                Ua, Ub = self.unit(a[0], ua), self.unit(b[0], ub)
                 if Ua is None or Ub is None or not Ua.same(Ub):
                     hint = (f"; add an ssc:LinearTransformation factor="
                             f"{Ua.convert(1.0, Ub) - Ua.convert(0.0, Ub):.10g} to convert"
@@ -549,7 +463,7 @@ class System:
                     cols.append(f"{n}.{v.name}")
         return cols
 
-    def _columns(self, record):
+    def columns(self, record):
         if not record:
             return self.default_columns()
         cols = []
@@ -570,17 +484,17 @@ class System:
     def check_inputs(self, inputs, start_time=0.0, step=None):
         """Parse and evaluate stimuli (as run() takes them) without running: raises the error
         a run would (unknown input, unit that cannot be converted, unreadable CSV)."""
-        self._stimuli(inputs, float(start_time), self.plan(step=step).base)
+        self.stimuli(inputs, float(start_time), self.plan(step=step).base)
 
-    def _converter(self):
+    def converter(self):
         return Converter(lambda name: self.spec.units.get(name) or next(
             (i.units.get(name) for i in self.infos.values() if i.units.get(name)), None),
             self.stimulus_units)
 
-    def _stimuli(self, inputs, start, base):
+    def stimuli(self, inputs, start, base):
         """{system input: TickStimulus on the grid start + k base}, and extra links for
         component inputs."""
-        conv = self._converter()
+        conv = self.converter()
         out, extra_links = {}, []
         items = []
         for name, spec in (inputs or {}).items():
@@ -589,10 +503,10 @@ class System:
         for name, spec in items:
             if name in self.system_inputs:
                 unit_name = self._effective_unit(None, name)
-                unit = self._unit(None, unit_name) if unit_name else None
+                unit = self.unit(None, unit_name) if unit_name else None
                 if unit is None and unit_name:
                     targets = self.system_inputs[name]
-                    unit = self._unit(targets[0][0], unit_name) if targets else None
+                    unit = self.unit(targets[0][0], unit_name) if targets else None
             elif "." in name and name.split(".", 1)[0] in self.components:
                 comp, var = name.split(".", 1)
                 v = self.infos[comp].variables.get(var)
@@ -600,7 +514,7 @@ class System:
                     raise UnknownReferenceError(f"--input {name}: component '{comp}' has no input '{var}'")
                 if any(l.dst == comp and l.dst_var == var for l in self.links):
                     raise StimulusError(f"--input {name}: this input is already fed by a connection")
-                unit = self._unit(comp, v.unit)
+                unit = self.unit(comp, v.unit)
             else:
                 known = ", ".join(sorted(self.system_inputs)) or "none"
                 raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
@@ -624,212 +538,19 @@ class System:
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None):
-        """Simulate and return a Result.
-
-        stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
-        inputs: {system input (or 'comp.input'): stimulus text (see stimuli.py), a
-            callable f(t array in s) -> values in the connector's unit, or a list of those}.
-        input_file: CSV with a time column and columns named after system inputs.
-        step: force the base step (s); uniform: every block at the base step.
-        algorithm: 'gauss-seidel' or 'jacobi'.
-        output_interval: s between recorded rows (rounded to a multiple of the base step).
-        csv: path of a CSV file to stream the rows to.
-        record: glob patterns of 'comp.var' to record (default: all Real outputs).
-        coupling_tolerance: relative defect above which a connection into a continuous
-            block is reported in Result.warnings.
-        check_step: window (s) for a step-doubling check at the start (None: off).
-        real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
-        progress: show a progress bar (True: on a terminal only).
-        timing: measure the time spent inside FMU calls (Result.fmu_time, s).
-        keep: s of the most recent rows to keep in the Result (None: all).  With a bound, memory
-            does not grow with the run's length; the CSV, if any, still gets every row.
-        timeout: wall-clock limit in s (RunTimeoutError when reached; None: none).
-        max_memory: bytes the kept rows may take (default MAX_MEMORY).  A run whose rows would
-            not fit keeps the last rows that fit if it writes a CSV, else is refused before it
-            starts (LimitError, with the estimate).
-        on_hang: called from a timer thread if the run is stuck in one FMU call well past
-            `timeout` (see guard.py).
-        hold: 'zoh' (default), 'foh' or 'soh' on every continuous-to-continuous connection, or
-            {destination 'comp.input' or '*': hold} (see holds.py; the plan allows the step
-            the hold keeps accurate).
-        error_control: {destination 'comp.input': tolerance (number in the input's unit, or
-            text with a unit)} of continuous-to-continuous connections: the master chooses the
-            continuous blocks' step (adaptive.py), from a quarter of the negotiated base step up
-            to the output interval, within the sample grid; None: fixed steps.
-        observe_steps: with error_control, f(event, tick, {component: Instance}) called with
-            'saved' before each step and 'restored' after a rejected step was undone.
-        """
-        if algorithm not in ALGORITHMS:
-            raise UnknownReferenceError(f"algorithm '{algorithm}': choose one of {', '.join(ALGORITHMS)}")
-        if algorithm == "gauss-seidel" and self.algebraic_loop:
-            raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
-                                     + self.algebraic_loop
-                                     + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
-        _check_options(output_interval=output_interval, keep=keep, check_step=check_step,
-                       real_time=real_time, coupling_tolerance=coupling_tolerance,
-                       timeout=timeout, max_memory=max_memory)
-        plan = self.plan(step, uniform, hold)
-        if error_control:
-            if real_time or check_step or uniform:
-                raise UnsupportedError("error_control: not with real-time pacing, --check-step or "
-                                       "--uniform")
-            # ticks from the zero-order plan: a higher-order hold's larger step is no floor
-            plan = self._tick_plan(plan, self.plan(step, uniform).base)
-        start = start_time if start_time is not None else (self.spec.start_time or 0.0)
-        start_f = steps.to_fraction(start, "start time")
-        start = float(start_f)
-        stop = stop_time if stop_time is not None else self.spec.stop_time
-        if stop is None:
-            raise StepError("no stop time: give --stop-time (the SSD has no DefaultExperiment stopTime)")
-        span = steps.to_fraction(stop, "stop time") - start_f
-        stop = float(stop)
-        if span <= 0:
-            raise StepError(f"stop time {stop} s is not after the start time {start} s")
-        n_float = span / plan.base
-        if n_float.denominator != 1:
-            raise StepError(f"the run length {float(span)} s is not a whole number of base steps "
-                            f"({steps.fmt_time(plan.base)})")
-        n_ticks = int(n_float)
-        every = max(1, min(n_ticks, round(output_interval / float(plan.base)))) \
-            if output_interval else 1
-        notes = []
-        if output_interval and abs(every * float(plan.base) - output_interval) > 1e-12:
-            notes.append(f"output interval {output_interval} s rounded to {every * float(plan.base):g} s "
-                         "(a whole number of base steps)")
-        columns = self._columns(record)
-        inputs = dict(inputs or {})
-        if input_file:
-            names, units, _ = read_csv_columns(input_file)
-            for col in names[1:]:
-                if col in inputs:
-                    continue
-                inputs[col] = f"csv:{input_file}:{col}"
-        stimuli, extra = self._stimuli(inputs, start, plan.base)
-        links = list(self.links)
-        for key, comp, var in extra:
-            links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
-        # system-input links without a stimulus keep the FMU start values
-        links = [l for l in links if l.src is not None or l.src_var in stimuli]
-        links = [dataclasses.replace(l, hold=plan.holds.get(l.index, 0) if l.src is not None else 0)
-                 for l in links]
-        # Real links first: the compiled schedule and its monitor index them 0..n-1
-        links = sorted(links, key=lambda l: l.type != "Real")
-        links = [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
-        parameters = self._step_parameters(plan)
-
-        n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
-        row_dt = every * float(plan.base)
-        capacity = None
-        if keep is not None and keep / row_dt + 2 < n_rows:     # a ring of the last `keep` s
-            capacity = int(math.ceil(keep / row_dt)) + 2
-        budget = MAX_MEMORY if max_memory is None else max_memory
-        row_bytes = 8 * (len(columns) + 1)
-        if (capacity or n_rows) * row_bytes > budget:
-            fits = max(2, int(budget // row_bytes))
-            if not csv:
-                raise LimitError(
-                    f"the run would keep {n_rows} rows x {len(columns) + 1} columns "
-                    f"({_bytes(n_rows * row_bytes)}) in memory, above the limit of "
-                    f"{_bytes(budget)}: write the rows to a file (--csv; memory then keeps the "
-                    f"last {fits * row_dt:g} s), give --keep S, or a longer --output-interval")
-            capacity = fits
-            notes.append(f"only the last {fits * row_dt:g} s of rows are kept in memory (the "
-                         f"memory limit is {_bytes(budget)}); {csv} has every row")
-        rows_kept = RowBuffer(len(columns), capacity)
-        units = {c: self.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
-        recorder = CsvRecorder(csv, columns, units) if csv else None
-        bar = ProgressBar(start, stop, simulated_time(start),
-                          enabled=None if progress is True else bool(progress)) if progress else None
-
-        def on_record(k, t, row):
-            rows_kept.append(t, row)
-            if recorder is not None:
-                recorder.write(t, row)
-            if bar is not None:
-                bar.update(t)
-
-        result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, algorithm, start, stop,
-                        aliases=dict(self.output_aliases), csv_path=csv,
-                        coupling_tolerance=coupling_tolerance)
-        result.units = dict(units)
-        for name, (comp, var, f, o, unit) in self.system_outputs.items():
-            result.units[name] = unit
-        result.warnings += self.load_notes + notes
-        instances = {}
-        wall0 = time.perf_counter()
-        engine = None
-        guard = RunGuard(timeout, on_hang)
-        try:
-            guard.__enter__()
-            for n in self.components:
-                guard.check(start)
-                instances[n] = Instance(self.infos[n], n)
-                instances[n].setup(start, stop, parameters[n])
-            extra_out = [(c, v) for c, v, _, _, _ in self.system_outputs.values()]
-            engine = Engine(instances, EngineConfig(
-                self.order, plan, links, self.feedthrough, algorithm, start, n_ticks, every,
-                columns, stimuli, on_record, real_time, extra_out, timing))
-            engine.initialize()
-            if check_step:
-                result.step_check = self._check_step(engine, plan, links, algorithm, start, every,
-                                                     columns, inputs, float(check_step), extra_out)
-                engine.reset_monitor()
-            engine.fmu_time[0] = 0.0
-            engine.poll = guard.check
-            guard.check(start)
-            wall0 = time.perf_counter()
-            controller = self._step_controller(engine, plan, links, error_control, every) \
-                if error_control else None
-            if controller is not None and observe_steps is not None:
-                controller.observe = lambda ev, k, names: observe_steps(
-                    ev, k, {n: instances[n] for n in names})
-            try:
-                if controller is None:
-                    engine.run()
-                else:
-                    result.step_stats = controller.run()
-            except SimulationEnded as end:
-                result.warnings.append(f"{end.component} ended the simulation at "
-                                       f"t={end.time:.6g} s (fmi2Terminated)")
-                result.ended_by = end.component
-            result.complete = True
-        except OrchestratorError as exc:
-            exc.result = result
-            raise
-        except KeyboardInterrupt:
-            result.warnings.append("interrupted")
-            raise
-        finally:
-            guard.__exit__(None, None, None)
-            result.wall_time = time.perf_counter() - wall0
-            result.time, result.data = rows_kept.arrays()
-            if recorder is not None:
-                recorder.close()
-            if bar is not None:
-                bar.close()
-            for n, inst in instances.items():
-                result.messages[n] = list(inst.messages)
-                inst.close()
-            if engine is not None:
-                result.overruns, result.max_lateness = engine.overruns, engine.max_lateness
-                result.fmu_time = engine.fmu_time[0] if timing else None
-                result.coupling = self._coupling(engine, engine.links)
-            for n, msgs in result.messages.items():
-                for status, m in msgs:
-                    if status == "warning":
-                        result.warnings.append(f"{n}: {m}")
-            for c in result.coupling_warnings():
-                result.warnings.append(f"coupling defect of {c.label} reached {c.max_defect:.3g} "
-                                       f"{c.unit} ({100 * c.relative:.2g}% of its peak), above the "
-                                       f"tolerance {100 * coupling_tolerance:.2g}%")
-            if real_time and result.overruns:
-                result.warnings.append(f"real-time pacing: {result.overruns} overruns, worst "
-                                       f"{result.max_lateness * 1e3:.3g} ms late")
-        return result
+        """Simulate and return a Result: execution.execute with execution.RunOptions made
+        of these keywords (their meaning and units: RunOptions)."""
+        return execute(self, RunOptions(
+            stop_time=stop_time, inputs=inputs, step=step, algorithm=algorithm,
+            output_interval=output_interval, csv=csv, record=record,
+            coupling_tolerance=coupling_tolerance, check_step=check_step, real_time=real_time,
+            uniform=uniform, progress=progress, start_time=start_time, input_file=input_file,
+            timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
+            hold=hold, error_control=error_control, observe_steps=observe_steps))
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 
-    def _tick_plan(self, plan, zoh_base):
+    def tick_plan(self, plan, zoh_base):
         """The plan on a tick of base / TICKS_PER_BASE: sampled blocks at their periods,
         memoryless ones with their sources, continuous ones at the tick (the step controller
         decides their actual steps)."""
@@ -850,37 +571,7 @@ class System:
         out.limits = {n: max(v, float(longest)) for n, v in getattr(plan, "limits", {}).items()}
         return out
 
-    def _step_controller(self, engine, plan, links, error_control, every):
-        from .adaptive import StepController
-        by_dst = {f"{l.dst}.{l.dst_var}": l for l in links}
-        tolerances = {}
-        conv = self._converter()
-        for dst, tol in error_control.items():
-            l = by_dst.get(dst)
-            if l is None:
-                raise UnknownReferenceError(f"--error-control {dst}: no connection into '{dst}' "
-                                            f"(connected inputs: {', '.join(by_dst)})")
-            if l.src is None or self.hold_eligible(l) is not None:
-                raise MismatchError(f"--error-control {dst}: connection {l.label} is not between "
-                                    "two continuous blocks (its hold is exact)")
-            v = self.infos[l.dst].variables[l.dst_var]
-            value = tol if isinstance(tol, (int, float)) else conv.quantity(
-                str(tol), self._unit(l.dst, v.unit), f"--error-control {dst}={tol}")
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise StimulusError(f"--error-control {dst}={tol}: the tolerance must be a "
-                                    "positive finite number")
-            tolerances[l.index] = float(value)
-        if any(l.hold > 1 for l in links):
-            raise UnsupportedError("error_control: soh is not supported with a variable step "
-                                   "(use zoh or foh)")
-        frames = [b.factor for b in plan.blocks.values() if b.kind != "continuous"]
-        frame = math.lcm(*frames) if frames else engine.n_ticks or 1
-        boundary = math.gcd(frame, every)
-        variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
-        return StepController(engine, variable, tolerances, frame, boundary, min_ticks=1,
-                              first_ticks=self.TICKS_PER_BASE)
-
-    def _step_parameters(self, plan):
+    def step_parameters(self, plan):
         """Parameters per component, with a continuous block's step parameter raised to what
         the plan's hold allows (the block's own value is the zero-order hold's limit)."""
         out = {}
@@ -892,57 +583,6 @@ class System:
                 out[n] = dict(self.parameters[n], **{param: float(limit)})
         return out
 
-    def _coupling(self, engine, links):
-        out = []
-        for l in links:
-            kind = self.constraints[l.dst][0]
-            src_kind = self.constraints[l.src][0] if l.src is not None else "stimulus"
-            unit = self.infos[l.dst].variables[l.dst_var].unit or ""
-            # Only a hold between two continuous blocks approximates: a sampled or memoryless
-            # source is piecewise constant on its own schedule and a sampled destination reads
-            # its input at the instant, so there the hold is the model, not an error.
-            checked = kind in ("continuous", "none") and src_kind in ("continuous", "none")
-            out.append(CouplingDefect(l.label, kind, engine.defect[l.index], engine.peak[l.index], unit,
-                                      checked))
-        return out
-
-    def _check_step(self, engine, plan, links, algorithm, start, every, columns, inputs, window,
-                    extra_out):
-        """Step-doubling: run `window` s at the plan and at half its steps from the same saved
-        state; the estimated error of the chosen step is 2*|y_h - y_h/2| (first-order coupling)."""
-        if not all(inst.info.can_get_set_state for inst in engine.instances.values()):
-            raise UnsupportedError("--check-step needs FMUs that can get and set their state")
-        L = plan.hyperperiod
-        n_w = max(L, int(round(window / float(plan.base))) // L * L)
-        n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
-        half = steps.halve(plan)
-        stim2, _ = self._stimuli(inputs, start, half.base)
-        rows = {"a": [], "b": []}
-        saved_cb = engine.on_record
-        snap = engine.snapshot()
-        try:
-            engine.on_record = lambda k, t, row: rows["a"].append((t, row))
-            engine.run(0, n_w)
-            engine.restore(snap)
-            eng2 = Engine(engine.instances, dataclasses.replace(
-                engine.config, plan=half, n_ticks=2 * n_w, record_every=2 * every, stimuli=stim2,
-                on_record=lambda k, t, row: rows["b"].append((t, row)), realtime=None,
-                timing=False))
-            eng2.load_buffers(*snap[1])
-            eng2.run(0, 2 * n_w)
-            engine.restore(snap, free=True)
-        finally:
-            engine.on_record = saved_cb
-        a = np.array([r for _, r in rows["a"]])
-        b = np.array([r for _, r in rows["b"]])
-        m = min(len(a), len(b))
-        diff = np.abs(a[:m] - b[:m]).max(axis=0) if m else np.zeros(len(columns))
-        span = np.ptp(b[:m], axis=0) if m else np.zeros(len(columns))
-        return {"window": n_w * float(plan.base), "step": float(plan.base),
-                "half_step": float(half.base),
-                "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
-                "range": {c: float(s) for c, s in zip(columns, span)}}
-
 
 def _quantity(text):
     """(value, unit name) of '60 ft*lbf' or '81.3N.m' ('*' spelled '.'), else None."""
@@ -951,38 +591,6 @@ def _quantity(text):
     if not m or m.group(2).lower() in ("nan", "inf", "infinity", "e"):
         return None
     return float(m.group(1)), m.group(2).replace("*", ".")
-
-
-#: bytes the rows a Result keeps in memory may take, unless a run says otherwise
-MAX_MEMORY = 1 << 30
-
-
-def _bytes(n):
-    return f"{n / (1 << 30):.3g} GiB" if n >= 1 << 30 else f"{n / (1 << 20):.3g} MiB"
-
-
-def _check_options(**options):
-    """OptionError naming the first run option whose value cannot be used."""
-    S = steps.MAX_SECONDS
-    # name: (lowest, lowest allowed?, highest); every value must be a number, not NaN
-    rules = {"output_interval": (0.0, True, S), "keep": (0.0, False, S),
-             "check_step": (0.0, False, S), "real_time": (1e-6, True, 1e6),
-             "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, S),
-             "max_memory": (0.0, False, math.inf)}
-    for name, value in options.items():
-        if value is None:
-            continue
-        low, low_ok, high = rules[name]
-        flag = "--" + name.replace("_", "-")
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise OptionError(f"{flag} {value!r}: not a number") from None
-        if x != x:
-            raise OptionError(f"{flag} {value!r}: not a number")
-        if x < low or (x == low and not low_ok) or x > high:
-            raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}"
-                              + ("" if high == math.inf else f" and <= {high:g}"))
 
 
 def _rename_ports(spec, comp, mapping, where):
@@ -1003,24 +611,6 @@ def _rename_ports(spec, comp, mapping, where):
             conn.start_connector = mapping.get(conn.start_connector, conn.start_connector)
         if conn.end_element == comp:
             conn.end_connector = mapping.get(conn.end_connector, conn.end_connector)
-
-
-def read_port_map(path):
-    """{SSD connector: FMU variable} from a JSON or TOML file of "old" = "new" pairs."""
-    import json
-    import tomllib
-    path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found (--port-map)")
-    try:
-        text = path.read_text(encoding="utf-8")
-        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise CorruptFileError(f"{path}: not a valid port map ({str(exc).splitlines()[0]})") from None
-    if not isinstance(data, dict) or not all(isinstance(k, str) and isinstance(v, str) and v
-                                             for k, v in data.items()):
-        raise CorruptFileError(f"{path}: a port map is a table of \"SSD connector\" = \"FMU variable\"")
-    return data
 
 
 def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None, units=None):

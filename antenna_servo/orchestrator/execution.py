@@ -1,0 +1,393 @@
+"""Executing a resolved system: one run's life cycle.
+
+`execute(system, RunOptions(...))` takes a System (system.py: links, parameters, units, plan,
+holds, stimuli checks) and one options object, and does what a run does, in order: checks the
+options against the system, fixes the run length in ticks and the rows kept in memory,
+instantiates the FMUs, builds the Engine (algorithm.py) with its observers (observers.py:
+recording, CSV, progress, coupling monitor, timing, pacing), initializes, optionally checks
+the step by step doubling, runs (fixed steps, or the step controller of adaptive.py),
+assembles the Result (results.py) and frees everything, whether the run succeeds or not.
+`System.run(**options)` is this with keywords.
+"""
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..fmi import steps
+from ..fmi.instance import Instance
+from ..fmi.tables import read_csv_columns
+from .algorithm import Engine, EngineConfig, Link, SimulationEnded
+from .errors import (AlgebraicLoopError, LimitError, MismatchError, OptionError,
+                     OrchestratorError, StepError, StimulusError, UnknownReferenceError,
+                     UnsupportedError)
+from .guard import RunGuard
+from .observers import (CouplingMonitor, CsvRecorder, Pacing, Progress, Recording, RowBuffer,
+                        RowList, Timing)
+from .progress import ProgressBar, simulated_time
+from .results import Result
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+#: bytes the rows a Result keeps in memory may take, unless a run says otherwise
+MAX_MEMORY = 1 << 30
+
+#: option: (lowest, lowest allowed?, highest); every value must be a number, not NaN
+_RANGES = {"output_interval": (0.0, True, steps.MAX_SECONDS), "keep": (0.0, False, steps.MAX_SECONDS),
+           "check_step": (0.0, False, steps.MAX_SECONDS), "real_time": (1e-6, True, 1e6),
+           "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, steps.MAX_SECONDS),
+           "max_memory": (0.0, False, math.inf)}
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What one run does (times in s; values in each connector's unit).
+
+    stop_time, start_time: s (default: the SSD's DefaultExperiment, else 0..stop).
+    inputs: {system input (or 'comp.input'): stimulus text (see stimuli.py), a
+        callable f(t array in s) -> values in the connector's unit, or a list of those}.
+    input_file: CSV with a time column and columns named after system inputs.
+    step: force the base step (s); uniform: every block at the base step.
+    algorithm: 'gauss-seidel' or 'jacobi'.
+    output_interval: s between recorded rows (rounded to a multiple of the base step).
+    csv: path of a CSV file to stream the rows to.
+    record: glob patterns of 'comp.var' to record (default: all Real outputs).
+    coupling_tolerance: relative defect above which a connection into a continuous
+        block is reported in Result.warnings.
+    check_step: window (s) for a step-doubling check at the start (None: off).
+    real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
+    progress: show a progress bar (True: on a terminal only).
+    timing: measure the time spent inside FMU calls (Result.fmu_time, s).
+    keep: s of the most recent rows to keep in the Result (None: all).  With a bound, memory
+        does not grow with the run's length; the CSV, if any, still gets every row.
+    timeout: wall-clock limit in s (RunTimeoutError when reached; None: none).
+    max_memory: bytes the kept rows may take (default MAX_MEMORY).  A run whose rows would
+        not fit keeps the last rows that fit if it writes a CSV, else is refused before it
+        starts (LimitError, with the estimate).
+    on_hang: called from a timer thread if the run is stuck in one FMU call well past
+        `timeout` (see guard.py).
+    hold: 'zoh' (default), 'foh' or 'soh' on every continuous-to-continuous connection, or
+        {destination 'comp.input' or '*': hold} (see holds.py; the plan allows the step
+        the hold keeps accurate).
+    error_control: {destination 'comp.input': tolerance (number in the input's unit, or
+        text with a unit)} of continuous-to-continuous connections: the master chooses the
+        continuous blocks' step (adaptive.py), from a quarter of the negotiated base step up
+        to the output interval, within the sample grid; None: fixed steps.
+    observe_steps: with error_control, f(event, tick, {component: Instance}) called with
+        'saved' before each step and 'restored' after a rejected step was undone.
+
+    Made, it is checked: an unknown algorithm is UnknownReferenceError, a numeric option
+    that is not a number or out of range OptionError (naming its command-line flag).
+    """
+    stop_time: object = None
+    inputs: object = None
+    step: object = None
+    algorithm: str = "gauss-seidel"
+    output_interval: object = 0.01
+    csv: object = None
+    record: object = None
+    coupling_tolerance: object = 0.2
+    check_step: object = None
+    real_time: object = None
+    uniform: bool = False
+    progress: object = False
+    start_time: object = None
+    input_file: object = None
+    timing: bool = False
+    keep: object = None
+    timeout: object = None
+    max_memory: object = None
+    on_hang: object = None
+    hold: object = None
+    error_control: object = None
+    observe_steps: object = None
+
+    def __post_init__(self):
+        if self.algorithm not in ALGORITHMS:
+            raise UnknownReferenceError(f"algorithm '{self.algorithm}': choose one of "
+                                        f"{', '.join(ALGORITHMS)}")
+        for name, (low, low_ok, high) in _RANGES.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            flag = "--" + name.replace("_", "-")
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise OptionError(f"{flag} {value!r}: not a number") from None
+            if x != x:
+                raise OptionError(f"{flag} {value!r}: not a number")
+            if x < low or (x == low and not low_ok) or x > high:
+                raise OptionError(f"{flag} {value!r}: must be {'>=' if low_ok else '>'} {low:g}"
+                                  + ("" if high == math.inf else f" and <= {high:g}"))
+
+
+def _bytes(n):
+    return f"{n / (1 << 30):.3g} GiB" if n >= 1 << 30 else f"{n / (1 << 20):.3g} MiB"
+
+
+def _run_length(system, o, plan):
+    """(start s, stop s, ticks) of the run: a whole number of base steps."""
+    start = o.start_time if o.start_time is not None else (system.spec.start_time or 0.0)
+    start_f = steps.to_fraction(start, "start time")
+    start = float(start_f)
+    stop = o.stop_time if o.stop_time is not None else system.spec.stop_time
+    if stop is None:
+        raise StepError("no stop time: give --stop-time (the SSD has no DefaultExperiment stopTime)")
+    span = steps.to_fraction(stop, "stop time") - start_f
+    stop = float(stop)
+    if span <= 0:
+        raise StepError(f"stop time {stop} s is not after the start time {start} s")
+    n_float = span / plan.base
+    if n_float.denominator != 1:
+        raise StepError(f"the run length {float(span)} s is not a whole number of base steps "
+                        f"({steps.fmt_time(plan.base)})")
+    return start, stop, int(n_float)
+
+
+def _inputs(o):
+    """The run's stimuli: `inputs`, and a stimulus per column of `input_file` not given."""
+    inputs = dict(o.inputs or {})
+    if o.input_file:
+        names, _, _ = read_csv_columns(o.input_file)
+        for col in names[1:]:
+            if col not in inputs:
+                inputs[col] = f"csv:{o.input_file}:{col}"
+    return inputs
+
+
+def _links(system, plan, stimuli, extra):
+    """The run's links: the system's and those of stimulated component inputs, each with its
+    hold; Real links first (the compiled schedule and its monitor index them 0..n-1)."""
+    links = list(system.links)
+    for key, comp, var in extra:
+        links.append(Link(len(links), f"{key} -> {comp}.{var}", None, key, comp, var))
+    # system-input links without a stimulus keep the FMU start values
+    links = [l for l in links if l.src is not None or l.src_var in stimuli]
+    links = [dataclasses.replace(l, hold=plan.holds.get(l.index, 0) if l.src is not None else 0)
+             for l in links]
+    links = sorted(links, key=lambda l: l.type != "Real")
+    return [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
+
+
+def _row_capacity(o, n_rows, row_dt, n_columns, notes):
+    """Rows kept in memory (None: all), within the memory budget (LimitError if the rows
+    would not fit and no CSV gets them)."""
+    capacity = None
+    if o.keep is not None and o.keep / row_dt + 2 < n_rows:     # a ring of the last `keep` s
+        capacity = int(math.ceil(o.keep / row_dt)) + 2
+    budget = MAX_MEMORY if o.max_memory is None else o.max_memory
+    row_bytes = 8 * (n_columns + 1)
+    if (capacity or n_rows) * row_bytes > budget:
+        fits = max(2, int(budget // row_bytes))
+        if not o.csv:
+            raise LimitError(
+                f"the run would keep {n_rows} rows x {n_columns + 1} columns "
+                f"({_bytes(n_rows * row_bytes)}) in memory, above the limit of "
+                f"{_bytes(budget)}: write the rows to a file (--csv; memory then keeps the "
+                f"last {fits * row_dt:g} s), give --keep S, or a longer --output-interval")
+        capacity = fits
+        notes.append(f"only the last {fits * row_dt:g} s of rows are kept in memory (the "
+                     f"memory limit is {_bytes(budget)}); {o.csv} has every row")
+    return capacity
+
+
+def coupling_classes(system, links):
+    """(destination kind, unit, checked) of each Real link, for the coupling monitor.
+
+    Only a hold between two continuous blocks approximates: a sampled or memoryless source is
+    piecewise constant on its own schedule and a sampled destination reads its input at the
+    instant, so there the hold is the model, not an error (reported, not checked)."""
+    out = []
+    for l in links:
+        if l.type != "Real":
+            continue
+        kind = system.constraints[l.dst][0]
+        src_kind = system.constraints[l.src][0] if l.src is not None else "stimulus"
+        unit = system.infos[l.dst].variables[l.dst_var].unit or ""
+        out.append((kind, unit, kind in ("continuous", "none") and src_kind in ("continuous", "none")))
+    return out
+
+
+def execute(system, o):
+    """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
+    mid-way raises with the partial Result attached (error.result)."""
+    if o.algorithm == "gauss-seidel" and system.algebraic_loop:
+        raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
+                                 + system.algebraic_loop
+                                 + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
+    plan = system.plan(o.step, o.uniform, o.hold)
+    if o.error_control:
+        if o.real_time or o.check_step or o.uniform:
+            raise UnsupportedError("error_control: not with real-time pacing, --check-step or "
+                                   "--uniform")
+        # ticks from the zero-order plan: a higher-order hold's larger step is no floor
+        plan = system.tick_plan(plan, system.plan(o.step, o.uniform).base)
+    start, stop, n_ticks = _run_length(system, o, plan)
+    every = max(1, min(n_ticks, round(o.output_interval / float(plan.base)))) \
+        if o.output_interval else 1
+    notes = []
+    if o.output_interval and abs(every * float(plan.base) - o.output_interval) > 1e-12:
+        notes.append(f"output interval {o.output_interval} s rounded to "
+                     f"{every * float(plan.base):g} s (a whole number of base steps)")
+    columns = system.columns(o.record)
+    inputs = _inputs(o)
+    stimuli, extra = system.stimuli(inputs, start, plan.base)
+    links = _links(system, plan, stimuli, extra)
+    parameters = system.step_parameters(plan)
+
+    n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
+    capacity = _row_capacity(o, n_rows, every * float(plan.base), len(columns), notes)
+    rows_kept = RowBuffer(len(columns), capacity)
+    units = {c: system.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
+    sinks = [rows_kept]
+    if o.csv:
+        sinks.append(CsvRecorder(o.csv, columns, units))
+    if o.progress:
+        sinks.append(Progress(ProgressBar(start, stop, simulated_time(start),
+                                          enabled=None if o.progress is True else bool(o.progress))))
+    recording = Recording(columns, every, sinks)
+    classes = coupling_classes(system, links)
+    observers = [recording, CouplingMonitor(classes)]
+    if o.timing:
+        observers.append(Timing())
+    if o.real_time:
+        observers.append(Pacing(o.real_time))
+
+    result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, o.algorithm, start,
+                    stop, aliases=dict(system.output_aliases), csv_path=o.csv,
+                    coupling_tolerance=o.coupling_tolerance)
+    result.units = dict(units)
+    for name, (comp, var, f, off, unit) in system.system_outputs.items():
+        result.units[name] = unit
+    result.warnings += system.load_notes + notes
+    instances = {}
+    wall0 = time.perf_counter()
+    engine = None
+    guard = RunGuard(o.timeout, o.on_hang)
+    try:
+        guard.__enter__()
+        for n in system.components:
+            guard.check(start)
+            instances[n] = Instance(system.infos[n], n)
+            instances[n].setup(start, stop, parameters[n])
+        extra_out = [(c, v) for c, v, _, _, _ in system.system_outputs.values()]
+        engine = Engine(instances, EngineConfig(system.order, plan, links, system.feedthrough,
+                                                o.algorithm, start, n_ticks, stimuli, extra_out),
+                        observers)
+        engine.initialize()
+        if o.check_step:
+            result.step_check = _check_step(system, engine, recording, plan, start, every,
+                                            columns, inputs, float(o.check_step), classes)
+            engine.reset_inputs()
+        engine.poll = guard.check
+        guard.check(start)
+        wall0 = time.perf_counter()
+        controller = _step_controller(system, engine, recording, plan, links, o.error_control,
+                                      every) if o.error_control else None
+        if controller is not None and o.observe_steps is not None:
+            controller.observe = lambda ev, k, names: o.observe_steps(
+                ev, k, {n: instances[n] for n in names})
+        try:
+            if controller is None:
+                engine.run()
+            else:
+                result.step_stats = controller.run()
+        except SimulationEnded as end:
+            result.warnings.append(f"{end.component} ended the simulation at "
+                                   f"t={end.time:.6g} s (fmi2Terminated)")
+            result.ended_by = end.component
+        result.complete = True
+    except OrchestratorError as exc:
+        exc.result = result
+        raise
+    except KeyboardInterrupt:
+        result.warnings.append("interrupted")
+        raise
+    finally:
+        guard.__exit__(None, None, None)
+        result.wall_time = time.perf_counter() - wall0
+        for sink in sinks:                    # the kept rows; the CSV and the bar closed
+            sink.end(result)
+        for n, inst in instances.items():
+            result.messages[n] = list(inst.messages)
+            inst.close()
+        for n, msgs in result.messages.items():
+            for status, m in msgs:
+                if status == "warning":
+                    result.warnings.append(f"{n}: {m}")
+        if engine is not None:                # coupling, FMU time, pacing (and their warnings)
+            for obs in observers:
+                obs.end(result)
+    return result
+
+
+def _step_controller(system, engine, recording, plan, links, error_control, every):
+    """The adaptive.StepController for `error_control` {destination: tolerance}."""
+    from .adaptive import StepController
+    by_dst = {f"{l.dst}.{l.dst_var}": l for l in links}
+    tolerances = {}
+    conv = system.converter()
+    for dst, tol in error_control.items():
+        l = by_dst.get(dst)
+        if l is None:
+            raise UnknownReferenceError(f"--error-control {dst}: no connection into '{dst}' "
+                                        f"(connected inputs: {', '.join(by_dst)})")
+        if l.src is None or system.hold_eligible(l) is not None:
+            raise MismatchError(f"--error-control {dst}: connection {l.label} is not between "
+                                "two continuous blocks (its hold is exact)")
+        v = system.infos[l.dst].variables[l.dst_var]
+        value = tol if isinstance(tol, (int, float)) else conv.quantity(
+            str(tol), system.unit(l.dst, v.unit), f"--error-control {dst}={tol}")
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise StimulusError(f"--error-control {dst}={tol}: the tolerance must be a "
+                                "positive finite number")
+        tolerances[l.index] = float(value)
+    if any(l.hold > 1 for l in links):
+        raise UnsupportedError("error_control: soh is not supported with a variable step "
+                               "(use zoh or foh)")
+    frames = [b.factor for b in plan.blocks.values() if b.kind != "continuous"]
+    frame = math.lcm(*frames) if frames else engine.n_ticks or 1
+    boundary = math.gcd(frame, every)
+    variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
+    return StepController(engine, recording, variable, tolerances, frame, boundary, min_ticks=1,
+                          first_ticks=system.TICKS_PER_BASE)
+
+
+def _check_step(system, engine, recording, plan, start, every, columns, inputs, window, classes):
+    """Step-doubling: run `window` s at the plan and at half its steps from the same saved
+    state; the estimated error of the chosen step is 2*|y_h - y_h/2| (first-order coupling)."""
+    if not all(inst.info.can_get_set_state for inst in engine.instances.values()):
+        raise UnsupportedError("--check-step needs FMUs that can get and set their state")
+    L = plan.hyperperiod
+    n_w = max(L, int(round(window / float(plan.base))) // L * L)
+    n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
+    half = steps.halve(plan)
+    stim2, _ = system.stimuli(inputs, start, half.base)
+    rows_a, rows_b = RowList(), RowList()
+    saved_sinks = recording.sinks
+    snap = engine.snapshot()
+    try:
+        recording.sinks = [rows_a]            # the check's rows go to neither CSV nor Result
+        engine.run(0, n_w)
+        engine.restore(snap)
+        # the half-step run: recorded and monitored (a non-finite value still stops it), not paced
+        eng2 = Engine(engine.instances, dataclasses.replace(
+            engine.config, plan=half, n_ticks=2 * n_w, stimuli=stim2),
+            [Recording(columns, 2 * every, [rows_b]), CouplingMonitor(classes)])
+        eng2.load_buffers(*snap[1])
+        eng2.run(0, 2 * n_w)
+        engine.restore(snap, free=True)
+    finally:
+        recording.sinks = saved_sinks
+    a = np.array([r for _, _, r in rows_a.rows])
+    b = np.array([r for _, _, r in rows_b.rows])
+    m = min(len(a), len(b))
+    diff = np.abs(a[:m] - b[:m]).max(axis=0) if m else np.zeros(len(columns))
+    span = np.ptp(b[:m], axis=0) if m else np.zeros(len(columns))
+    return {"window": n_w * float(plan.base), "step": float(plan.base),
+            "half_step": float(half.base),
+            "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
+            "range": {c: float(s) for c, s in zip(columns, span)}}
