@@ -211,3 +211,39 @@ def test_keep_bounds_the_rows_in_memory_and_they_equal_the_full_run():
     assert np.array_equal(tail.time, full.time[-n:])
     assert np.array_equal(tail.data, full.data[-n:])
     assert tail.time[0] <= 3.0 - 0.5
+
+
+def test_observers_decide_what_the_compiled_loop_runs(system):
+    # The Engine alone only steps and exchanges; recording and timing exist in its generated
+    # loop only when their observers are attached, and then do their job.
+    import dataclasses
+    from antenna_servo.fmi.instance import Instance
+    from antenna_servo.orchestrator.algorithm import Engine, EngineConfig
+    from antenna_servo.orchestrator.execution import RunOptions
+    from antenna_servo.orchestrator.observers import Recording, RowList, Timing
+    plan = system.plan()
+    insts = {n: Instance(system.infos[n], n) for n in system.components}
+    try:
+        for n, inst in insts.items():
+            inst.setup(0.0, 0.1, system.parameters[n])
+        # no stimulus: the links between components only, numbered 0..n-1 as the Engine wants
+        links = [dataclasses.replace(l, index=i)
+                 for i, l in enumerate(l for l in system.links if l.src is not None)]
+        config = EngineConfig(system.order, plan, links, system.feedthrough, "gauss-seidel",
+                              0.0, 100, {})
+        bare = Engine(insts, config).source()
+        assert "record(" not in bare and "clock()" not in bare and "MX[" not in bare
+        rows, timing = RowList(), Timing()
+        engine = Engine(insts, config, [Recording(["motor.pressure"], 10, [rows]), timing])
+        assert "if k % RE == 0: record(k, t)" in engine.source() and "clock()" in engine.source()
+        engine.initialize()
+        engine.run()
+        assert [k for k, _, _ in rows.rows] == list(range(0, 101, 10))   # every 10 ticks and t_end
+        assert timing.total[0] > 0.0
+    finally:
+        for inst in insts.values():
+            inst.close()
+    with pytest.raises(errors.OptionError, match="--keep"):
+        RunOptions(keep=-1.0)
+    with pytest.raises(errors.UnknownReferenceError, match="algorithm 'euler'"):
+        RunOptions(algorithm="euler")

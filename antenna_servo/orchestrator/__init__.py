@@ -6,7 +6,8 @@ Python API (the command line, `python -m antenna_servo.orchestrator`, is a thin 
     system.plan(step=None)                 # the negotiated schedule
     result = system.run(stop_time, inputs=..., algorithm="gauss-seidel", csv=...)
 
-See system.py for the arguments, docs/orchestrator.md for the conventions.
+See execution.RunOptions for the run's arguments, system.py for loading, docs/orchestrator.md for
+the conventions.
 """
 from .errors import OrchestratorError
 from .results import Result

@@ -320,6 +320,7 @@ def _write_sidecars(system, result, args, inputs, status="complete", message="")
 
 
 def cmd_run(args, out):
+    from .execution import RunOptions, execute
     system = _load(args)
     inputs = {}
     for spec in args.input:
@@ -344,7 +345,7 @@ def cmd_run(args, out):
 
     max_memory = None if args.max_memory is None else args.max_memory * (1 << 20)
     try:
-        result = system.run(stop_time=args.stop_time, start_time=args.start_time, inputs=inputs,
+        options = RunOptions(stop_time=args.stop_time, start_time=args.start_time, inputs=inputs,
                              input_file=args.input_file, step=args.step, uniform=args.uniform,
                              algorithm=args.algorithm, output_interval=args.output_interval,
                              csv=args.csv, record=args.record or None,
@@ -354,6 +355,7 @@ def cmd_run(args, out):
                              on_hang=on_hang, hold=_hold(args),
                              error_control=dict(_key_value(e, "--error-control")
                                                 for e in args.error_control) or None)
+        result = execute(system, options)
     except OrchestratorError as exc:
         if exc.result is not None:
             _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
