@@ -211,6 +211,29 @@ def coupling_classes(system, links):
     return out
 
 
+def _sinks(o, columns, units, capacity, start, stop):
+    """The observers of the recorded rows: the kept rows, the CSV, the progress bar."""
+    sinks = [RowBuffer(len(columns), capacity)]
+    if o.csv:
+        sinks.append(CsvRecorder(o.csv, columns, units))
+    if o.progress:
+        sinks.append(Progress(ProgressBar(start, stop, simulated_time(start),
+                                          enabled=None if o.progress is True else bool(o.progress))))
+    return sinks
+
+
+def _new_result(system, o, plan, columns, units, start, stop, notes):
+    """The Result before the run: what it will record, in which units, and the notes so far."""
+    result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, o.algorithm, start,
+                    stop, aliases=dict(system.output_aliases), csv_path=o.csv,
+                    coupling_tolerance=o.coupling_tolerance)
+    result.units = dict(units)
+    for name, (comp, var, f, off, unit) in system.system_outputs.items():
+        result.units[name] = unit
+    result.warnings += system.load_notes + notes
+    return result
+
+
 def execute(system, o):
     """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
     mid-way raises with the partial Result attached (error.result)."""
@@ -240,14 +263,8 @@ def execute(system, o):
 
     n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
     capacity = _row_capacity(o, n_rows, every * float(plan.base), len(columns), notes)
-    rows_kept = RowBuffer(len(columns), capacity)
     units = {c: system.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
-    sinks = [rows_kept]
-    if o.csv:
-        sinks.append(CsvRecorder(o.csv, columns, units))
-    if o.progress:
-        sinks.append(Progress(ProgressBar(start, stop, simulated_time(start),
-                                          enabled=None if o.progress is True else bool(o.progress))))
+    sinks = _sinks(o, columns, units, capacity, start, stop)
     recording = Recording(columns, every, sinks)
     classes = coupling_classes(system, links)
     observers = [recording, CouplingMonitor(classes)]
@@ -255,14 +272,7 @@ def execute(system, o):
         observers.append(Timing())
     if o.real_time:
         observers.append(Pacing(o.real_time))
-
-    result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, o.algorithm, start,
-                    stop, aliases=dict(system.output_aliases), csv_path=o.csv,
-                    coupling_tolerance=o.coupling_tolerance)
-    result.units = dict(units)
-    for name, (comp, var, f, off, unit) in system.system_outputs.items():
-        result.units[name] = unit
-    result.warnings += system.load_notes + notes
+    result = _new_result(system, o, plan, columns, units, start, stop, notes)
     instances = {}
     wall0 = time.perf_counter()
     engine = None
