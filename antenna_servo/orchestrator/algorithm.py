@@ -256,7 +256,7 @@ class Engine:
     def _loop_source(self, name, tail):
         pats, _ = self._patterns()
         t_expr = "(k * NUM) / DEN" if self.start == 0.0 else "T0 + (k * NUM) / DEN"
-        code = [f"def {name}(k0, k1):"] + self._monitor_prologue("    ") + [
+        code = [f"def {name}(k0, k1):"] + self._prologue("    ") + [
                 "    try:",
                 "      for k in range(k0, k1):",
                 f"        t = {t_expr}",
@@ -273,11 +273,11 @@ class Engine:
             body += self._step_code(due, ind, tail)
             code += body
         code += self._fragment("tick", "        ")
-        code += ["    finally:"] + self._monitor_epilogue("        ")
+        code += ["    finally:"] + self._epilogue("        ")
         code.append("    return k1")
         return "\n".join(code)
 
-    def _monitor_prologue(self, ind):
+    def _prologue(self, ind):
         """Lines that load the state kept between calls into fast locals (once per call of a
         generated function, not per tick)."""
         consts = [ind + f"S{i} = SS[{i}]" for i in range(len(self.stim_names))]
@@ -287,7 +287,7 @@ class Engine:
         consts += [ind + f"u{l.index} = U[{l.index}]" for l in self.links]
         return consts + self._fragment("prologue", ind)
 
-    def _monitor_epilogue(self, ind):
+    def _epilogue(self, ind):
         """Lines that store the fast locals back (in the `finally` of a generated function)."""
         hist = [ind + f"Q[{l.index}] = q{l.index}; QR[{l.index}] = r{l.index}" for l in self.links if l.hold]
         return (hist + [ind + f"U[{l.index}] = u{l.index}" for l in self.links]
@@ -296,10 +296,10 @@ class Engine:
     def _final_source(self):
         ind = "    "
         code = ["def final(k):", f"    t = {'(k * NUM) / DEN' if self.start == 0.0 else 'T0 + (k * NUM) / DEN'}"]
-        code += self._monitor_prologue(ind)
+        code += self._prologue(ind)
         # the last row shows the inputs at t_end under either algorithm (Jacobi too)
         code += self._comm_code(frozenset(self.names), ind)
-        code += self._monitor_epilogue(ind)
+        code += self._epilogue(ind)
         code += self._fragment("final", ind)
         return "\n".join(code)
 
@@ -307,7 +307,7 @@ class Engine:
         """One Gauss-Seidel sweep over all components at tick k (no monitor effect wanted:
         the caller resets it)."""
         ind = "    "
-        code = ["def sweep(k):", "    t = T0 + (k * NUM) / DEN"] + self._monitor_prologue(ind)
+        code = ["def sweep(k):", "    t = T0 + (k * NUM) / DEN"] + self._prologue(ind)
         for c in self.order:
             code += self._transfer_code(c, ind)
             if self.typed_in[c]:
@@ -315,7 +315,7 @@ class Engine:
             code += self._set_code(c, ind)
             if self.out_vars[c]:
                 code += self._get_code(c, ind)
-        code += self._monitor_epilogue(ind)
+        code += self._epilogue(ind)
         code.append("    return 0")
         return "\n".join(code)
 
@@ -330,13 +330,13 @@ class Engine:
         out = []
         for name, due in (("afull", frozenset(self.names)), ("apart", variable)):
             ind = "        "
-            code = [f"def {name}(k, hm, c, rec):"] + self._monitor_prologue("    ") + [
+            code = [f"def {name}(k, hm, c, rec):"] + self._prologue("    ") + [
                 "    try:", "        if True:", f"            t = {t_expr}", "            ct = dbl(t)"]
             ind = "            "
             code += self._comm_code(due, ind, foh="c")
             code += [ind + x for x in point]
             code += self._step_code(due, ind, False, variable)
-            code += ["    finally:"] + self._monitor_epilogue("        ") + ["    return 0"]
+            code += ["    finally:"] + self._epilogue("        ") + ["    return 0"]
             out.append("\n".join(code))
         return "\n\n".join(out)
 
