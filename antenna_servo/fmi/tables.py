@@ -6,10 +6,8 @@ reads a table of "SSD connector" = "FMU variable" names (JSON or TOML) for a blo
 are named differently.  Errors name the file, row and column (exit codes: errors.py).
 """
 import csv
-import json
 import math
 import re
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +75,8 @@ def read_csv_columns(path):
 
 def read_port_map(path):
     """{SSD connector: FMU variable} from a JSON or TOML file of "old" = "new" pairs."""
+    import json        # here, not at the top: loading a system should not pay for them
+    import tomllib
     path = Path(path)
     if not path.is_file():
         raise FileMissingError(f"{path}: file not found (--port-map)")

@@ -6,9 +6,7 @@ The sidecar of `out.csv` is `out.json`: the package and its SHA-256, the paramet
 overrides and swaps, the stimuli, the step plan, the algorithm, start and stop time, whether
 the run completed (or why not), and the versions of Python, numpy, fmpy and this project.
 """
-import hashlib
 import json
-import platform
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -109,6 +107,7 @@ def _sha256(path):
     p = Path(path)
     if p.is_dir():
         p = p / "SystemStructure.ssd"
+    import hashlib     # imported where used: the Result is imported by every run, these not
     h = hashlib.sha256()
     try:
         with open(p, "rb") as f:
@@ -121,6 +120,7 @@ def _sha256(path):
 
 def metadata(system, result, inputs=None, status="complete", message=""):
     """The sidecar's content for `result` of `system` (a dict of JSON types)."""
+    import platform
     import fmpy
     import numpy
     plan = result.plan
