@@ -445,7 +445,7 @@ def elevation_section(out, fig_dir):
     from . import elevation
     ref, lam, ok = elevation.eigen_check()
     m = linear_model.margins(linear_model.SPEC_EL)
-    lines = ["## 6. Elevation axis", "",
+    lines = ["## 7. Elevation axis", "",
              "Parameter set `el`: Table 1 EL values, the amplifier from the appendix formulas "
              "for EL (tachometer pole 1163 rad/s, compensation 7.770(s+5)(s+4.47)/((s+0.238)"
              "(s+84.01)), driver 1217/(s+303)), the AZ friction and PID equivalent.", "",
@@ -536,7 +536,7 @@ def named_cases_section(out, fig_dir):
             "dss14": named_cases.run("dss14"),
             "dss14, f = 0.5": named_cases.run("dss14", reference=False,
                                               overrides=named_cases.split_overrides(0.5))}
-    lines = ["## 7. The report's configurations: `fig9` and `dss14`", "",
+    lines = ["## 8. The report's configurations: `fig9` and `dss14`", "",
              "3-count AZ step, 40 s, metrics over 15-40 s; co-simulation at 1 ms (reference at "
              "0.1 ms where it has the model). `fig9`: the report's Fig. 9 run, PID equivalent, "
              "linear amplifier (limiters and current clamp out of reach), linear valve. `dss14`: "
