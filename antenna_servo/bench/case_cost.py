@@ -15,11 +15,10 @@ schedule loop, its links and monitor, recording, and fmpy's ctypes calls.
         [--stock-ssp build/antenna_servo_stock.ssp] [--short 1] [--long 3]
 """
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
-from antenna_servo.bench.fmu_step_cost import instructions
+from antenna_servo.bench.fmu_step_cost import callgrind_available, instructions
 
 CASE = """
 from antenna_servo.servo import system as servo_system
@@ -55,7 +54,7 @@ def main(argv=None):
     p.add_argument("--short", type=float, default=1.0, help="simulated s of the shorter run")
     p.add_argument("--long", type=float, default=3.0, help="simulated s of the longer run")
     args = p.parse_args(argv)
-    if shutil.which("valgrind") is None or not Path("/usr/include/valgrind/callgrind.h").is_file():
+    if not callgrind_available():
         print("  not run: valgrind (with its headers) is not installed")
         return 0
     print(f"AZ case, instructions per simulated ms (callgrind; the {args.long:g} s run less the "

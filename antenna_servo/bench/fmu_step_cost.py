@@ -157,6 +157,12 @@ def run(code, timeout=900):
     raise RuntimeError((proc.stderr.strip().splitlines() or [f"exit {proc.returncode}"])[-1])
 
 
+def callgrind_available():
+    """valgrind and its headers (the marks library includes valgrind/callgrind.h) are installed."""
+    return shutil.which("valgrind") is not None and \
+        Path("/usr/include/valgrind/callgrind.h").is_file()
+
+
 def marks_library(folder):
     """Compile bench/callgrind_marks.c into folder; its path."""
     lib = Path(folder) / "libcallgrind_marks.so"
@@ -207,8 +213,7 @@ def main(argv=None):
     parser.add_argument("--callgrind-steps", type=int, default=2000)
     parser.add_argument("--no-callgrind", action="store_true")
     args = parser.parse_args(argv)
-    use_cg = not args.no_callgrind and shutil.which("valgrind") is not None and \
-        Path("/usr/include/valgrind/callgrind.h").is_file()
+    use_cg = not args.no_callgrind and callgrind_available()
     cases = (("physics", PHYSICS_CASE, args.fmus), ("native", FMI_CASE, args.fmus),
              ("stock", FMI_CASE, args.stock))
     print(f"Per-block step (set inputs + doStep {H * 1e3:g} ms + get outputs): wall time best of "

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..orchestrator.execution import ALGORITHMS
 from .figures import METRICS, DEFAULT_FIGURES
 
 SUFFIXES = {".toml": "toml", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}
@@ -44,7 +45,6 @@ DISTRIBUTIONS = {
     "lognormal": ({"median", "sigma"}, set()),
     "choice": ({"values"}, {"weights"}),
 }
-ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 class StudyError(Exception):
