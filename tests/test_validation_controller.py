@@ -1,4 +1,6 @@
 """Controller design: the gains file, the paper's A, B, C, D mapping, and the law in the FMU."""
+import json
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,27 @@ def test_the_design_script_writes_the_gains_file_only_when_asked(tmp_path, monke
     assert controller_design.main(["--write"]) == 0
     assert controller_design.load_gains(target)["sample_period"] == 0.05
     assert controller_design.main([]) == 0 and "holds this design" in capsys.readouterr().out
+
+
+def test_the_gains_file_check_compares_numbers_not_their_text(tmp_path):
+    """Last-digit differences (another CPU's LAPACK) still match; a real change does not."""
+    data = controller_design.design()
+    text = controller_design.gains_text(data)
+    path = tmp_path / "g.json"
+    perturbed = json.loads(text)
+    perturbed["state_space"]["K"][0][0] *= 1 + 4e-14
+    perturbed["state_space"]["N"] *= 1 - 2e-14
+    path.write_text(json.dumps(perturbed, indent=2))          # other digits, other layout
+    assert controller_design.gains_file_matches(data, path)
+    perturbed["state_space"]["K"][0][0] *= 1 + 1e-6
+    path.write_text(json.dumps(perturbed))
+    assert not controller_design.gains_file_matches(data, path)
+    perturbed = json.loads(text)
+    perturbed["state_space"]["mode"] = 2
+    path.write_text(json.dumps(perturbed))
+    assert not controller_design.gains_file_matches(data, path)
+    path.write_text("{not json")
+    assert not controller_design.gains_file_matches(data, path)
 
 
 def test_gains_file_is_what_the_design_script_produces(tmp_path):

@@ -174,10 +174,35 @@ def load_gains(path=GAINS_FILE):
     return json.loads(Path(path).read_text())
 
 
+# The design is recomputed on every machine: LAPACK's kernels differ in the last digits from one
+# CPU to another (measured 7.5e-14 relative between two), so numbers compare within this.
+DESIGN_RTOL = 1e-9
+
+
+def same_design(a, b, rtol=DESIGN_RTOL):
+    """Whether two designs (JSON trees) have the same structure, the same texts and numbers
+    within rtol of each other (relative to the larger, and to 1e-3 near zero)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(
+            same_design(a[k], b[k], rtol) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(
+            same_design(x, y, rtol) for x, y in zip(a, b))
+    if isinstance(a, bool) or not isinstance(a, (int, float)):
+        return a == b
+    return (isinstance(b, (int, float)) and not isinstance(b, bool)
+            and abs(a - b) <= rtol * max(abs(a), abs(b), 1e-3))
+
+
 def gains_file_matches(data, path=GAINS_FILE):
-    """Whether the gains file holds exactly the design `data` (False if it is missing)."""
+    """Whether the gains file holds the design `data` to DESIGN_RTOL (False if it is missing
+    or unreadable)."""
     path = Path(path)
-    return path.is_file() and path.read_text() == gains_text(data)
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return same_design(json.loads(gains_text(data)), stored)
 
 
 def main(argv=None, prog=None):

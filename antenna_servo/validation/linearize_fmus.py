@@ -15,10 +15,20 @@ Richardson extrapolation over h, h/2, h/4, ... removes it.
 Linearization conditions set in the FMU states: motor sliding with zero
 friction, the step taken between friction samples (t = 1 ms), the limiter in
 its linear regime (perturbations far below its 7.5 mV slewing threshold).
+
+A second, well-conditioned route to the same continuous system (`continuous_system`): each
+block advances its linear part with the exact zero-order-hold discretization, so one block's
+one-step map with its inputs held, [[Phi_i, Gamma_i], [0, I]], is exactly
+exp([[A_i, B_i], [0, 0]] h) and its log gives (A_i, B_i) with no step-size error at all; the
+outputs read at a set state give C_i (the continuous blocks do not feed through).  Closing the
+rate loop's connections on these gives the coupled FMUs' continuous (A, B) to round-off: no
+Richardson extrapolation, whose amplified round-off made the zeros depend on the CPU's SIMD
+kernels (3.3e-2 1/s on one CPU, 3.4e-3 on another).
 """
 import copy
 
 import numpy as np
+from scipy.linalg import logm
 
 from . import cases, physics
 from .cosim_loop import Block, case_parameters
@@ -26,12 +36,26 @@ from .linear_model import sort_eigenvalues
 
 RATE_LOOP = ("amplifier", "valve", "motor", "structure")
 T0_NS = 1_000_000          # linearize at t = 1 ms: between two 5 ms friction samples
+# Each block's slice of X, its inputs and its output, and the rate loop's connections
+# (input -> the block whose output feeds it); the inputs not listed are the loop's own:
+# the rate command V_RC [V] (input 0 of B) and the disturbance torque (held at 0).
+SLICES = {"amplifier": slice(0, 5), "valve": slice(5, 6), "motor": slice(6, 8)}
+INPUTS = {"amplifier": "a_in", "valve": "v_in", "motor": "m_in", "structure": "s_in"}
+OUTPUTS = {"amplifier": "a_out", "valve": "v_out", "motor": "m_out", "structure": "s_out"}
+CONNECTIONS = {("amplifier", 1): "motor", ("valve", 0): "amplifier", ("motor", 0): "valve",
+               ("motor", 1): "structure", ("structure", 0): "motor"}
+LOOP_INPUT = ("amplifier", 0)
 
 
 class RateLoopFmus:
     """The four rate-loop FMUs, with state access as one vector X (units of the blocks)."""
 
-    def __init__(self, case=None):
+    def __init__(self, case=None, perturb_ulps=0, seed=0):
+        """perturb_ulps: every state and output read from the FMUs is multiplied by
+        (1 + k eps), k uniform in +-perturb_ulps (the tests' check that a verdict does not hang
+        on the last bits of the FMUs' arithmetic)."""
+        self.perturb_ulps = perturb_ulps
+        self._rng = np.random.default_rng(seed)
         case = case or cases.limit_cycle_case(1.0, overrides=cases.NO_FRICTION)
         params = case_parameters(case)
         self.b = {k: Block(k, physics.BUILD_FMUS, f"lin_{k}") for k in RATE_LOOP}
@@ -44,6 +68,7 @@ class RateLoopFmus:
             raise RuntimeError(f"motor FMU state has changed its fields: {sorted(m)}")
         self.n_struct = len(self.template["structure"]["model"]["x"])
         self.n = 5 + 1 + 2 + self.n_struct
+        self.slices = dict(SLICES, structure=slice(8, self.n))
         v = {k: blk.vr for k, blk in self.b.items()}
         self.vr = {"a_in": [v["amplifier"]("rate_command_voltage"), v["amplifier"]("motor_rate")],
                    "a_out": [v["amplifier"]("valve_current")],
@@ -68,10 +93,60 @@ class RateLoopFmus:
         for k, blk in self.b.items():
             blk.set_state(st[k])
 
+    def _perturbed(self, values):
+        values = np.asarray(values, dtype=float)
+        if not self.perturb_ulps:
+            return values
+        k = self._rng.uniform(-self.perturb_ulps, self.perturb_ulps, values.shape)
+        return values * (1.0 + k * np.finfo(float).eps)
+
     def get_x(self):
         st = {k: blk.get_state() for k, blk in self.b.items()}
-        return np.concatenate([st["amplifier"]["model"]["z"], [st["valve"]["model"]["lagged"]],
-                               st["motor"]["model"]["x"], st["structure"]["model"]["x"]])
+        return self._perturbed(np.concatenate([
+            st["amplifier"]["model"]["z"], [st["valve"]["model"]["lagged"]],
+            st["motor"]["model"]["x"], st["structure"]["model"]["x"]]))
+
+    def block_matrices(self, block, h=1e-3, delta=1e-6):
+        """(A_i, B_i, C_i) of one block: log of its one-step map with held inputs over h [s]
+        (exact for a ZOH-discretized linear block, whatever h, as long as |Im(lambda)| h < pi),
+        C_i from the output at the set state.  Central differences of size delta in the
+        block's own units; the other blocks' states stay 0."""
+        blk, sl = self.b[block], self.slices[block]
+        vr_in, vr_out = self.vr[INPUTS[block]], self.vr[OUTPUTS[block]]
+        n, m = sl.stop - sl.start, len(vr_in)
+
+        def response(z):
+            x = np.zeros(self.n)
+            x[sl] = z[:n]
+            self.set_x(x)
+            y = self._perturbed(blk.fmu.getReal(vr_out))
+            blk.fmu.setReal(vr_in, list(z[n:]))
+            blk.fmu.doStep(T0_NS * 1e-9, h)
+            return self.get_x()[sl], y
+
+        aug, c = np.eye(n + m), np.zeros((len(vr_out), n))
+        for j in range(n + m):
+            z = np.zeros(n + m)
+            z[j] = delta
+            (xp, yp), (xm, ym) = response(z), response(-z)
+            aug[:n, j] = (xp - xm) / (2 * delta)
+            if j < n:
+                c[:, j] = (yp - ym) / (2 * delta)
+        ab = np.real(logm(aug)) / h
+        return ab[:n, :n], ab[:n, n:], c
+
+    def continuous_system(self, h=1e-3, delta=1e-6):
+        """(A, b) of the coupled rate loop, X' = A X + b V_RC, from the blocks' own exact maps
+        closed by the loop's connections (module docstring)."""
+        mats = {k: self.block_matrices(k, h, delta) for k in RATE_LOOP}
+        a, b = np.zeros((self.n, self.n)), np.zeros(self.n)
+        for k, (a_k, _, _) in mats.items():
+            a[self.slices[k], self.slices[k]] = a_k
+        for (k, j), source in CONNECTIONS.items():
+            a[self.slices[k], self.slices[source]] += np.outer(mats[k][1][:, j], mats[source][2][0])
+        k, j = LOOP_INPUT
+        b[self.slices[k]] = mats[k][1][:, j]
+        return a, b
 
     def step(self, h_ns, t_ns=T0_NS, v_rc=0.0, tach=None):
         """One Gauss-Seidel step of the rate loop (rate command v_rc [V]), as cosim_loop orders it.
@@ -188,10 +263,17 @@ def eigenvalues(h0=1e-4, levels=4, fmus=None):
     return lam, dict(zip(steps, raw))
 
 
-def agree(a, b, abs_tol=1e-3, rel_tol=1e-3, knee=100.0):
-    """The cross-check's "three decimal places": per eigenvalue, real and imaginary parts
-    each within abs_tol [1/s] where |lambda| < knee [1/s], within rel_tol * |lambda| above.
-    Returns a boolean array over the (matched) pairs."""
+def tolerance_ratios(a, b, abs_tol=1e-3, rel_tol=1e-3, knee=100.0):
+    """Per eigenvalue of a, the larger of its real and imaginary parts' differences from the
+    matched one of b, as a fraction of the cross-check's tolerance: abs_tol [1/s] where
+    |lambda| < knee [1/s], rel_tol * |lambda| above.  Below 1 agrees; how far below is the
+    verdict's margin."""
     a, b = np.asarray(a), _match(np.asarray(a), b)
     tol = np.where(np.abs(a) < knee, abs_tol, rel_tol * np.abs(a))
-    return (np.abs(a.real - b.real) <= tol) & (np.abs(a.imag - b.imag) <= tol)
+    return np.maximum(np.abs(a.real - b.real), np.abs(a.imag - b.imag)) / tol
+
+
+def agree(a, b, abs_tol=1e-3, rel_tol=1e-3, knee=100.0):
+    """The cross-check's "three decimal places" (tolerance_ratios <= 1), a boolean array over
+    the (matched) pairs."""
+    return tolerance_ratios(a, b, abs_tol, rel_tol, knee) <= 1.0

@@ -17,6 +17,16 @@ def _c(z):
     return f"{z.real:.6f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.6f}j"
 
 
+def _block_eigen_difference(ref):
+    from . import zeros
+    fmus = linearize_fmus.RateLoopFmus()
+    try:
+        a, _ = fmus.continuous_system()
+    finally:
+        fmus.close()
+    return zeros.largest_difference(ref, np.linalg.eigvals(a))
+
+
 def eigen_section(out):
     ref = linear_model.eigenvalues()
     lam, raw = linearize_fmus.eigenvalues()
@@ -42,7 +52,13 @@ def eigen_section(out):
                      f"{'yes' if g else 'NO'} |")
     lines += ["", f"All {len(ref)} agree: **{bool(ok.all())}**; largest absolute difference "
               f"{np.max(np.abs(ref - lam)):.1e} 1/s (the stricter 1e-3 absolute bound holds "
-              f"for every eigenvalue: {bool(np.all(np.abs(ref - lam) <= 1e-3))}).", ""]
+              f"for every eigenvalue: {bool(np.all(np.abs(ref - lam) <= 1e-3))}); the worst "
+              f"is {float(np.max(linearize_fmus.tolerance_ratios(ref, lam))):.3f} of its "
+              "tolerance (the Richardson tableau amplifies round-off: this figure moves "
+              "between 0.01 and 0.05 with the CPU's SIMD kernels).", "",
+              "The same continuous system assembled from each block's exact one-step map "
+              "(linearize_fmus.RateLoopFmus.continuous_system, the zeros' route below): largest "
+              f"eigenvalue difference {_block_eigen_difference(ref):.1e} x max(1, |lambda|).", ""]
     m = linear_model.margins()
     lines += ["### Rate-loop margins and bandwidth (analytic model)", "",
               f"- DC loop gain |L(0)| = {m['dc_loop_gain']:.2f} with the Fig. 3 amplifier (paper: "
@@ -146,44 +162,49 @@ def zeros_lines(out):
     """The report's second cross-check: rate-loop transfer-function zeros (validation/zeros.py)."""
     from . import zeros
     z = zeros.all_zeros()
+    raw = zeros.unbalanced_zeros()
     lines = ["### Rate-loop transfer-function zeros (the report's second cross-check)", "",
              "Input: rate command V_RC; outputs motor rate and encoder (axis) rate. *Analytic*: "
              "the model above, as assembled (structure in axis units: inertias ~1e8, stiffnesses "
              "~1e11, gear ratio 28730 in the couplings) and *scaled* (structural inertias, "
              "stiffnesses and damping divided by N^2, N = 1: referred to the motor shaft, as Hill "
-             "did). *FMUs*: continuous (A, B) of the coupled FMUs from the log of their augmented "
-             f"one-step map at h = {zeros.H0 * 1e3:g} ms and {zeros.LEVELS - 1} halvings, "
-             "Richardson-extrapolated; scaled by multiplying the structure's angles and rates by "
-             "N. Zeros: finite generalized eigenvalues of the Rosenbrock pencil (QZ).", ""]
+             "did). *FMUs*: continuous (A, B) of the coupled FMUs, each block's from the log of "
+             f"its own exact one-step map with held inputs (h = {zeros.H * 1e3:g} ms; no step-size "
+             "error, so no extrapolation), closed by the loop's connections; scaled by "
+             "multiplying the structure's angles and rates by N. Zeros: finite generalized "
+             "eigenvalues of the Rosenbrock pencil (QZ) after a diagonal balancing of the state. "
+             f"Agreement: the same count in band, each within {zeros.ZERO_TOL:g} x max(1, |z|).",
+             ""]
     out["zeros"] = {}
+    verdicts = []
     for output in zeros.OUTPUTS:
         ref = zeros.in_band(z["analytic", True][output])
         lines += [f"**{output.replace('_', ' ')}**: {len(ref)} zeros below "
                   f"{zeros.BAND:g} rad/s (analytic, scaled) and how far each variant's are:", "",
-                  "| variant | finite zeros (all) | below the band | largest difference in band [1/s] | "
-                  "outside the band |", "|---|---|---|---|---|"]
+                  "| variant | finite zeros (all) | below the band | largest difference in band, "
+                  "relative to max(1, abs(z)) | agree |", "|---|---|---|---|---|"]
         res = {}
         for key in (("analytic", True), ("analytic", False), ("fmus", True), ("fmus", False)):
             zz = z[key][output]
             band = zeros.in_band(zz)
-            diff = (float(np.max(np.abs(linearize_fmus._match(ref, band) - ref)))
-                    if len(band) == len(ref) else None)
-            far = zz[np.abs(zz) >= zeros.BAND]
+            diff = zeros.largest_difference(ref, band)
+            ok = bool(diff <= zeros.ZERO_TOL)
+            verdicts.append(ok)
             res[f"{key[0]}_{'scaled' if key[1] else 'unscaled'}"] = {
-                "zeros": zz, "in_band_difference": diff}
+                "zeros": zz, "in_band_difference": None if np.isinf(diff) else diff, "agree": ok}
             lines.append(f"| {key[0]}, {'scaled' if key[1] else 'not scaled'} | {len(zz)} | "
-                         f"{len(band)} | {'-' if diff is None else f'{diff:.1e}'} | "
-                         + (", ".join(f"{abs(x):.3g}" for x in far[::1]) or "none") + " |")
+                         f"{len(band)} | {'count differs' if np.isinf(diff) else f'{diff:.1e}'} | "
+                         f"{'yes' if ok else 'NO'} |")
         lines += ["", "Zeros (analytic, scaled): " + ", ".join(_c(x) for x in ref) + ".", ""]
         out["zeros"][output] = res
-    extra = {o: len(z["analytic", False][o]) - len(z["analytic", True][o]) for o in zeros.OUTPUTS}
-    lines += ["Without scaling, the analytic system gains " + ", ".join(
-                  f"{n} zeros ({o.replace('_', ' ')})" for o, n in extra.items()) +
-              " far outside the band, which the scaled one does not have (its in-band zeros "
-              "stay right): the conditioning problem Hill met, in a milder form. The FMU-derived systems carry spurious "
-              "zeros above the band from the extrapolation's residue (a high relative degree makes "
-              "the far zeros hinge on tiny Markov parameters). Inside the band both sources agree; "
-              "the zero at 0 is the position mode, which no rate sees.", ""]
+    extra = {o: len(raw[False][o]) - len(raw[True][o]) for o in zeros.OUTPUTS}
+    lines += [f"All variants agree: **{all(verdicts)}**.", "",
+              "Without balancing, the QZ of the unscaled analytic pencil returns " + ", ".join(
+                  f"{n} extra zeros ({o.replace('_', ' ')})" for o, n in extra.items()) +
+              " far outside the band, which the scaled one does not have: the conditioning "
+              "problem Hill met. His scaling by N^2 is a hand-made balancing; with the balancing "
+              "applied to every variant, none has spurious zeros. The zero at 0 is the position "
+              "mode, which no rate sees.", ""]
     return lines
 
 
