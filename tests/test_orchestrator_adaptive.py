@@ -73,7 +73,7 @@ def test_error_controlled_run_meets_its_tolerance_on_the_rate_loop(rate_loop):
     system = servo_system.load(rate_loop, parameters={"motor.coulomb_friction": 0.0,
                                                       "motor.static_friction": 0.0})
     fixed = system.run(stop_time=0.3, inputs={"rate_command_voltage": f"step:{V_STEP}@0"},
-                       output_interval=0.01)
+                       output_interval=0.01, hold="zoh")
     p, _ = linear_step_response(fixed.time)
     e_fixed = np.abs(fixed["motor.pressure"] - p).max()
     defect = {c.label.split(" -> ")[1]: c.max_defect for c in fixed.coupling if c.checked}
@@ -99,3 +99,19 @@ def test_error_control_refuses_what_it_cannot_control(ssp_file):
                              "--error-control", "motor.load_torque=0.1N.m")
     assert code == 0, err
     assert "error-controlled step:" in out and "rejected" in out and "smallest" in out
+
+
+def test_either_end_names_the_controlled_connection(ssp_file):
+    """The source output names the connection as well as the destination input does (same
+    run, bit for bit); an output that feeds two connections is refused, naming both."""
+    from antenna_servo.servo import system as servo_system
+    system = servo_system.load(ssp_file, parameter_set="az")
+    runs = [system.run(stop_time=0.2, inputs={"position_command": "step:3counts@0"},
+                       error_control={name: 0.005}, record=["valve.valve_current"])
+            for name in ("valve.valve_current", "amplifier.valve_current")]
+    np.testing.assert_array_equal(runs[0].data, runs[1].data)
+    assert runs[0].step_stats.taken == runs[1].step_stats.taken > 0
+    with pytest.raises(errors.UnknownReferenceError, match="feeds 2 connections") as e:
+        system.run(stop_time=0.1, error_control={"motor.motor_rate": 0.001})
+    assert "motor.motor_rate -> amplifier.motor_rate" in str(e.value)
+    assert "motor.motor_rate -> structure.motor_rate" in str(e.value)

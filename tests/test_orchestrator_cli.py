@@ -42,13 +42,23 @@ def test_help_for_the_program_and_each_subcommand():
 def test_plan_prints_each_block_constraint_and_step(ssp_file):
     code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az")
     assert code == 0, err
-    assert "base step 1 ms" in out
-    assert "controller  sampled, period 50 ms (sample_period)" in out and "50 ms  50" in out
-    assert "amplifier   continuous, step <= 1 ms (max_step)" in out
+    # the default: soh between the plant's blocks, which then step at 2.5 x their 1 ms
+    assert "base step 2.5 ms" in out
+    assert "controller  sampled, period 50 ms (sample_period)" in out
+    assert "50 ms      20  its sample period" in out
+    assert "amplifier   continuous, step <= 2.5 ms (max_step 1 ms x 2.5, soh)" in out
+    assert "valve.flow -> motor.flow: soh" in out
+    assert "structure.encoder_counts -> controller.encoder_counts: zoh (controller is sampled" in out
+    code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az", "--hold", "zoh")
+    assert code == 0, err
+    assert "base step 1 ms" in out and "amplifier   continuous, step <= 1 ms (max_step)" in out
+    code, out, err = run_cli("plan", ssp_file, "--step", "0.0005")
+    assert code == 0, err
+    assert "0.5 ms       1  the step asked for (--step)" in out
 
 
 def test_forced_step_refused_with_reason_and_exit_code(ssp_file):
-    code, out, err = run_cli("plan", ssp_file, "--step", "0.002")
+    code, out, err = run_cli("plan", ssp_file, "--step", "0.003")
     assert code == errors.StepError.exit_code
     assert err.strip().count("\n") == 0 and "exceeds amplifier's largest accurate step" in err
     assert "Traceback" not in err
@@ -60,7 +70,8 @@ def test_run_writes_csv_plot_and_summary(ssp_file, tmp_path):
                              "--input", "position_command=step:3counts@0", "--csv", csv, "--plot", png,
                              "--summary", "--quiet")
     assert code == 0, err
-    assert "step chosen: base 1 ms; controller 50 ms" in out and "real time" in out
+    assert "step chosen: base 2.5 ms; controller 50 ms" in out and "real time" in out
+    assert "amplifier 2.5 ms" in out and "holds: soh on 5 connections, zoh on" in out
     assert "pressure" in out and "peak-to-peak" in out and "encoder counts" in out
     assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
     header = csv.read_text().splitlines()[0].split(",")
@@ -68,7 +79,10 @@ def test_run_writes_csv_plot_and_summary(ssp_file, tmp_path):
     import json
     meta = json.loads(csv.with_suffix(".json").read_text())
     assert meta["parameter_set"] == "az" and meta["stimuli"] == {"position_command": ["step:3counts@0"]}
-    assert meta["status"] == "complete" and meta["plan"]["base_step_s"] == 0.001
+    assert meta["status"] == "complete" and meta["plan"]["base_step_s"] == 0.0025
+    assert meta["plan"]["blocks"]["motor"]["step_s"] == 0.0025
+    assert meta["plan"]["holds"]["valve.flow -> motor.flow"] == "soh"
+    assert meta["plan"]["holds"]["structure.encoder_counts -> controller.encoder_counts"] == "zoh"
     assert len(meta["package_sha256"]) == 64 and meta["columns"]["motor.pressure"] == "psi"
 
 

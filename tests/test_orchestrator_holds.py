@@ -52,13 +52,13 @@ def test_allowed_step_keeps_the_zero_order_error():
 def test_plan_shows_each_hold_and_its_step(ssp_file):
     code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az", "--hold", "foh")
     assert code == 0, err
-    ratio = holds.allowed_ratio(1)
-    assert f"foh  |H-1| ~ (wh)^2/3" in out and f"{ratio:.3g} x max_step" in out
-    # 6.26 ms allowed; the largest step dividing the 50 ms sample period below it
-    assert "base step 6.25 ms" in out
+    ratio, bound = holds.step_ratio(1), holds.allowed_ratio(1)
+    assert f"foh  |H-1| ~ (wh)^2/3" in out and f"{ratio:.3g} x max_step [{bound:.3g}]" in out
+    # 2.5 ms allowed (the measured ratio; the frequency criterion's 6.26 ms is shown beside it)
+    assert "base step 2.5 ms" in out and bound > ratio
     assert "valve.flow -> motor.flow: foh" in out
     assert "structure.encoder_counts -> controller.encoder_counts: zoh (controller is sampled" in out
-    code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az")
+    code, out, err = run_cli("plan", ssp_file, "--parameter-set", "az", "--hold", "zoh")
     assert code == 0 and "base step 1 ms" in out and "valve.flow -> motor.flow: zoh" in out
 
 
@@ -156,10 +156,10 @@ def test_foh_gives_the_midpoint_value_and_the_monitor_checks_what_was_used(ssp_f
     """With foh the valve gets u_k + (u_k - u_{k-1}) / 2 of the amplifier's current over each
     step, and the coupling defect is measured against that value (what the FMU used)."""
     system = servo_system.load(ssp_file, parameter_set="az")
-    h = holds.allowed_ratio(1) * 1e-3
+    h = holds.step_ratio(1) * 1e-3
     r = system.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"}, hold="foh",
-                   output_interval=0.00625, record=["amplifier.valve_current", "valve.valve_current"])
-    assert r.plan.step_of("valve") == pytest.approx(0.00625) and r.plan.step_of("valve") < h
+                   output_interval=0.0025, record=["amplifier.valve_current", "valve.valve_current"])
+    assert r.plan.step_of("valve") == pytest.approx(0.0025) == h
     src, used = r["amplifier.valve_current"], r["valve.valve_current"]
     np.testing.assert_allclose(used[1:-1], src[1:-1] + 0.5 * (src[1:-1] - src[:-2]), rtol=1e-12,
                                atol=1e-15)

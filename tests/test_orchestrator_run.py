@@ -16,12 +16,15 @@ COUNT = 2 * math.pi / 2**20
 
 def test_multi_rate_equals_single_rate_under_gauss_seidel(system):
     # The controller holds its output between samples and the DAC is memoryless, so stepping
-    # them every 50 ms must give exactly what stepping them every 1 ms gives.
-    a = system.run(stop_time=1.0, inputs=STEP)
-    b = system.run(stop_time=1.0, inputs=STEP, uniform=True)
-    assert a.plan.blocks["controller"].factor == 50 and b.plan.blocks["controller"].factor == 1
-    assert a.columns == b.columns
-    np.testing.assert_array_equal(a.data, b.data)
+    # them every 50 ms must give exactly what stepping them at the plant's step gives.
+    for hold, factor in (("zoh", 50), (None, 20)):       # the plant at 1 ms, and at 2.5 ms (soh)
+        a = system.run(stop_time=1.0, inputs=STEP, hold=hold)
+        b = system.run(stop_time=1.0, inputs=STEP, uniform=True, hold=hold)
+        assert a.plan.blocks["controller"].factor == factor
+        assert b.plan.blocks["controller"].factor == 1
+        assert a.plan.step_of("motor") == b.plan.step_of("motor")
+        assert a.columns == b.columns
+        np.testing.assert_array_equal(a.data, b.data)
     assert np.ptp(a["pressure"]) > 10      # the step did drive the loop
 
 
@@ -48,7 +51,8 @@ def test_gauss_seidel_has_no_feedthrough_delay_and_jacobi_one_step(system):
 def test_coupling_defect_equals_the_largest_change_over_one_step(system):
     # Recording every base step, the defect of valve.flow -> motor.flow (motor stepped every
     # 1 ms with the flow of the step's start) is the largest change of the flow over a step.
-    r = system.run(stop_time=1.0, inputs=STEP, output_interval=0.001, record=["valve.flow", "motor.flow"])
+    r = system.run(stop_time=1.0, inputs=STEP, output_interval=0.001, hold="zoh",
+                   record=["valve.flow", "motor.flow"])
     (c,) = [c for c in r.coupling if c.label == "valve.flow -> motor.flow"]
     expected = np.max(np.abs(np.diff(r["valve.flow"])))
     assert c.max_defect == pytest.approx(expected, rel=1e-12)
@@ -146,8 +150,11 @@ def test_runs_repeat_in_one_process(system):
 def test_forced_step_and_refusal(system):
     r = system.run(stop_time=0.2, inputs=STEP, step=0.0005)
     assert r.plan.base_step == 0.0005 and r.complete
-    with pytest.raises(errors.StepError, match=r"exceeds amplifier's largest accurate step"):
-        system.run(stop_time=0.2, step=0.002)
+    assert r.plan.step_of("motor") == 0.0005               # the step asked for, not 2.5 ms
+    with pytest.raises(errors.StepError, match=r"exceeds amplifier's largest accurate step 1 ms"):
+        system.run(stop_time=0.2, step=0.002, hold="zoh")
+    with pytest.raises(errors.StepError, match=r"exceeds amplifier's largest accurate step 2.5 ms"):
+        system.run(stop_time=0.2, step=0.005)
 
 
 def test_real_time_pacing_reports_overruns(system):

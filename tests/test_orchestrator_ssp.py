@@ -54,7 +54,8 @@ def test_constraint_follows_the_applied_parameter(tmp_path):
     pkg = _pkg(tmp_path, az={"controller.sample_period": (100.0, "ms")})
     sysm = orchestrator.load(pkg)
     assert sysm.parameters["controller"]["sample_period"] == pytest.approx(0.1)
-    assert sysm.plan().blocks["controller"].factor == 100
+    assert sysm.plan(hold="zoh").blocks["controller"].factor == 100
+    assert sysm.plan().blocks["controller"].factor == 40        # the plant at 2.5 ms (soh)
 
 
 def test_component_level_and_inline_bindings_apply_with_system_level_last(tmp_path):

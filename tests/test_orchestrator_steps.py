@@ -54,7 +54,18 @@ def test_forced_step_accepted_when_it_meets_every_constraint():
     plan = negotiate(SERVO, SOURCES, step=0.0005)
     assert plan.forced and plan.base == Fraction(1, 2000)
     assert plan.blocks["controller"].factor == 100
-    assert plan.blocks["amplifier"].factor == 2     # its own limit is still 1 ms
+    # the continuous blocks get the step asked for, not the largest their limit allows
+    assert plan.blocks["amplifier"].factor == plan.blocks["valve"].factor == 1
+    assert plan.step_of("amplifier") == 0.0005
+    assert "the step asked for (--step)" in plan.describe()
+
+
+def test_a_fine_forced_step_is_the_continuous_blocks_step():
+    """--step 62.5 us is a converged run, not the default one in disguise."""
+    plan = negotiate(SERVO, SOURCES, step=0.0000625)
+    assert {n: plan.step_of(n) for n in ("amplifier", "valve")} == \
+        {"amplifier": 0.0000625, "valve": 0.0000625}
+    assert plan.step_of("controller") == 0.05
 
 
 def test_forced_step_above_a_limit_is_refused_with_the_reason():

@@ -114,14 +114,26 @@ class Plan:
     def step_of(self, name):
         return float(self.base * self.blocks[name].factor)
 
+    def why(self, b):
+        """Why block b steps as it does, in a few words."""
+        if self.uniform:
+            return "every block every base step (--uniform)"
+        if b.kind == "sampled":
+            return "its sample period"
+        if b.kind == "memoryless":
+            return b.note or "follows its sources"
+        if b.kind == "continuous":
+            return b.note or "its limit"
+        return "no constraint declared: the base step"
+
     def describe(self):
         lines = [f"base step {fmt_time(self.base)} ({self.base} s): {self.reason}"]
         width = max([len(n) for n in self.blocks] + [9])
         cw = max([len(b.constraint_text()) for b in self.blocks.values()] + [44])
-        lines.append(f"  {'component':<{width}}  {'constraint':<{cw}}  {'step':>10}  factor")
+        lines.append(f"  {'component':<{width}}  {'constraint':<{cw}}  {'step':>10}  factor  why")
         for b in self.blocks.values():
             lines.append(f"  {b.name:<{width}}  {b.constraint_text():<{cw}}  "
-                         f"{fmt_time(self.base * b.factor):>10}  {b.factor}")
+                         f"{fmt_time(self.base * b.factor):>10}  {b.factor:>6}  {self.why(b)}")
         lines.append(f"  schedule repeats every {self.hyperperiod} base steps "
                      f"({fmt_time(self.base * self.hyperperiod)})")
         return "\n".join(lines + self.hold_lines)
@@ -186,11 +198,14 @@ def negotiate(blocks, sources=None, step=None, uniform=False, fallback=None):
             b.factor = 1
         elif b.kind == "sampled":
             b.factor = int(b.value / base)
+        elif b.kind == "continuous" and forced:
+            b.factor, b.note = 1, "the step asked for (--step)"
         elif b.kind == "continuous":
             m = max(1, int(b.value / base))
             if ticks_G is not None:      # every sample instant must be one of its points
                 m = _largest_divisor_at_most(ticks_G, m)
             b.factor = m
+            b.note = "its limit" + (", on the sample grid" if ticks_G is not None else "")
     if ticks_G is None and not uniform:
         # Without sample periods, nest the continuous factors (powers of two times the
         # smallest) when their lcm would make the schedule too long to compile.

@@ -69,12 +69,14 @@ def _add_system_args(p):
                    help="a swapped component's port names: a JSON/TOML table of "
                         "\"SSD connector\" = \"FMU variable\" (repeatable)")
     p.add_argument("--step", type=float, metavar="S",
-                   help="force the base step in s (refused if it breaks a block's constraint)")
+                   help="the continuous blocks' step in s (sampled blocks keep their periods; "
+                        "refused, with the reason, if it breaks a block's constraint)")
     p.add_argument("--uniform", action="store_true",
                    help="step every block at the base step (no multi-rate)")
     p.add_argument("--hold", action="append", default=[], metavar="HOLD|COMP.INPUT=HOLD",
-                   help="hold on continuous-to-continuous connections: zoh (default), foh or soh "
+                   help="hold on continuous-to-continuous connections: zoh, foh or soh "
                         "(extrapolated; the plan allows the step the hold keeps accurate); "
+                        "default soh between blocks that declare their max_step, zoh elsewhere; "
                         "COMP.INPUT=HOLD for one connection (repeatable)")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
@@ -262,6 +264,13 @@ def _summary(system, result, args, out, report):
           f"({result.realtime_factor:.1f}x real time), {result.algorithm}", file=out)
     print(f"  step chosen: base {plan.base_step * 1e3:g} ms; " + ", ".join(
         f"{b.name} {plan.step_of(b.name) * 1e3:g} ms" for b in plan.blocks.values()), file=out)
+    from . import holds
+    used = {}
+    for order in plan.holds.values():
+        used[order] = used.get(order, 0) + 1
+    if used:
+        print("  holds: " + ", ".join(f"{holds.NAMES[o]} on {n} connection{'s' * (n > 1)}"
+                                      for o, n in sorted(used.items(), reverse=True)), file=out)
     if result.fmu_time is not None:
         print(f"  time inside FMU calls {result.fmu_time:.3f} s, master overhead "
               f"{100 * result.master_overhead:.1f}%", file=out)

@@ -68,9 +68,10 @@ class RunOptions:
         starts (LimitError, with the estimate).
     on_hang: called from a timer thread if the run is stuck in one FMU call well past
         `timeout` (see guard.py).
-    hold: 'zoh' (default), 'foh' or 'soh' on every continuous-to-continuous connection, or
+    hold: 'zoh', 'foh' or 'soh' on every continuous-to-continuous connection, or
         {destination 'comp.input' or '*': hold} (see holds.py; the plan allows the step
-        the hold keeps accurate).
+        the hold keeps accurate); None: holds.DEFAULT (soh) between blocks that declare their
+        max_step, zoh elsewhere and with error_control.
     error_control: {destination 'comp.input': tolerance (number in the input's unit, or
         text with a unit)} of continuous-to-continuous connections: the master chooses the
         continuous blocks' step (adaptive.py), from a quarter of the negotiated base step up
@@ -241,13 +242,15 @@ def execute(system, o):
         raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
                                  + system.algebraic_loop
                                  + "; Gauss-Seidel cannot order it (use --algorithm jacobi)")
-    plan = system.plan(o.step, o.uniform, o.hold)
+    # the step controller varies the step itself: its default hold is the zero-order one
+    hold = "zoh" if o.hold is None and o.error_control else o.hold
+    plan = system.plan(o.step, o.uniform, hold)
     if o.error_control:
         if o.real_time or o.check_step or o.uniform:
             raise UnsupportedError("error_control: not with real-time pacing, --check-step or "
                                    "--uniform")
         # ticks from the zero-order plan: a higher-order hold's larger step is no floor
-        plan = system.tick_plan(plan, system.plan(o.step, o.uniform).base)
+        plan = system.tick_plan(plan, system.plan(o.step, o.uniform, "zoh").base)
     start, stop, n_ticks = _run_length(system, o, plan)
     every = max(1, min(n_ticks, round(o.output_interval / float(plan.base)))) \
         if o.output_interval else 1
@@ -338,13 +341,25 @@ def _step_controller(system, engine, recording, plan, links, error_control, ever
     """The adaptive.StepController for `error_control` {destination: tolerance}."""
     from .adaptive import StepController
     by_dst = {f"{l.dst}.{l.dst_var}": l for l in links}
+    by_src = {}
+    for l in links:
+        if l.src is not None:
+            by_src.setdefault(f"{l.src}.{l.src_var}", []).append(l)
     tolerances = {}
     conv = system.converter()
     for dst, tol in error_control.items():
+        # either end names the connection: its destination input, or a source output that
+        # feeds exactly one connection
         l = by_dst.get(dst)
+        if l is None and len(by_src.get(dst, ())) > 1:
+            raise UnknownReferenceError(
+                f"--error-control {dst}: that output feeds {len(by_src[dst])} connections ("
+                + ", ".join(x.label for x in by_src[dst]) + "); name one by its destination")
+        if l is None and by_src.get(dst):
+            l = by_src[dst][0]
         if l is None:
-            raise UnknownReferenceError(f"--error-control {dst}: no connection into '{dst}' "
-                                        f"(connected inputs: {', '.join(by_dst)})")
+            raise UnknownReferenceError(f"--error-control {dst}: no connection into or out of "
+                                        f"'{dst}' (connected inputs: {', '.join(by_dst)})")
         if l.src is None or system.hold_eligible(l) is not None:
             raise MismatchError(f"--error-control {dst}: connection {l.label} is not between "
                                 "two continuous blocks (its hold is exact)")

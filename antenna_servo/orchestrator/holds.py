@@ -77,6 +77,25 @@ def phase_lag(order, theta):
     return -cmath.phase(response(order, theta))
 
 
+#: the hold a connection between two blocks that declare their max_step takes by default
+DEFAULT = "soh"
+
+#: h / max_step the plan gives a block whose coupled inputs take an extrapolating hold.
+#: Measured, not derived: against converged runs (zoh at 62.5 us, every block) of the 40 s AZ,
+#: EL and Fig. 9 limit cycles, soh at 2.5 ms (2.5 x the blocks' 1 ms) has the largest pointwise
+#: pressure error below 2 psi at 40 % of zoh's 1 ms FMU calls, and 5 ms is off by tens of psi:
+#: the frequency criterion (allowed_ratio: 9.95 for soh, 6.26 for foh) sees only the mode
+#: max_step describes (38 rad/s), not the loop's faster parts (valve 200 rad/s, limiter 520,
+#: tachometer filter 464 to 1006) that the extrapolation must also follow.  docs/orchestrator.md
+#: has the table.
+EXTRAPOLATED_STEP_RATIO = 2.5
+
+
+def step_ratio(order):
+    """h / max_step the plan allows a hold of `order` (1 for zoh)."""
+    return 1.0 if order == 0 else EXTRAPOLATED_STEP_RATIO
+
+
 def allowed_ratio(order, budget_deg=PHASE_BUDGET_DEG):
     """h_allowed / max_step for a hold of `order`, max_step being the zero-order hold's.
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .outputs import replace_with
+from .holds import NAMES as HOLD_NAMES
 
 
 @dataclass
@@ -137,7 +138,9 @@ def metadata(system, result, inputs=None, status="complete", message=""):
         "start_time_s": result.start_time, "stop_time_s": result.stop_time,
         "plan": {"base_step_s": plan.base_step, "reason": plan.reason,
                  "blocks": {n: {"constraint": b.constraint_text(), "step_s": plan.step_of(n),
-                                "factor": b.factor} for n, b in plan.blocks.items()}},
+                                "factor": b.factor} for n, b in plan.blocks.items()},
+                 "holds": {l.label: HOLD_NAMES[plan.holds.get(l.index, 0)]
+                           for l in system.links if l.src is not None}},
         "columns": {c: result.units.get(c) or "" for c in result.columns},
         "status": status, "message": message, "ended_by": result.ended_by,
         "rows_in_memory": int(len(result.time)), "wall_time_s": result.wall_time,

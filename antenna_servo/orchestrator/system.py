@@ -367,15 +367,35 @@ class System:
                 return f"{comp}.{var} is {self.infos[comp].variables[var].variability}"
         return None
 
+    def declares_budget(self, comp):
+        """Whether the component's FMU declares its largest accurate step itself (our step
+        annotation, kind continuous): the zero-order-hold budget the default hold's step is
+        scaled from.  A step from the SSD or a default experiment says nothing of the kind."""
+        return self.infos[comp].constraint.kind == "continuous"
+
+    def default_hold(self, link):
+        """The hold a link takes when none is asked for (holds.DEFAULT where both ends
+        declare their budget, else zoh): the higher-order hold measured best per cost on this
+        servo is not assumed for other systems' couplings (a stiff effort/flow bond may not
+        bear extrapolation)."""
+        if self.hold_eligible(link) is None and self.declares_budget(link.src) \
+                and self.declares_budget(link.dst):
+            return holds_mod.ORDERS[holds_mod.DEFAULT]
+        return 0
+
     def holds(self, hold=None):
-        """{link index: hold order} for `hold`: None or 'zoh'/'foh'/'soh' for every eligible
-        link, or {destination 'comp.input' or '*': hold name} per link."""
+        """{link index: hold order} for `hold`: None (each link's default_hold), 'zoh'/'foh'/
+        'soh' for every eligible link, or {destination 'comp.input' or '*': hold name} per
+        link."""
         spec = {"*": hold} if hold is None or isinstance(hold, str) else dict(hold)
         by_dst = {f"{l.dst}.{l.dst_var}": l for l in self.links}
         out = {l.index: 0 for l in self.links}
-        default = holds_mod.parse(spec.pop("*", None) or "zoh", "--hold")
+        everywhere = spec.pop("*", None)
+        default = None if everywhere is None else holds_mod.parse(everywhere, "--hold")
         for l in self.links:
-            if default and self.hold_eligible(l) is None:
+            if default is None:
+                out[l.index] = self.default_hold(l)
+            elif default and self.hold_eligible(l) is None:
                 out[l.index] = default
         for dst, name in spec.items():
             order = holds_mod.parse(name, f"--hold {dst}={name}")
@@ -406,7 +426,7 @@ class System:
         coupled = [orders[l.index] for l in self.links if self.hold_eligible(l) is None]
         for n, (kind, value, param) in self.constraints.items():
             if kind == "continuous" and value and coupled and min(coupled) > 0:
-                ratio = holds_mod.allowed_ratio(min(coupled))
+                ratio = holds_mod.step_ratio(min(coupled))
                 constraints[n] = (kind, value * ratio, f"{param or 'declared'} "
                                   f"{steps.fmt_time(value)} x {ratio:.3g}, {holds_mod.NAMES[min(coupled)]}")
         plan = steps.negotiate(constraints, sources, step, uniform, fallback)
@@ -426,15 +446,18 @@ class System:
         """What `plan` prints about holds: each hold's allowed step and why, and each link's."""
         b = math.radians(holds_mod.PHASE_BUDGET_DEG)
         limits = {n: v for n, (k, v, _) in self.constraints.items() if k == "continuous" and v}
-        lines = [f"holds (Jacobs' first criterion: coupling error |H(jwh) - 1| of the held input "
-                 f"within the zero-order hold's at each block's max_step, at the mode "
-                 f"w = 2 * {holds_mod.PHASE_BUDGET_DEG:g} deg / max_step; FMUs take one constant "
-                 "input per step, so foh/soh give the extrapolant's step average)"]
+        lines = [f"holds (a block's max_step is the zero-order hold's Jacobs limit; foh/soh "
+                 f"step <= {holds_mod.step_ratio(2):g} x max_step, the ratio measured against "
+                 "converged runs; the frequency criterion, |H(jwh) - 1| within the zero-order "
+                 f"hold's at w = 2 * {holds_mod.PHASE_BUDGET_DEG:g} deg / max_step, would allow "
+                 "the bound in brackets; FMUs take one constant input per step, so foh/soh give "
+                 "the extrapolant's step average)"]
         for order in (0, 1, 2):
-            ratio = holds_mod.allowed_ratio(order)
+            ratio = holds_mod.step_ratio(order)
             allowed = ", ".join(f"{n} {steps.fmt_time(v * ratio)}" for n, v in limits.items())
             lines.append(f"  {holds_mod.NAMES[order]}  {holds_mod.SERIES[order]}: step <= "
-                         f"{ratio:.3g} x max_step: {allowed or 'no continuous block'}")
+                         f"{ratio:.3g} x max_step [{holds_mod.allowed_ratio(order):.3g}]: "
+                         f"{allowed or 'no continuous block'}")
         if limits:
             n, v = min(limits.items(), key=lambda kv: kv[1])
             lines.append(f"  (at {n}'s max_step {steps.fmt_time(v)}: w = {2 * b / v:.3g} rad/s, "

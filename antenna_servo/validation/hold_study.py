@@ -12,7 +12,7 @@ recorded every 10 ms.  Reported per configuration:
   FMU steps                       doStep calls of all six blocks (rejected ones included)
   wall [s]                        the run's wall time
 
-A fixed step h is obtained by giving every continuous block max_step = h / (the hold's allowed
+A fixed step h is obtained by giving every continuous block max_step = h / (the hold's step
 ratio), so the negotiation lands on h itself (steps dividing the 10 ms rows and 50 ms samples).
 """
 import math
@@ -71,7 +71,7 @@ def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
     params, control = {}, None
     if h is not None:
         order = min(holds.ORDERS[v] for v in ([hold] if isinstance(hold, str) else hold.values()))
-        params = {f"{b}.max_step": h / holds.allowed_ratio(order) for b in CONTINUOUS}
+        params = {f"{b}.max_step": h / holds.step_ratio(order) for b in CONTINUOUS}
     else:
         control = {k: v * scale for k, v in BASE_TOLERANCES.items()}
     system = servo_system.load(ssp, parameter_set="az", parameters=params)
