@@ -154,6 +154,12 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
     p.add_argument("--check-step", type=float, nargs="?", const=1.0, metavar="WINDOW_S",
                    help="step-doubling check over the first WINDOW_S s (default 1) using FMU state "
                         "save/restore; reports the estimated error of the chosen step")
+    p.add_argument("--error-tolerance", type=float, default=0.05, metavar="REL",
+                   help="warn when a connection's estimated coupling error (step doubling over "
+                        "the run's first fortieth, at most 1 s) exceeds REL of the signal's range "
+                        "there (default 0.05)")
+    p.add_argument("--no-error-estimate", action="store_true",
+                   help="skip that estimate (it costs about 5 %% of a run)")
     p.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
                    help="pace the run at FACTOR x wall clock (default 1); reports overruns")
     p.add_argument("--keep", type=float, metavar="S",
@@ -284,6 +290,15 @@ def _summary(system, result, args, out, report):
               f"tolerance {100 * result.coupling_tolerance:.2g}%)", file=out)
     if result.step_stats is not None:
         print(f"  {result.step_stats.describe()}", file=out)
+    est = result.error_estimate
+    if est is not None and est.links:
+        label, e, r, u = est.worst()
+        print(f"  coupling error estimate over the first {est.window:g} s (step doubling, "
+              f"{est.step * 1e3:g} ms against {est.half_step * 1e3:g} ms): largest {e:.3g} {u} "
+              f"in {label} ({100 * r:.2g}% of its range; tolerance "
+              f"{100 * est.tolerance:.2g}%)", file=out)
+    elif result.error_estimate_note:
+        print(f"  no coupling error estimate: {result.error_estimate_note}", file=out)
     if result.step_check:
         sc = result.step_check
         items = [(n, e, sc["range"].get(n, 0.0)) for n, e in sc["error"].items()]
@@ -359,6 +374,8 @@ def cmd_run(args, out):
                              algorithm=args.algorithm, output_interval=args.output_interval,
                              csv=args.csv, record=args.record or None,
                              coupling_tolerance=args.coupling_tolerance, check_step=args.check_step,
+                             error_estimate=not args.no_error_estimate,
+                             error_tolerance=args.error_tolerance,
                              real_time=args.real_time, progress=progress, timing=args.profile,
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
                              on_hang=on_hang, hold=_hold(args),

@@ -23,6 +23,8 @@ from .algorithm import Engine, EngineConfig, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, LimitError, MismatchError, OptionError,
                      OrchestratorError, StepError, StimulusError, UnknownReferenceError,
                      UnsupportedError)
+from .error_estimate import DEFAULT_TOLERANCE, ErrorProbe, window_ticks
+from .error_estimate import warnings as estimate_warnings
 from .guard import RunGuard
 from .observers import (CouplingMonitor, CsvRecorder, Pacing, Progress, Recording, RowBuffer,
                         RowList, Timing)
@@ -38,6 +40,7 @@ MAX_MEMORY = 1 << 30
 _RANGES = {"output_interval": (0.0, True, steps.MAX_SECONDS), "keep": (0.0, False, steps.MAX_SECONDS),
            "check_step": (0.0, False, steps.MAX_SECONDS), "real_time": (1e-6, True, 1e6),
            "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, steps.MAX_SECONDS),
+           "error_tolerance": (0.0, False, math.inf),
            "max_memory": (0.0, False, math.inf)}
 
 
@@ -57,6 +60,10 @@ class RunOptions:
     coupling_tolerance: relative defect above which a connection into a continuous
         block is reported in Result.warnings.
     check_step: window (s) for a step-doubling check at the start (None: off).
+    error_estimate: estimate the coupling error by step doubling over the run's first window
+        (error_estimate.py; Result.error_estimate) and warn per connection above
+        error_tolerance (relative to the signal's range over the window).  Off with
+        check_step, error_control or real-time pacing, and for FMUs that cannot save state.
     real_time: pace the run at `real_time` x wall clock (None: as fast as possible).
     progress: show a progress bar (True: on a terminal only).
     timing: measure the time spent inside FMU calls (Result.fmu_time, s).
@@ -91,6 +98,8 @@ class RunOptions:
     record: object = None
     coupling_tolerance: object = 0.2
     check_step: object = None
+    error_estimate: bool = True
+    error_tolerance: object = DEFAULT_TOLERANCE
     real_time: object = None
     uniform: bool = False
     progress: object = False
@@ -271,11 +280,15 @@ def execute(system, o):
     recording = Recording(columns, every, sinks)
     classes = coupling_classes(system, links)
     observers = [recording, CouplingMonitor(classes)]
+    probe, probe_note = _error_probe(system, o, plan, links, classes, every, n_ticks)
+    if probe is not None:
+        observers.append(probe.recording)
     if o.timing:
         observers.append(Timing())
     if o.real_time:
         observers.append(Pacing(o.real_time))
     result = _new_result(system, o, plan, columns, units, start, stop, notes)
+    result.error_estimate_note = probe_note
     instances = {}
     wall0 = time.perf_counter()
     engine = None
@@ -304,7 +317,11 @@ def execute(system, o):
             controller.observe = lambda ev, k, names: o.observe_steps(
                 ev, k, {n: instances[n] for n in names})
         try:
-            if controller is None:
+            if controller is None and probe is not None:
+                half_stimuli, _ = system.stimuli(inputs, start, steps.halve(plan).base)
+                result.error_estimate = probe.run(engine, half_stimuli)
+                result.warnings += estimate_warnings(result.error_estimate)
+            elif controller is None:
                 engine.run()
             else:
                 result.step_stats = controller.run()
@@ -379,6 +396,24 @@ def _step_controller(system, engine, recording, plan, links, error_control, ever
     variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
     return StepController(engine, recording, variable, tolerances, frame, boundary, min_ticks=1,
                           first_ticks=system.TICKS_PER_BASE)
+
+
+def _error_probe(system, o, plan, links, classes, every, n_ticks):
+    """(ErrorProbe or None, why none) for the run's own coupling-error estimate."""
+    if not o.error_estimate:
+        return None, "not asked for"
+    if o.check_step or o.error_control or o.real_time:
+        return None, "not with --check-step, --error-control or --real-time"
+    cannot = [n for n in system.components if not system.infos[n].can_get_set_state]
+    if cannot:
+        return None, f"{', '.join(cannot)} cannot save and restore its state"
+    n_window = window_ticks(plan, n_ticks)
+    if not n_window:
+        return None, "the run is shorter than two schedule periods"
+    probe = ErrorProbe(system, plan, links, classes, every, n_window, float(o.error_tolerance))
+    if not probe.checked:
+        return None, "no connection between two approximating blocks"
+    return probe, ""
 
 
 def _check_step(system, engine, recording, plan, start, every, columns, inputs, window, classes):

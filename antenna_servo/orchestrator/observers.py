@@ -95,13 +95,17 @@ class Recording(Observer):
     its `sinks` (observers' `row`).  Values come from the Engine's buffers where the variable
     is exchanged anyway, else are read at the row; a non-finite value is an error."""
 
-    def __init__(self, columns, every, sinks=()):
+    def __init__(self, columns, every, sinks=(), name="record"):
+        """name: of its function in the generated loop (two recordings on one engine need
+        two names)."""
         self.columns, self.every = list(columns), max(1, int(every))
         self.sinks = list(sinks)
+        self.name = name
 
     def point_code(self, condition=None):
         """The line that records a row, under `condition` (source text of generated names)."""
-        return ["record(k, t)"] if condition is None else [f"if {condition}: record(k, t)"]
+        call = f"{self.name}(k, t)"
+        return [call] if condition is None else [f"if {condition}: {call}"]
 
     def attach(self, engine):
         self.engine = engine
@@ -130,8 +134,9 @@ class Recording(Observer):
         self.cols = [(self.R[c], i) if isinstance(c, str) else ((0.0,), 0) if c is None else
                      (c, i) for c, i in cols]
         self.reads = [n for n in names if extra[n]]
-        return Code(names={"record": self.sample, "RE": self.every},
-                    point=self.point_code("k % RE == 0"), final=self.point_code())
+        every = f"{self.name}_every"
+        return Code(names={self.name: self.sample, every: self.every},
+                    point=self.point_code(f"k % {every} == 0"), final=self.point_code())
 
     def sample(self, k, t):
         """Read the row at tick k, time t (s) and give it to the sinks."""

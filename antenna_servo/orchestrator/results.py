@@ -51,6 +51,8 @@ class Result:
     warnings: list = field(default_factory=list)
     messages: dict = field(default_factory=dict)  # component -> [(status, message)]
     step_check: object = None
+    error_estimate: object = None   # error_estimate.Estimate of the run's first window, or None
+    error_estimate_note: str = ""   # why a run has no estimate
     step_stats: object = None    # adaptive.StepStats of an error-controlled run, else None
     overruns: int = 0
     max_lateness: float = 0.0
@@ -142,6 +144,8 @@ def metadata(system, result, inputs=None, status="complete", message=""):
                  "holds": {l.label: HOLD_NAMES[plan.holds.get(l.index, 0)]
                            for l in system.links if l.src is not None}},
         "columns": {c: result.units.get(c) or "" for c in result.columns},
+        "error_estimate": (result.error_estimate.as_dict() if result.error_estimate is not None
+                           else {"none": result.error_estimate_note}),
         "status": status, "message": message, "ended_by": result.ended_by,
         "rows_in_memory": int(len(result.time)), "wall_time_s": result.wall_time,
         "warnings": list(result.warnings),

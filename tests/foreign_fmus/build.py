@@ -21,6 +21,13 @@ _INTEGRATOR = [("u", "Real", "input", "continuous", 0, 0.0),
 MODELS = {
     "integrator": _INTEGRATOR,
     "terminator": _INTEGRATOR + [("stop_time", "Real", "parameter", "fixed", 7, 9.0)],
+    "mass": [("F", "Real", "input", "continuous", 8, 0.0),
+             ("v", "Real", "output", "continuous", 9, None),
+             ("m", "Real", "parameter", "fixed", 10, 1.0),
+             ("v0", "Real", "parameter", "fixed", 11, 1.0)],
+    "spring": [("v", "Real", "input", "continuous", 12, 0.0),
+               ("F", "Real", "output", "continuous", 13, None),
+               ("k", "Real", "parameter", "fixed", 14, 1.0)],
     "gain": [("u", "Real", "input", "continuous", 0, 0.0),
              ("a", "Real", "parameter", "fixed", 4, 1.0),
              ("b", "Real", "parameter", "fixed", 5, 0.0),
@@ -46,7 +53,8 @@ def model_description(model):
             f'<fmiModelDescription fmiVersion="2.0" modelName="{model}" '
             f'guid="{{foreign-{model}}}" generationTool="foreign test FMUs" '
             'variableNamingConvention="flat" numberOfEventIndicators="0">\n'
-            f'  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"/>\n'
+            f'  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true" '
+            'canGetAndSetFMUstate="true"/>\n'
             '  <ModelVariables>\n' + "\n".join(rows) + '\n  </ModelVariables>\n'
             '  <ModelStructure>\n    <Outputs>\n' + "\n".join(outputs) +
             '\n    </Outputs>\n    <InitialUnknowns>\n' + "\n".join(outputs) +

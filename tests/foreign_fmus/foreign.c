@@ -10,6 +10,14 @@
  *   gain        y = a*u + b, or -(a*u + b) when the Integer input mode is 1; output y is 0
  *               while the Boolean input enable is false; a direct feedthrough
  *   terminator  an integrator that, from time stop_time on, ends the simulation
+ *   mass        a mass driven by a force: v' = F/m exactly for a held F (v += F h / m),
+ *               v(0) = v0; output v (a flow)
+ *   spring      a spring to ground driven by a velocity: s' = v (s += v h), F = -k s;
+ *               output F (an effort).  Mass and spring make an effort/flow bond: an
+ *               oscillator of w = sqrt(k/m) with v = v0 cos(w t), F = -k v0 sin(w t) / w.
+ *
+ * Every model can save and restore its state (a copy of the instance), as the Reference
+ * FMUs can.
  */
 #include <math.h>
 #include <stdio.h>
@@ -18,7 +26,8 @@
 
 #include "fmi2Functions.h"
 
-enum { R_U, R_X, R_K, R_X0, R_A, R_B, R_Y, R_STOP, NR };
+enum { R_U, R_X, R_K, R_X0, R_A, R_B, R_Y, R_STOP, R_FORCE_IN, R_V, R_MASS, R_V0,
+       R_V_IN, R_FORCE, R_STIFFNESS, R_S, NR };
 enum { I_STEPS, I_MODE, NI };
 enum { B_POSITIVE, B_ENABLE, NB };
 
@@ -33,7 +42,9 @@ typedef struct {
 } Model;
 
 static void outputs(Model *m) {
-#if defined(MODEL_GAIN)
+#if defined(MODEL_SPRING)
+    m->r[R_FORCE] = -m->r[R_STIFFNESS] * m->r[R_S];
+#elif defined(MODEL_GAIN)
     double y = m->r[R_A] * m->r[R_U] + m->r[R_B];
     if (m->i[I_MODE] == 1) y = -y;
     m->r[R_Y] = m->b[B_ENABLE] ? y : 0.0;
@@ -52,6 +63,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     m->cb = cb;
     snprintf(m->name, sizeof m->name, "%s", name ? name : "");
     m->r[R_K] = 1.0; m->r[R_X0] = 0.0; m->r[R_A] = 1.0; m->r[R_B] = 0.0; m->r[R_STOP] = 9.0;   /* the modelDescription's start values */
+    m->r[R_MASS] = 1.0; m->r[R_V0] = 1.0; m->r[R_STIFFNESS] = 1.0;
     m->b[B_ENABLE] = fmi2True;
     return m;
 }
@@ -70,6 +82,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Model *m = c;
     m->r[R_X] = m->r[R_X0];
+    m->r[R_V] = m->r[R_V0];
+    m->r[R_S] = 0.0;
     m->initialized = 1;
     outputs(m);
     return fmi2OK;
@@ -122,7 +136,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         return fmi2Discard;
     }
 #endif
-#if !defined(MODEL_GAIN)
+#if defined(MODEL_MASS)
+    m->r[R_V] += m->r[R_FORCE_IN] * h / m->r[R_MASS];
+#elif defined(MODEL_SPRING)
+    m->r[R_S] += m->r[R_V_IN] * h;
+#elif !defined(MODEL_GAIN)
     m->r[R_X] += m->r[R_K] * m->r[R_U] * h;
     m->i[I_STEPS] += 1;
 #endif
@@ -159,9 +177,24 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     (void)c; (void)on; (void)n; (void)cat; return fmi2OK;
 }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    Model *copy = *s ? (Model *)*s : malloc(sizeof(Model));
+    if (!copy) return fmi2Error;
+    *copy = *(Model *)c;
+    *s = copy;
+    return fmi2OK;
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    if (!s) return fmi2Error;
+    *(Model *)c = *(Model *)s;
+    return fmi2OK;
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    (void)c;
+    free(*s);
+    *s = NULL;
+    return fmi2OK;
+}
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
     (void)c; (void)s; (void)n; return fmi2Error;
 }

@@ -78,3 +78,5 @@ INTEGRATOR = [("u", "input", "Real"), ("x", "output", "Real"), ("steps", "output
               ("positive", "output", "Boolean")]
 GAIN = [("u", "input", "Real"), ("y", "output", "Real"), ("mode", "input", "Integer"),
         ("enable", "input", "Boolean")]
+MASS = [("F", "input", "Real"), ("v", "output", "Real")]
+SPRING = [("v", "input", "Real"), ("F", "output", "Real")]
