@@ -108,7 +108,7 @@ def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path)
 
     code, out, err = _run(tool, work, "run", built, *RUN, "--csv", "out.csv", "--summary")
     assert code == 0, err
-    assert "step chosen: base 1 ms" in out and "peak-to-peak" in out
+    assert "step chosen: base 2.5 ms" in out and "peak-to-peak" in out
     ref = tmp_path / "ref.csv"
     p = subprocess.run([sys.executable, "-m", "antenna_servo.orchestrator", "run", built, *RUN, "--csv", ref,
                         "--quiet"], cwd=ROOT, capture_output=True, text=True)
@@ -179,7 +179,7 @@ def test_a_bare_run_prints_its_summary():
     ssp = ROOT / "build/antenna_servo.ssp"
     code, out, err = _cli("run", ssp, "--stop-time", "1", "--input", "position_command=step:3counts@0")
     assert code == 0, err
-    assert "1 s simulated" in out and "step chosen: base 1 ms" in out and "peak-to-peak" in out
+    assert "1 s simulated" in out and "step chosen: base 2.5 ms" in out and "peak-to-peak" in out
 
 
 @pytest.mark.parametrize("option,value", [("--parameter", "motor.inertia"), ("--swap", "valve"),

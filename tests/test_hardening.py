@@ -152,7 +152,7 @@ def test_rows_kept_in_memory_stay_within_the_limit(package, tmp_path):
     system = servo_system.load(package, parameter_set="az")
     # a 3 s run at 1 ms rows needs ~3000 rows; a 0.05 MiB limit keeps only the last ones
     result = system.run(stop_time=3.0, output_interval=0.001, csv=tmp_path / "all.csv",
-                        max_memory=0.05 * (1 << 20))
+                        max_memory=0.05 * (1 << 20), hold="zoh")       # the plant at 1 ms
     kept = len(result.time)
     row_bytes = 8 * (len(result.columns) + 1)
     assert kept * row_bytes <= 0.05 * (1 << 20) and kept < 3001

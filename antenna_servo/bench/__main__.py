@@ -18,7 +18,7 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
                         "case = the AZ case's instructions per ms, native and stock binary, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
-                        "accuracy = holds and error-controlled step against the reference, "
+                        "accuracy = the default, holds and error-controlled step against the reference and a converged run, "
                         "diagnosis = one six-parameter diagnosis on 2 workers")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
@@ -27,7 +27,7 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
              ("engines", "Orchestrator against libcosim, ecos and fmpy",
               lambda: engines.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("studies", "Studies on Dask", lambda: sweep.main(["--ssp", args.ssp])),
-             ("accuracy", "Accuracy per cost: holds and error-controlled step",
+             ("accuracy", "Accuracy per cost: the default, holds and error-controlled step",
               lambda: accuracy.main(["--ssp", args.ssp])),
              ("diagnosis", "Diagnosis from a trace: six parameters, 2 workers",
               lambda: diagnosis.main(["--ssp", args.ssp, "--workers", "2"])))

@@ -36,16 +36,24 @@ BASE_TOLERANCES = {"valve.valve_current": 0.042, "motor.flow": 0.87, "amplifier.
                    "structure.motor_rate": 0.0058, "motor.load_torque": 0.046}
 
 CONFIGS = [
+    ("default", None, None),
     ("zoh", 5e-4, None), ("zoh", 1e-3, None), ("zoh", 2e-3, None),
     ("foh", 1e-3, None), ("foh", 2.5e-3, None), ("foh", 5e-3, None),
-    ("soh", 1e-3, None), ("soh", 2.5e-3, None), ("soh", 5e-3, None),
+    ("soh", 1e-3, None), ("soh", 2e-3, None), ("soh", 2.5e-3, None), ("soh", 5e-3, None),
     ("error-controlled zoh", None, 1.0), ("error-controlled foh", None, 1.0),
     ("error-controlled foh", None, 4.0),
 ]
+#: the converged run, the second judge: zoh at 62.5 us, every block at that step (zoh at
+#: 0.125 ms agrees with it to 0.27 psi on the AZ case)
+CONVERGED_STEP = 6.25e-5
+#: the parameter sets the bench measures (the reference model is the AZ one)
+PARAMETER_SETS = ("az", "el", "fig9")
 
 
 def hold_of(name):
-    return "foh" if "foh" in name else "soh" if "soh" in name else "zoh"
+    """The hold a configuration asks for (None: the run's default)."""
+    return None if name == "default" else \
+        "foh" if "foh" in name else "soh" if "soh" in name else "zoh"
 
 
 def reference(stop_time=40.0, h_ref=1e-4):
@@ -62,24 +70,43 @@ def _series(res):
             "position_command": np.full(len(t), math.radians(3 * cases.COUNT_DEG))}
 
 
-def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
-    """One row of the table (dict)."""
-    from antenna_servo import orchestrator
+RECORD = ["motor.pressure", "motor.bullgear_rate", "amplifier.valve_current",
+          "structure.encoder_counts"]
+
+
+def converged(stop_time=40.0, ssp=SSP, parameter_set="az"):
+    """The converged co-simulation's series (zoh at CONVERGED_STEP, every block)."""
+    from antenna_servo.servo import system as servo_system
+    system = servo_system.load(ssp, parameter_set=parameter_set)
+    res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
+                     output_interval=ROW, hold="zoh", step=CONVERGED_STEP, uniform=True,
+                     record=RECORD, error_estimate=False)
+    return _series(res)
+
+
+def _against(s, ref, start):
+    """(amplitude error, period error, max |dp|) of series s against series ref."""
+    m, mr = metrics.limit_cycle(s, start), metrics.limit_cycle(ref, start)
+    k = min(len(s["time"]), len(ref["time"]))
+    return (abs(m["pressure_amplitude"] - mr["pressure_amplitude"]), m["period"] - mr["period"],
+            float(np.max(np.abs(s["pressure"][:k] - ref["pressure"][:k]))))
+
+
+def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP, parameter_set="az", conv=None):
+    """One row of the table (dict): against the reference model's series `ref` (None: not
+    compared) and the converged run's `conv` (None: not compared)."""
     from antenna_servo.servo import system as servo_system
     from antenna_servo.orchestrator import holds
     hold = hold_of(name)
     params, control = {}, None
     if h is not None:
-        order = min(holds.ORDERS[v] for v in ([hold] if isinstance(hold, str) else hold.values()))
-        params = {f"{b}.max_step": h / holds.step_ratio(order) for b in CONTINUOUS}
-    else:
+        params = {f"{b}.max_step": h / holds.step_ratio(holds.ORDERS[hold]) for b in CONTINUOUS}
+    elif name != "default":
         control = {k: v * scale for k, v in BASE_TOLERANCES.items()}
-    system = servo_system.load(ssp, parameter_set="az", parameters=params)
+    system = servo_system.load(ssp, parameter_set=parameter_set, parameters=params)
     t0 = time.perf_counter()
     res = system.run(stop_time=stop_time, inputs={"position_command": "step:3counts@0"},
-                     output_interval=ROW, hold=hold, error_control=control,
-                     record=["motor.pressure", "motor.bullgear_rate", "amplifier.valve_current",
-                             "structure.encoder_counts"])
+                     output_interval=ROW, hold=hold, error_control=control, record=RECORD)
     wall = time.perf_counter() - t0
     plan = res.plan
     if res.step_stats is not None:
@@ -92,37 +119,47 @@ def run_config(name, h, scale, ref, stop_time=40.0, ssp=SSP):
         step_text = f"{plan.step_of('motor') * 1e3:g} ms"
     s = _series(res)
     start = min(START, stop_time / 2)
-    m, mr = metrics.limit_cycle(s, start), metrics.limit_cycle(ref, start)
-    k = min(len(s["time"]), len(ref["time"]))
-    return {"config": name, "step": step_text, "fmu_steps": int(fmu_steps), "wall": wall,
-            "amplitude_error": abs(m["pressure_amplitude"] - mr["pressure_amplitude"]),
-            "period_error": m["period"] - mr["period"],
-            "max_dp": float(np.max(np.abs(s["pressure"][:k] - ref["pressure"][:k]))),
-            "warnings": len(res.warnings)}
+    row = {"case": parameter_set, "config": name, "step": step_text, "fmu_steps": int(fmu_steps),
+           "wall": wall, "warnings": len(res.warnings)}
+    for key, judge in (("", ref), ("conv_", conv)):
+        if judge is not None:
+            a, p, d = _against(s, judge, start)
+            row.update({f"{key}amplitude_error": a, f"{key}period_error": p, f"{key}max_dp": d})
+    return row
 
 
-def study(configs=CONFIGS, stop_time=40.0, ssp=SSP, progress=None):
-    """(rows, reference limit-cycle metrics)."""
+def study(configs=CONFIGS, stop_time=40.0, ssp=SSP, progress=None, parameter_sets=("az",),
+          with_converged=False):
+    """(rows, the reference's AZ limit-cycle metrics): every configuration on every parameter
+    set, against the reference model (AZ) and, with_converged, the converged run."""
     ref = reference(stop_time)
     rows = []
-    for name, h, scale in configs:
-        rows.append(run_config(name, h, scale, ref, stop_time, ssp))
-        if progress:
-            progress(rows[-1])
+    for pset in parameter_sets:
+        conv = converged(stop_time, ssp, pset) if with_converged else None
+        for name, h, scale in configs:
+            rows.append(run_config(name, h, scale, ref if pset == "az" else None, stop_time,
+                                   ssp, pset, conv))
+            if progress:
+                progress(rows[-1])
     return rows, metrics.limit_cycle(ref, min(START, stop_time / 2))
 
 
-HEADER = ("| configuration | step | FMU steps | wall [s] | pressure amplitude error [psi] | "
+HEADER = ("| case | configuration | step | FMU steps | wall [s] | reference: amplitude error [psi] | "
+          "period error [s] | max abs dp [psi] | converged: amplitude error [psi] | "
           "period error [s] | max abs dp [psi] |")
 
 
 def table_lines(rows):
-    out = [HEADER, "|---|---|---|---|---|---|---|"]
+    out = [HEADER, "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(table_row(r))
     return out
 
 
 def table_row(r):
-    return (f"| {r['config']} | {r['step']} | {r['fmu_steps']} | {r['wall']:.1f} | "
-            f"{r['amplitude_error']:.3g} | {r['period_error']:+.2g} | {r['max_dp']:.3g} |")
+    def f(key, fmt):
+        return format(r[key], fmt) if key in r else "-"
+    return (f"| {r['case']} | {r['config']} | {r['step']} | {r['fmu_steps']} | {r['wall']:.1f} | "
+            f"{f('amplitude_error', '.3g')} | {f('period_error', '+.2g')} | {f('max_dp', '.3g')} | "
+            f"{f('conv_amplitude_error', '.3g')} | {f('conv_period_error', '+.2g')} | "
+            f"{f('conv_max_dp', '.3g')} |")
