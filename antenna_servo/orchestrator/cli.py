@@ -172,9 +172,11 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
                         "MiB); a longer run keeps the last rows that fit if it writes --csv, "
                         "else it is refused before it starts")
     p.add_argument("--error-control", action="append", default=[], metavar="COMP.INPUT=TOL",
-                   help="error-controlled step: the master picks the continuous blocks' step so "
-                        "that the held input's estimated error on this connection stays within "
-                        "TOL (the input's unit, or with a unit); repeatable, one per connection")
+                   help="variable step: the master picks the continuous blocks' step so that "
+                        "the held input's estimated per-step defect on this connection (named by "
+                        "either end) stays within TOL (the input's unit, or with a unit); it bounds "
+                        "that local defect, not the run's error (docs/orchestrator.md); "
+                        "repeatable, one per connection")
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
