@@ -26,7 +26,7 @@ from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
 
 BLOCKS = NAMES
 RUN = ["--parameter-set", "az", "--stop-time", "2", "--input", "position_command=step:3counts@0"]
-IGNORED = shutil.ignore_patterns(".venv", "build", "results", ".git", "__pycache__", "*.egg-info",
+IGNORED = shutil.ignore_patterns(".venv", "build", ".setuptools-build", "dist", "results", ".git", "__pycache__", "*.egg-info",
                                  ".pytest_cache", "dask-worker-space")
 
 
@@ -39,7 +39,7 @@ def installed(tmp_path_factory, fmu_paths):
     """(console script, python, empty working folder) of a wheel installed into a fresh venv."""
     tmp = tmp_path_factory.mktemp("installed")
     src = tmp / "src"
-    shutil.copytree(ROOT, src, ignore=IGNORED)      # a clean tree: the wheel build writes build/
+    shutil.copytree(ROOT, src, ignore=IGNORED)      # a clean tree: the wheel build writes .setuptools-build/
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(tmp / "dist"), str(src)], check=True, capture_output=True)
     wheel, = (tmp / "dist").glob("antenna_servo-*.whl")
