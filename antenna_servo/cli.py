@@ -56,6 +56,11 @@ def _linearize(argv):
     return main(argv, prog=f"{PROG} linearize")
 
 
+def _ecos_tool(argv):
+    from antenna_servo.ssp.ecos_tool import main
+    return main(argv)
+
+
 def _bench(argv):
     from antenna_servo.bench.__main__ import main
     return main(argv, prog=f"{PROG} bench")
@@ -80,6 +85,8 @@ COMMANDS = {
     "linearize": ("rate- and position-loop frequency responses and margins from the coupled FMUs",
                   _linearize),
     "bench": ("benchmarks: FMU step cost, engines, studies", _bench),
+    "ecos-tool": ("ecos's own command-line tool (from the ecospy wheel), runnable as installed",
+                  _ecos_tool),
 }
 
 

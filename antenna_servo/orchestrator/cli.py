@@ -104,13 +104,16 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
     p.add_argument("--format", choices=("table", "csv", "json"), default="table")
 
     p = sub.add_parser("compare", help="overlay two or more result CSVs with their differences",
-                       description="Compare results (CSV files a run wrote): per-signal "
-                                   "differences to the first file, each run's oscillation "
-                                   "figures side by side, and a PNG of overlays and differences.",
+                       description="Compare results (CSV files that `run --csv FILE` wrote; "
+                                   "their JSON sidecars name the system outputs and label the "
+                                   "runs): per-signal differences to the first file, each run's "
+                                   "oscillation figures side by side, and a PNG of overlays and "
+                                   "differences.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+", metavar="CSV", help="result files; the first is the baseline")
     p.add_argument("--signal", action="append", default=[], metavar="COMP.VAR",
-                   help="a column to compare (repeatable; default: the 4 that differ most)")
+                   help="a column to compare (repeatable; default: 4 columns, the system outputs "
+                        "first, then the columns that differ most, never a 0/1 flag)")
     p.add_argument("--plot", metavar="PNG", help="write the overlays and differences")
     p.add_argument("--table", metavar="TXT", help="also write the table to this file")
     p.add_argument("--debug", action="store_true", help="show tracebacks")

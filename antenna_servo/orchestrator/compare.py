@@ -5,8 +5,9 @@ Results are the CSVs a run writes (`time [s],comp.var [unit],...`); their JSON s
 present, label each run (parameter set, swaps, stimuli).  The first file is the baseline: the
 others are interpolated onto its time grid over the span they share, and each signal's
 difference is reported as the largest and the RMS absolute difference, and relative to the
-baseline's peak-to-peak.  By default the signals shown are the common columns that differ
-most (relative RMS), so a small change (a swapped valve) is seen where it is.
+baseline's peak-to-peak.  By default the signals shown are the system's outputs in their
+declared order (pressure, axis rate, valve current, ... as the sidecars name them), then the
+other columns that differ most (relative RMS), never a 0/1 flag.
 """
 import json
 import math
@@ -31,10 +32,13 @@ class Run:
         self.columns = {n: data[:, j] for j, n in enumerate(names) if j}
         self.units = {n: u or "" for n, u in zip(names, units)}
         self.label = self.path.stem
+        self.system_outputs = []          # columns that carry the system's outputs (sidecar)
         meta = self.path.with_suffix(".json")
         if meta.is_file():
             try:
                 m = json.loads(meta.read_text(encoding="utf-8"))
+                self.system_outputs = [c for c in (m.get("system_outputs") or {}).values()
+                                       if c in self.columns]
                 extra = [m.get("parameter_set") or ""]
                 extra += [f"{k}={Path(v).name}" for k, v in (m.get("swaps") or {}).items()]
                 self.label += " (" + ", ".join(e for e in extra if e) + ")" if any(extra) else ""
@@ -75,9 +79,18 @@ def choose_signals(runs, signals=None, count=4):
         return list(signals)
     if not common:
         raise StimulusError("the files have no column in common")
+    outputs = [n for n in runs[0].system_outputs if n in common]
+    others = [n for n in common if n not in outputs and not _is_flag(runs, n)] or common
+    if len(outputs) >= count:
+        return outputs[:count]
     rel = {n: max((d[4] for d in differences(runs, [n]) if not math.isnan(d[4])), default=0.0)
-           for n in common}
-    return sorted(common, key=lambda n: -rel[n])[:count]
+           for n in others}
+    return list(dict.fromkeys(outputs + sorted(others, key=lambda n: -rel[n])))[:count]
+
+
+def _is_flag(runs, name):
+    """A column that only ever holds 0 and 1 (a Boolean such as motor.stuck)."""
+    return all(np.isin(r.columns[name], (0.0, 1.0)).all() for r in runs)
 
 
 def table(runs, names):

@@ -139,6 +139,9 @@ def metadata(system, result, inputs=None, status="complete", message=""):
                  "blocks": {n: {"constraint": b.constraint_text(), "step_s": plan.step_of(n),
                                 "factor": b.factor} for n, b in plan.blocks.items()}},
         "columns": {c: result.units.get(c) or "" for c in result.columns},
+        # the system's outputs as the CSV columns that carry them (compare shows these first)
+        "system_outputs": {name: f"{comp}.{var}" for name, (comp, var, *_)
+                           in system.system_outputs.items()},
         "status": status, "message": message, "ended_by": result.ended_by,
         "rows_in_memory": int(len(result.time)), "wall_time_s": result.wall_time,
         "warnings": list(result.warnings),

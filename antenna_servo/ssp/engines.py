@@ -49,16 +49,23 @@ def import_ecospy():
     loading it with RTLD_GLOBAL first lets the loader resolve ecos's dependency by its soname,
     without root and without a system package.  A system libtbb12 is used when no wheel is
     installed."""
+    tbb = tbb_library()
+    if tbb is not None:
+        ctypes.CDLL(str(tbb), mode=ctypes.RTLD_GLOBAL)
+    import ecospy
+    return ecospy
+
+
+def tbb_library():
+    """The libtbb.so.12 of PyPI's `tbb` wheel, or None when it is not installed."""
     try:
         files = importlib.metadata.distribution("tbb").files or []
     except importlib.metadata.PackageNotFoundError:
         files = []
     for f in files:
         if f.name == "libtbb.so.12":
-            ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-            break
-    import ecospy
-    return ecospy
+            return Path(f.locate()).resolve()
+    return None
 
 
 def extract(package, dest):
