@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import CorruptFileError, FileMissingError, StimulusError
+from .units import ascii_name
 
 
 #: a stimulus CSV file may be at most this large
@@ -23,7 +24,8 @@ def read_csv_columns(path):
     """(header names, units or None per column, float array rows) of a CSV stimulus file.
 
     Strict: UTF-8 text; a header row whose first column is `time` (optionally `time [s]`) and
-    whose names are non-empty and distinct; then rows of as many numbers, finite, with time
+    whose names are non-empty and distinct (units in typographic spellings, `in³/s`, `ft·lbf`,
+    are returned in the FMUs' ASCII, `in3/s`, `ft.lbf`: units.ascii_name); then rows of as many numbers, finite, with time
     non-decreasing; `#` lines are comments.  Messages name the row and column, never quote the
     file's content (it may not be a CSV at all).
     """
@@ -51,7 +53,7 @@ def read_csv_columns(path):
             raise StimulusError(f"{path}: header column {len(names) + 1} is not a name "
                                 "(optionally followed by [unit])")
         names.append(m.group(1))
-        units.append(m.group(2) or None)
+        units.append(ascii_name(m.group(2)) if m.group(2) else None)     # in³/s is in3/s
     if names[0] != "time" or units[0] not in (None, "s"):
         raise StimulusError(f"{path}: the first column must be 'time' (in s)")
     if len(set(names)) != len(names):

@@ -35,6 +35,17 @@ class Unit:
         return f"{self.name} (= {self.factor:g} {dims or '1'}{' + offset' if self.offset else ''})"
 
 
+#: Typographic spellings of unit names and the ASCII the FMUs and SSP files use
+#: ('in³/s' is 'in3/s', 'ft·lbf' is 'ft.lbf', '°/s' is 'deg/s', 'ft*lbf' is 'ft.lbf').
+_SPELLINGS = str.maketrans({"³": "3", "²": "2", "^": "", "·": ".", "⋅": ".", "•": ".", "*": ".",
+                            "°": "deg", "µ": "u", "μ": "u", "Ω": "Ohm"})
+
+
+def ascii_name(name):
+    """A unit name as the FMUs spell it: every host reads user-written units through this."""
+    return name.strip().translate(_SPELLINGS)
+
+
 def make_unit(name, factor=1.0, offset=0.0, **exps):
     return Unit(name, tuple(int(exps.get(b, 0)) for b in BASE), float(factor), float(offset))
 

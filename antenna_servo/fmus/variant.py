@@ -3,9 +3,9 @@ against the block it replaces.
 
     python -m antenna_servo.fmus.variant table --csv measured_flow.csv --name valve_lab7 \\
         --out build/fmus/variants/valve_lab7.fmu
-        a valve whose flow curve is a measured table (columns `current [mA]`, `flow [in3/s]`),
-        on the structure of the shipped measured valve (second-order roll-off, hysteresis,
-        deadband, piecewise-linear flow);
+        a valve whose flow curve is a measured table (FLOW_TABLE below; an example ships as
+        fmus/variants/lab_flow.csv), on the structure of the shipped measured valve
+        (second-order roll-off, hysteresis, deadband, piecewise-linear flow);
     python -m antenna_servo.fmus.variant class my_valve.py [--module my_valve_physics.py ...] --like valve \\
         --out build/fmus/variants/my_valve.fmu
         a block written as a Python class (a ServoSlave, see fmus/common/fmu_glue.py and
@@ -27,6 +27,10 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
+EXAMPLE_TABLE = ROOT / "variants" / "lab_flow.csv"
+FLOW_TABLE = ("a CSV with columns 'current [mA]' and 'flow [in3/s]' (also in³/s; any order, other "
+              "columns ignored, '#' lines are comments), rows in strictly increasing current, at "
+              "least two")
 EXIT_MISMATCH = 7
 EXIT_BAD_INPUT = 2
 
@@ -49,7 +53,7 @@ def read_table(path):
     cols = dict(zip(names, units))
     if "current" not in cols or "flow" not in cols:
         raise VariantError(f"{path}: needs columns 'current [mA]' and 'flow [in3/s]' "
-                           f"(has {', '.join(names)})")
+                           f"(has {', '.join(names)}; example: {EXAMPLE_TABLE.name})")
     for name, unit in (("current", "mA"), ("flow", "in3/s")):
         if cols[name] not in (None, unit):
             raise VariantError(f"{path}: column '{name}' must be in {unit}, not {cols[name]}")
@@ -144,7 +148,8 @@ def main(argv=None):
                                        "7 the interface does not match the original's")
     sub = p.add_subparsers(dest="kind", required=True)
     t = sub.add_parser("table", help="a valve with a measured flow table")
-    t.add_argument("--csv", required=True, help="columns 'current [mA]', 'flow [in3/s]'")
+    t.add_argument("--csv", required=True, help=f"the measured table: {FLOW_TABLE} "
+                                                 f"(example: {EXAMPLE_TABLE})")
     t.add_argument("--name", required=True, help="the variant's module name (e.g. valve_lab7)")
     c = sub.add_parser("class", help="a block written as a Python class")
     c.add_argument("script", help="the FMU script (its class derives from ServoSlave)")
@@ -152,12 +157,14 @@ def main(argv=None):
     c.add_argument("--like", required=True, help="the block it replaces (valve, motor, ...)")
     for q in (t, c):
         q.add_argument("--out", required=True, help="the FMU to write")
-        q.add_argument("--original", help="the original's FMU (default build/fmus/<block>.fmu)")
+        q.add_argument("--original", help="the original's FMU (default build/fmus/<block>.fmu "
+                                          "in the current folder)")
         q.add_argument("--port-map", help="JSON/TOML table: original port = variant port")
     args = p.parse_args(argv)
     try:
         like = "valve" if args.kind == "table" else args.like
-        original = Path(args.original or ROOT.parents[1] / "build" / "fmus" / f"{like}.fmu")
+        # like every command, relative to the current folder (build/ is where make puts the FMUs)
+        original = Path(args.original or Path("build") / "fmus" / f"{like}.fmu")
         if not original.is_file():
             raise VariantError(f"{original}: the original's FMU is not built (make fmus)")
         port_map = {}

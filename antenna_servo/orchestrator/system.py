@@ -587,10 +587,11 @@ class System:
 def _quantity(text):
     """(value, unit name) of '60 ft*lbf' or '81.3N.m' ('*' spelled '.'), else None."""
     import re
-    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][\w.*/^-]*)\s*", text)
+    from ..fmi.units import ascii_name
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-zµμ°][\w.*·/^³²-]*)\s*", text)
     if not m or m.group(2).lower() in ("nan", "inf", "infinity", "e"):
         return None
-    return float(m.group(1)), m.group(2).replace("*", ".")
+    return float(m.group(1)), ascii_name(m.group(2))
 
 
 def _rename_ports(spec, comp, mapping, where):

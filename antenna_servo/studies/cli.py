@@ -1,6 +1,12 @@
-"""`python -m antenna_servo.studies SSP --study FILE` (also `antenna-servo sweep SSP --study FILE`)."""
+"""`python -m antenna_servo.studies SSP --study FILE` (also `antenna-servo sweep SSP --study FILE`;
+`--example NAME` runs one of the example studies installed with the package)."""
 import argparse
+import re
+import signal
 import sys
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parent / "examples"
 
 EXIT_FAILED_RUNS = 1       # the study ran, but some runs failed
 EXIT_BAD_INPUT = 2         # a bad study file, package, scheduler or output folder
@@ -13,8 +19,14 @@ def parser(prog="python -m antenna_servo.studies"):
         prog=prog, description="Run a parameter sweep or Monte Carlo study of an SSP system on "
         "Dask: one row per run (parameters, figures, status, wall time) in OUT/runs.csv and "
         "OUT/runs.parquet, written as runs finish; a rerun resumes, skipping finished runs.")
-    p.add_argument("ssp", help="the system package (.ssp)")
-    p.add_argument("--study", required=True, help="study file (.toml, .yaml or .json)")
+    p.add_argument("ssp", nargs="?", help="the system package (.ssp)")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--study", help="study file (.toml, .yaml or .json)")
+    which.add_argument("--example", metavar="NAME",
+                       help=f"an example study shipped with the package: {', '.join(examples())} "
+                            "(--list-examples shows what each does)")
+    which.add_argument("--list-examples", action="store_true",
+                       help="list the example studies and exit")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port); "
                    "default: start a local cluster")
     p.add_argument("--workers", type=int, help="worker processes of the local cluster "
@@ -33,11 +45,42 @@ def parser(prog="python -m antenna_servo.studies"):
     return p
 
 
+def examples():
+    """{name: file} of the example studies (studies/examples/*.toml)."""
+    return {f.stem: f for f in sorted(EXAMPLES.glob("*.toml"))}
+
+
+def example(name):
+    """The example study file called `name` ('monte_carlo' and 'monte-carlo' find montecarlo)."""
+    key = name.lower().replace("_", "").replace("-", "")
+    for stem, f in examples().items():
+        if stem.replace("_", "").replace("-", "") == key:
+            return f
+    from .spec import StudyError
+    raise StudyError(f"--example {name}: no such example study (examples: "
+                     f"{', '.join(examples())})")
+
+
+def _describe_examples():
+    for stem, f in examples().items():
+        first = next((line.lstrip("# ").strip() for line in f.read_text().splitlines()
+                      if line.startswith("#")), "")
+        print(f"{stem:<12} {re.split(r' [(]|[.] ', first)[0].rstrip('.')}")
+
+
 def main(argv=None, prog="python -m antenna_servo.studies"):
     """Command-line entry point; returns the process exit code."""
-    args = parser(prog).parse_args(argv)
+    p = parser(prog)
+    args = p.parse_args(argv)
+    if args.list_examples:
+        _describe_examples()
+        return 0
+    if args.ssp is None:
+        p.error("the system package (.ssp) is required")
     from .spec import StudyError, load_study
     from .store import StoreError
+    # SIGTERM stops a study as Ctrl-C does: runs cancelled, cluster closed, nothing leaked
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     from .study import check_against_system, run_study
     from antenna_servo import orchestrator
     try:
@@ -45,7 +88,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
             raise StudyError(f"--workers {args.workers}: must be at least 1")
         if args.allowed_failures < 0:
             raise StudyError(f"--allowed-failures {args.allowed_failures}: must be >= 0")
-        study = load_study(args.study)
+        study = load_study(args.study or example(args.example))
         if args.check:
             check_against_system(study, args.ssp)
             runs = study.runs()

@@ -143,9 +143,8 @@ class Diagnoser:
 
     def close(self):
         if self._own:
-            self.client.close()
-            if self.cluster is not None:
-                self.cluster.close()
+            from .execute import close_client
+            close_client(self.client, self.cluster)
 
     # --- parameter space: u in [0, 1]^p <-> values
     def values(self, u):

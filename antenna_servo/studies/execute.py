@@ -15,6 +15,7 @@ from pathlib import Path
 
 from antenna_servo.orchestrator.progress import ProgressBar
 
+from . import quiet
 from .spec import StudyError
 from .worker import one_line, simulate
 
@@ -105,13 +106,25 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     # not into the temporary directory: Dask purges stale worker folders there itself.
     from antenna_servo.fmi.archive import cache_root
     scratch = cache_root().parent / "dask-scratch"
+    quiet.errors_only()
     with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
                           "distributed.worker.daemon": False,
+                          "distributed.worker.preload": [quiet.WORKER_PRELOAD],
                           "temporary-directory": str(scratch)}):
+        # no dashboard: it is not used, and a second study would find its port taken
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=None, env=env, local_directory=str(scratch))
         client = Client(cluster)
     return client, cluster
+
+
+def close_client(client, cluster):
+    """Close a client and the local cluster it owns (None for a remote one), silently."""
+    with quiet.silent():
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _row(study, run, outcome):

@@ -2,7 +2,7 @@
 import hashlib
 from pathlib import Path
 
-from .execute import Progress, Report, execute, start_client
+from .execute import Progress, Report, close_client, execute, start_client
 from .plot import summary_plot
 from .spec import Study, StudyError, load_study
 from .store import ResultStore
@@ -161,10 +161,7 @@ def run_study(study, package, out=None, scheduler=None, workers=None, progress=N
     finally:
         bar.close()
         store.close()
-        if own and client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        close_client(client if own else None, cluster)
         if plot and not report.interrupted:
             report.plot = _plot(study, store, units, out)
     return report

@@ -1,0 +1,49 @@
+"""A local study prints only what the user needs: no Dask log lines, no worker tracebacks.
+
+Dask logs at WARNING level what is routine for a study on a loaded machine (an event loop busy
+in an FMU call, a worker closed while it runs, scattered data dropped at shutdown), and Ctrl-C
+reaches every worker process of the terminal's process group, each of which prints its own
+KeyboardInterrupt traceback.  So the submitting process and every worker keep Dask's log to
+errors, the workers leave Ctrl-C to the submitting process (which cancels the runs and closes
+the cluster), and shutting the cluster down logs nothing.
+"""
+import contextlib
+import logging
+import signal
+
+LOGGER = "distributed"
+#: the worker-process hook (Dask's preload mechanism calls `dask_setup` in each worker)
+WORKER_PRELOAD = __name__
+
+
+def dask_setup(worker):
+    """Preload hook: runs in each local worker process as it starts."""
+    with contextlib.suppress(ValueError):       # not the main thread: keep the default
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.getLogger(LOGGER).setLevel(logging.ERROR)
+
+
+def _routine(record):
+    """False for the errors a study makes routinely: a worker that died (in an FMU crash, or
+    stopped with the study) takes the package bytes scattered to it; the study records the run."""
+    return "lose scattered data" not in record.getMessage()
+
+
+def errors_only():
+    """Dask's log in this process: errors only, and not the routine ones."""
+    logging.getLogger(LOGGER).setLevel(logging.ERROR)
+    scheduler = logging.getLogger(LOGGER + ".scheduler")
+    if _routine not in scheduler.filters:
+        scheduler.addFilter(_routine)
+
+
+@contextlib.contextmanager
+def silent():
+    """Nothing from Dask's log while closing a cluster (lost scattered data, closing workers)."""
+    log = logging.getLogger(LOGGER)
+    level = log.level
+    log.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
