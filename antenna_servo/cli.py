@@ -72,7 +72,7 @@ COMMANDS = {
     "build-ssp": ("package the FMUs as build/antenna_servo.ssp", _ssp),
     "plan": ("print the negotiated schedule of a system", _orchestrator("plan")),
     "check": ("read and check a system without running it", _orchestrator("check")),
-    "params": ("list every parameter: value, unit, [paper]/[assumed] tag, origin",
+    "params": ("list every parameter: value, unit, [paper]/[assumed]/[design]/[derived] tag, origin",
                _orchestrator("params")),
     "run": ("simulate a system (CSV, Fig. 9 plot, summary)", _orchestrator("run")),
     "compare": ("overlay two or more results with their differences and limit-cycle figures",

@@ -96,8 +96,10 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
 
     p = sub.add_parser("params", help="list every parameter: value, unit, source tag, origin",
                        description="List the parameters of every component (or one): the value "
-                                   "a run would apply, its unit, the [paper]/[assumed] tag of "
-                                   "its description, and which file the value comes from.",
+                                   "a run would apply, its unit, its source tag ([paper], "
+                                   "[assumed], [design] or [derived], from the parameter set's "
+                                   "description of the value, else the FMU's), and which file "
+                                   "the value comes from.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_system_args(p)
     p.add_argument("--component", metavar="NAME", help="only this component")

@@ -49,6 +49,7 @@ class ParameterValue:
     value: object
     unit: Optional[str] = None
     origin: str = ""               # file (and element) it came from, for messages
+    description: str = ""          # the ssv:Parameter's own (e.g. "[derived: how]")
 
 
 @dataclass

@@ -1,6 +1,8 @@
 """The parameters of a system: every component's parameters with the value a run would apply,
-its unit, where the value comes from, its description and the source tag the blocks put in
-their descriptions ([paper], [assumed], ...)."""
+its unit, where the value comes from, its description and its source tag: [paper], [assumed],
+[design] or [derived].  The tag of the binding that set the value (an ssv:Parameter's
+description, e.g. the EL set's "[derived: ...]") comes before the one in the FMU's description
+of the variable, which holds for its default."""
 import csv
 import io
 import json
@@ -37,11 +39,12 @@ def rows(system, component=None):
                 continue
             full = f"{comp}.{v.name}"
             applied = system.parameters[comp].get(v.name, _typed(v))
-            tag = _TAG.search(v.description or "")
+            note = system.parameter_notes.get(full, "")
+            tag = _TAG.search(note) or _TAG.search(v.description or "")
             out.append({"component": comp, "name": v.name, "value": applied, "unit": v.unit or "",
                         "origin": system.parameter_origins.get(full, "FMU default"),
                         "tag": tag.group(1).lower() if tag else "",
-                        "description": v.description or ""})
+                        "description": " ".join(t for t in (v.description, note) if t)})
     return out
 
 

@@ -160,7 +160,8 @@ def _read_parameter_set(root, origin, units, prefix):
             raw = child.get("value")
             value = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip() in ("true", "1")}.get(
                 t, str)(raw)
-            values.append(ParameterValue(name, t, value, child.get("unit"), f"{origin}"))
+            values.append(ParameterValue(name, t, value, child.get("unit"), f"{origin}",
+                                         p.get("description") or ""))
     return values
 
 

@@ -105,6 +105,7 @@ class System:
         self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
         self._resolve_connections()
         self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
+        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
         self.parameters = self._resolve_parameters(extra_parameters or {})
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
         internal = [l for l in self.links if l.src is not None]
@@ -329,6 +330,7 @@ class System:
                 value = us.convert(value, ut)
             params[comp][var] = value
             self.parameter_origins[full] = v.origin
+            self.parameter_notes[full] = v.description
         return params
 
     def _constraint(self, comp):

@@ -39,6 +39,8 @@ class Parameter:
     type: str            # Real | Integer | Boolean
     value: object
     unit: str | None
+    #: "[derived: how]" for a value neither read from the paper nor assumed (physics DERIVED)
+    derivation: str | None = None
 
 
 def load_physics(component):
@@ -97,6 +99,14 @@ def fmu_defaults(fmu_path, instance="ssp_build"):
                 for v in fmu.info.variables.values() if v.causality == "parameter"}
 
 
+def derivations(component, set_name):
+    """{variable: "[derived: how]"} of one block's table in a set (physics module's DERIVED)."""
+    if component not in PHYSICS:
+        return {}
+    derived = getattr(load_physics(component), "DERIVED", {})
+    return derived.get(table_name(component, set_name), {})
+
+
 def parameter_set(set_name, infos, defaults):
     """The complete set `set_name`: [Parameter] in component and FMU order.
 
@@ -105,6 +115,7 @@ def parameter_set(set_name, infos, defaults):
     params = []
     for component, info in infos.items():
         overrides = axis_values(component, set_name)
+        derived = derivations(component, set_name)
         declared = {v.name: v for v in info.variables.values() if v.causality == "parameter"}
         unknown = sorted(set(overrides) - set(declared))
         if unknown:
@@ -114,5 +125,6 @@ def parameter_set(set_name, infos, defaults):
             type_, value = defaults[component][name]
             value = overrides.get(name, value)
             value = {"Real": float, "Integer": int, "Boolean": bool}[type_](value)
-            params.append(Parameter(f"{component}.{name}", type_, value, var.unit))
+            params.append(Parameter(f"{component}.{name}", type_, value, var.unit,
+                                    derived.get(name)))
     return params

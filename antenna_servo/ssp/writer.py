@@ -177,8 +177,13 @@ def _component_binding(comp, component, set_name, params):
     pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version="1.0", name=set_name)
     plist = sub(pset, "ssv:Parameters")
     for p in mine:
-        _type_element(sub(plist, "ssv:Parameter", name=p.name[len(prefix):]), "ssv",
-                      p.type, p.unit, p.value)
+        _type_element(sub(plist, "ssv:Parameter", name=p.name[len(prefix):], **_described(p)),
+                      "ssv", p.type, p.unit, p.value)
+
+
+def _described(p):
+    """A derived value says so in its ssv:Parameter's description (`params` shows the tag)."""
+    return {"description": p.derivation} if p.derivation else {}
 
 
 def ssv(set_name, description, params, unit_table):
@@ -188,7 +193,8 @@ def ssv(set_name, description, params, unit_table):
                                               "description": description})
     plist = sub(root, "ssv:Parameters")
     for p in params:
-        _type_element(sub(plist, "ssv:Parameter", name=p.name), "ssv", p.type, p.unit, p.value)
+        _type_element(sub(plist, "ssv:Parameter", name=p.name, **_described(p)), "ssv", p.type,
+                      p.unit, p.value)
     names = sorted({p.unit for p in params if p.type == "Real" and p.unit is not None})
     _units(root, "ssv:Units", {n: unit_table[n] for n in names})
     return _serialize(root)

@@ -3,15 +3,15 @@ from fmu_glue import ServoSlave
 from amplifier_circuit import AZIMUTH, Amplifier
 
 DESCRIPTIONS = {
-    "k_c": ("1", "Summing-junction gain (R65+R66)/R15 [derived from paper]"),
+    "k_c": ("1", "Summing-junction gain [derived: (R65+R66)/R15 from the paper's resistor values]"),
     "limiter_gain": ("1", "Acceleration amplifier gain 1+R33/R32 [paper]"),
     "limiter_time_constant": ("s", "Limiter integrator R_IN*C24 [paper]"),
     "acceleration_clamp": ("V", "Zener clamp of the acceleration amplifier [paper]"),
     "rate_clamp": ("V", "Rate limit at V_RL, 0.25 deg/s [paper]"),
     "tach_gain": ("V.s/rad", "Average-tachometer voltage per motor rad/s [paper]"),
-    "tach_pole": ("rad/s", "Tachometer filter pole [paper: Fig. 3 464; appendix AZ 1006, EL 1163]"),
+    "tach_pole": ("rad/s", "Tachometer filter pole [paper: Fig. 3 464; appendix AZ 1006] (EL 1163 is derived: the el set says how)"),
     "comp_gain": ("1", "Lead network x compensation high-frequency gain [paper: Fig. 3 16*0.4494; "
-                       "appendix AZ 7.61, EL 7.770]"),
+                       "appendix AZ 7.61] (EL 7.770 is derived: the el set says how)"),
     "comp_zero_1": ("rad/s", "Lead network zero [paper: 5.0]"),
     "comp_zero_2": ("rad/s", "Compensation amplifier zero [paper: Fig. 3 4.4; appendix 4.47]"),
     "comp_pole_1": ("rad/s", "Compensation amplifier pole [paper: Fig. 3 0.24; appendix 0.238]"),

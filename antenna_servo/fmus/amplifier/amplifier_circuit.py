@@ -134,11 +134,29 @@ def _appendix_elevation():
 
 APPENDIX_ELEVATION = _appendix_elevation()
 
+
+def _elevation_derivations():
+    az, el = appendix_network("az"), appendix_network("el")
+    ratio = el["hf_gain"] / az["hf_gain"]
+    return {
+        "tach_pole": f"[derived: the larger root of the appendix's tachometer-network quadratic "
+                     f"with the EL meter resistance R_M = 7.847 kOhm, {el['P2']:.1f} rad/s; the "
+                     f"same formula gives {az['P2']:.1f} for AZ, the paper's 1006]",
+        "comp_gain": f"[derived: the appendix's AZ 7.61 x the formula's EL/AZ ratio of "
+                     f"R53/(R_s+R66), {ratio:.4f}; the formula alone gives {el['hf_gain']:.3f}]",
+    }
+
+
+#: {table: {parameter: "[derived: how]"}} for values neither read from the paper nor assumed
+#: (the SSP builder writes them into each set's parameter descriptions)
+DERIVED = {"APPENDIX_ELEVATION": _elevation_derivations()}
+
 # Fig. 9 was run with "linear dynamic equivalents": limiters and current clamp out of reach.
 LINEAR_AZIMUTH = dict(FIG3, acceleration_clamp=1e6, rate_clamp=1e6, current_limit=1e6)
 
 AZIMUTH = FIG3                  # the report's simulations used Fig. 3
 ELEVATION = APPENDIX_ELEVATION  # the report simulates no elevation case
+DERIVED["ELEVATION"] = DERIVED["APPENDIX_ELEVATION"]
 
 
 class Amplifier:

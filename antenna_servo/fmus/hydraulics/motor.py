@@ -5,7 +5,7 @@ from motor_dynamics import AZIMUTH, Motor
 DESCRIPTIONS = {
     "displacement": ("in3/rad", "Motor displacement V, 4 motors [paper]", "positive"),
     "compressibility": ("in3/psi", "Hydraulic compressibility C [paper]", "positive"),
-    "leakage": ("in3/(s.psi)", "Leakage/valve pressure coefficient D = 0.60*C [paper: D/C = 0.60 1/s]",
+    "leakage": ("in3/(s.psi)", "Leakage/valve pressure coefficient D [derived: 0.60 1/s x C, the paper's D/C read as the leakage]",
                 "nonnegative"),
     "inertia": ("ft.lbf.s2", "Motor inertia J_M, 4 motors [paper: AZ 1.00, EL 0.664]", "positive"),
     "coulomb_friction": ("ft.lbf", "Coulomb friction FRC, 350 psi equivalent [paper]", "nonnegative"),

@@ -55,6 +55,9 @@ ELEVATION = dict(AZIMUTH, inertia=0.664)
 PSI_TORQUE = AZIMUTH["displacement"] / 12.0        # ft.lbf at the motor shaft per psi
 # The DSS-14 antenna of Fig. 10: azimuth with the 150 psi bias torque [paper, Sec. IV].
 DSS14 = dict(AZIMUTH, bias_torque=150.0 * PSI_TORQUE)
+#: {table: {parameter: "[derived: how]"}} (see amplifier_circuit.DERIVED)
+DERIVED = {"DSS14": {"bias_torque": f"[derived: the paper's 150 psi x V/12 = "
+                                    f"{150.0 * PSI_TORQUE:.2f} ft.lbf at the motor shaft]"}}
 
 
 class Motor:
