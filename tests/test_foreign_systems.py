@@ -16,7 +16,7 @@ from antenna_servo import orchestrator
 from antenna_servo.fmi.model_description import read_fmu
 from antenna_servo.orchestrator.cli import main
 from foreign_fmus.build import build_all
-from foreign_fmus.systems import GAIN, INTEGRATOR, package, ssd
+from foreign_fmus.systems import GAIN, INTEGRATOR, SELECTOR, package, ssd
 from fmus_for_tests.fixtures import FMU_DIR
 
 
@@ -125,3 +125,32 @@ def test_a_foreign_fmu_beside_the_projects_dac(tmp_path, fmus):
     volts = math.floor(0.01 * 19.48 / lsb + 0.5) * lsb
     assert r["dac.voltage"][-1] == volts
     assert r["int.x"][-1] == pytest.approx(volts * 1.0, rel=1e-12)
+
+
+def _selector(tmp_path, fmus, item):
+    """A const input through the selector, its Enumeration parameter `mode` bound by item
+    name in the SSD's inline SSV (SSP 1.0: <ssv:Enumeration value="Option 2"/>)."""
+    text = ssd({"sel": ("resources/selector.fmu", SELECTOR)}, [(None, "cmd", "sel", "u")],
+               system_connectors=[("cmd", "input", "Real")],
+               parameters={"sel.a": 3.0, "sel.mode": item}, base_step=0.1, stop_time=0.5)
+    return package(tmp_path / item.replace(" ", "_"), text, [fmus["selector"]])
+
+
+def test_an_enumeration_parameter_is_bound_by_its_item_name(tmp_path, fmus):
+    info = read_fmu(fmus["selector"])
+    assert info.variables["mode"].items == {"Option 1": 0, "Option 2": 1}
+    y = {}
+    for item in ("Option 1", "Option 2"):
+        system = orchestrator.load(_selector(tmp_path, fmus, item))
+        assert system.parameters["sel"]["mode"] == info.variables["mode"].items[item]
+        y[item] = system.run(inputs={"cmd": "const:2"}, output_interval=0.1)["sel.y"][-1]
+    # the FMU's own code: y = a*u, negated in mode 1 ("Option 2")
+    assert y == {"Option 1": 6.0, "Option 2": -6.0}
+
+
+def test_an_unknown_enumeration_item_is_one_line_naming_the_items(tmp_path, fmus):
+    code, _, err = _cli("check", _selector(tmp_path, fmus, "Option 3"))
+    assert code == 6, err
+    assert len(err.strip().splitlines()) == 1
+    assert "sel.mode" in err and "'Option 3' is not an item of enumeration type 'Sign'" in err
+    assert "items: Option 1, Option 2" in err and "SystemStructure.ssd" in err

@@ -45,6 +45,13 @@ class Variable:
     unit: Optional[str]
     start: object
     description: str = ""
+    #: an Enumeration's items {name: value} from its declared type (None for other types)
+    items: Optional[dict] = None
+    declared_type: Optional[str] = None
+
+    def item_value(self, item):
+        """The value of the Enumeration item called `item`; None if the type has no such item."""
+        return (self.items or {}).get(item)
 
 
 @dataclass
@@ -119,8 +126,12 @@ def read_fmu(path):
     for v in md.modelVariables:
         unit = v.unit if v.unit else (v.declaredType.unit if v.declaredType is not None and
                                       getattr(v.declaredType, "unit", None) else None)
+        dt = v.declaredType
+        items = {i.name: int(i.value) for i in dt.items} if v.type == "Enumeration" and dt \
+            is not None and getattr(dt, "items", None) else None
         variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                                     unit, v.start, v.description or "")
+                                     unit, v.start, v.description or "", items,
+                                     dt.name if dt is not None else None)
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     feedthrough, declared = {}, {}
     for o in md.outputs:

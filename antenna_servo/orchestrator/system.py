@@ -314,6 +314,8 @@ class System:
             value = v.value
             if v.origin == "parameter override" and fv.type == "Real" and v.type == "Integer":
                 value, vtype = float(value), "Real"
+            elif fv.type == "Enumeration" and v.type in ("Enumeration", "String"):
+                value, vtype = _enumeration_value(v, full, fv, info), "Integer"
             else:
                 vtype = v.type
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
@@ -584,6 +586,18 @@ class System:
             if kind == "continuous" and param and limit and value and limit > value:
                 out[n] = dict(self.parameters[n], **{param: float(limit)})
         return out
+
+
+def _enumeration_value(v, full, fv, info):
+    """The value of the item an SSV (or --parameter) names for an Enumeration variable: SSP 1.0
+    binds enumerations by item name, resolved through the FMU's declared type."""
+    value = fv.item_value(str(v.value))
+    if value is None:
+        kind = f"enumeration type '{fv.declared_type}'" if fv.declared_type else "the enumeration"
+        raise UnknownReferenceError(
+            f"{v.origin}: parameter '{full}': '{v.value}' is not an item of {kind} of "
+            f"{info.path.name} (items: {', '.join(fv.items or {}) or 'none declared'})")
+    return value
 
 
 def _quantity(text):

@@ -2,7 +2,9 @@
 modelDescription.xml written here, zipped into `<model>.fmu`.
 
 Like many third-party exports they declare no units, no output dependencies (FMI 2.0 then
-means "depends on every input") and no DefaultExperiment step size.
+means "depends on every input") and no DefaultExperiment step size.  `selector` is the gain's
+code with its Integer `mode` declared as an Enumeration parameter of items named like the
+FMI reference FMUs' ("Option 1", "Option 2"), which an SSV binds by item name.
 """
 import subprocess
 import zipfile
@@ -27,16 +29,28 @@ MODELS = {
              ("y", "Real", "output", "continuous", 6, None),
              ("mode", "Integer", "input", "discrete", 1, 0),
              ("enable", "Boolean", "input", "discrete", 1, True)],
+    "selector": [("u", "Real", "input", "continuous", 0, 0.0),
+                 ("a", "Real", "parameter", "fixed", 4, 1.0),
+                 ("b", "Real", "parameter", "fixed", 5, 0.0),
+                 ("y", "Real", "output", "continuous", 6, None),
+                 ("mode", "Enumeration", "parameter", "fixed", 1, 0),
+                 ("enable", "Boolean", "input", "discrete", 1, True)],
 }
+# the C model each FMU compiles (by default its own name)
+SOURCE_MODEL = {"selector": "gain"}
+# model -> (declared type of its Enumeration variables, [(item, value, description)])
+ENUMERATIONS = {"selector": ("Sign", [("Option 1", 0, "y = a*u + b"),
+                                      ("Option 2", 1, "y = -(a*u + b)")])}
 
 
 def model_description(model):
     rows, outputs = [], []
+    enum_type, items = ENUMERATIONS.get(model, (None, []))
     for i, (name, typ, causality, variability, vr, start) in enumerate(MODELS[model], 1):
-        attrs = ""
+        attrs = f' declaredType="{enum_type}"' if typ == "Enumeration" else ""
         if start is not None:
             text = ("true" if start else "false") if typ == "Boolean" else repr(start)
-            attrs = f" start={quoteattr(text)}"
+            attrs += f" start={quoteattr(text)}"
         rows.append(f'    <ScalarVariable name={quoteattr(name)} valueReference="{vr}" '
                     f'causality="{causality}" variability="{variability}">'
                     f'<{typ}{attrs}/></ScalarVariable>')
@@ -47,10 +61,20 @@ def model_description(model):
             f'guid="{{foreign-{model}}}" generationTool="foreign test FMUs" '
             'variableNamingConvention="flat" numberOfEventIndicators="0">\n'
             f'  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"/>\n'
+            + _type_definitions(enum_type, items) +
             '  <ModelVariables>\n' + "\n".join(rows) + '\n  </ModelVariables>\n'
             '  <ModelStructure>\n    <Outputs>\n' + "\n".join(outputs) +
             '\n    </Outputs>\n    <InitialUnknowns>\n' + "\n".join(outputs) +
             '\n    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n')
+
+
+def _type_definitions(enum_type, items):
+    if enum_type is None:
+        return ""
+    rows = "".join(f'        <Item name={quoteattr(n)} value="{v}" description={quoteattr(d)}/>\n'
+                   for n, v, d in items)
+    return (f'  <TypeDefinitions>\n    <SimpleType name="{enum_type}">\n      <Enumeration>\n'
+            f'{rows}      </Enumeration>\n    </SimpleType>\n  </TypeDefinitions>\n')
 
 
 def build(model, out_dir, headers):
@@ -59,7 +83,7 @@ def build(model, out_dir, headers):
     out_dir.mkdir(parents=True, exist_ok=True)
     lib = out_dir / f"{model}.so"
     subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror",
-                    f"-DMODEL_{model.upper()}", f"-I{headers}", str(HERE / "foreign.c"),
+                    f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}", f"-I{headers}", str(HERE / "foreign.c"),
                     "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
     fmu = out_dir / f"{model}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:

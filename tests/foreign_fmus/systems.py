@@ -14,7 +14,8 @@ def ssd(components, connections, system_connectors=(), parameters=None, base_ste
         hints=None, stop_time=1.0):
     """components {name: (source, [(connector, kind, type)])}; connections
     [(start element or None, start connector, end element or None, end connector)];
-    parameters {"comp.var": value} inline at system level; hints {comp: step s}."""
+    parameters {"comp.var": value} inline at system level (a str is an Enumeration item name);
+    hints {comp: step s}."""
     hints = hints or {}
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<ssd:SystemStructureDescription version="1.0" name="foreign" {NS}>',
@@ -27,9 +28,11 @@ def ssd(components, connections, system_connectors=(), parameters=None, base_ste
     if parameters:
         rows = []
         for name, v in parameters.items():
-            tag = "Boolean" if isinstance(v, bool) else "Integer" if isinstance(v, int) else "Real"
-            text = str(v).lower() if isinstance(v, bool) else repr(v)
-            rows.append(f'<ssv:Parameter name={quoteattr(name)}><ssv:{tag} value="{text}"/></ssv:Parameter>')
+            tag = "Boolean" if isinstance(v, bool) else "Integer" if isinstance(v, int) else \
+                "Enumeration" if isinstance(v, str) else "Real"
+            text = str(v).lower() if isinstance(v, bool) else v if isinstance(v, str) else repr(v)
+            rows.append(f'<ssv:Parameter name={quoteattr(name)}><ssv:{tag} value={quoteattr(text)}/>'
+                        '</ssv:Parameter>')
         out.append('    <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
                    '<ssv:ParameterSet version="1.0" name="inline"><ssv:Parameters>'
                    + "".join(rows) + '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
@@ -78,3 +81,4 @@ INTEGRATOR = [("u", "input", "Real"), ("x", "output", "Real"), ("steps", "output
               ("positive", "output", "Boolean")]
 GAIN = [("u", "input", "Real"), ("y", "output", "Real"), ("mode", "input", "Integer"),
         ("enable", "input", "Boolean")]
+SELECTOR = [("u", "input", "Real"), ("y", "output", "Real"), ("enable", "input", "Boolean")]
