@@ -49,7 +49,7 @@ def measure(workers, runs, stop_time, folder, ssp=SSP):
     folder = Path(folder)
     with dask.config.set({"distributed.worker.daemon": False}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env={"PYTHONPATH": str(ROOT)})
+                               dashboard_address=":0", env={"PYTHONPATH": str(ROOT)})
     try:
         with Client(cluster) as client:
             warm = folder / f"warm{workers}.toml"

@@ -101,8 +101,10 @@ def build(script, modules, out, prefix):
     """Build in a separate process: pythonfmu's builder imports the script by module name."""
     code = ("import sys, json; from antenna_servo.fmus.build import build_fmu; a = json.loads(sys.argv[1]); "
             "build_fmu(a['script'], a['modules'], a['out'], a['prefix'])")
-    args = json.dumps({"script": str(script), "modules": [str(m) for m in modules],
-                       "out": str(out), "prefix": prefix})
+    # the builder runs in the package's folder: the paths it gets must not be relative
+    args = json.dumps({"script": str(Path(script).resolve()),
+                       "modules": [str(Path(m).resolve()) for m in modules],
+                       "out": str(Path(out).resolve()), "prefix": prefix})
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     p = subprocess.run([sys.executable, "-c", code, args], cwd=ROOT.parents[1], capture_output=True,
                        text=True)

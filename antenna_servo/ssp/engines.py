@@ -3,6 +3,9 @@
     python -m antenna_servo.ssp.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
         --input controller.position_command=1.797596e-05 --csv results/libcosim_az.csv
 
+prints where it wrote the CSV and the system outputs' last values.  ecos's own command-line
+tool is ssp/ecos_tool.py.
+
 Both engines (libcosim 0.11.2, ecos 0.7.2) reject the default SystemStructure.ssd
 (its system-level connections have no startElement/endElement) and ignore
 system-level parameter bindings, so they load the engine variant
@@ -222,6 +225,11 @@ def main(argv=None):
         print(f"ssp.engines: error: {exc}", file=sys.stderr)
         return 1
     print(f"{args.engine}: {n} steps to t={times[-1]:.6g} s in {wall:.2f} s -> {args.csv}")
+    for name, (comp, var, unit) in SYSTEM_OUTPUTS.items():     # the Fig. 9 signals at the end
+        column = series.get(f"{comp}.{var}")
+        if column:
+            print(f"  {name:<14} {column[-1]:<12.6g} {unit:<6} (peak-to-peak "
+                  f"{max(column) - min(column):.6g})")
     return 0
 
 

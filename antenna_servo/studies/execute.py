@@ -111,9 +111,10 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
                           "distributed.worker.daemon": False,
                           "distributed.worker.preload": [quiet.WORKER_PRELOAD],
                           "temporary-directory": str(scratch)}):
-        # no dashboard: it is not used, and a second study would find its port taken
+        # the scheduler's HTTP server (with or without a dashboard) on a free port: its default,
+        # 8787, is taken by any other cluster on the machine, and Dask then warns
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=env, local_directory=str(scratch))
+                               dashboard_address=":0", env=env, local_directory=str(scratch))
         client = Client(cluster)
     return client, cluster
 
