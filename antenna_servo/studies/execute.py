@@ -113,8 +113,9 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
                           "temporary-directory": str(scratch)}):
         # the scheduler's HTTP server (with or without a dashboard) on a free port: its default,
         # 8787, is taken by any other cluster on the machine, and Dask then warns
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", env=env, local_directory=str(scratch))
+        with quiet.workers_spawned_deaf_to_ctrl_c():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", env=env, local_directory=str(scratch))
         client = Client(cluster)
     return client, cluster
 

@@ -16,8 +16,25 @@ LOGGER = "distributed"
 WORKER_PRELOAD = __name__
 
 
+@contextlib.contextmanager
+def workers_spawned_deaf_to_ctrl_c():
+    """Around starting a local cluster: the worker processes start with SIGINT ignored (an
+    ignored signal stays ignored in a child, and Python keeps it so), so a Ctrl-C while they
+    import finds them deaf too.  The submitting process takes Ctrl-C again once they run."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:               # not the main thread: nothing to change
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def dask_setup(worker):
-    """Preload hook: runs in each local worker process as it starts."""
+    """Preload hook: runs in each local worker process as it starts (also one restarted after
+    a worker died, which was spawned with the submitting process's Ctrl-C handler)."""
     with contextlib.suppress(ValueError):       # not the main thread: keep the default
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.getLogger(LOGGER).setLevel(logging.ERROR)
