@@ -43,6 +43,8 @@ def installed(tmp_path_factory, fmu_paths):
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(tmp / "dist"), str(src)], check=True, capture_output=True)
     wheel, = (tmp / "dist").glob("antenna_servo-*.whl")
+    # setuptools builds in its own folder: build/ is the FMUs' and the package's (setup.cfg)
+    assert not (src / "build").exists() and (src / ".setuptools-build" / "lib").is_dir()
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
@@ -56,6 +58,21 @@ def installed(tmp_path_factory, fmu_paths):
     work = tmp / "work"
     work.mkdir()
     return venv / "bin" / "antenna-servo", py, work
+
+
+def test_an_editable_install_is_a_path_entry_and_prints_no_banner(tmp_path):
+    """pip install -e: setuptools' own editable wheel, every warning shown (pip shows them)."""
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=IGNORED)
+    code = "import sys, setuptools.build_meta as b; print(b.build_editable(sys.argv[1]))"
+    p = subprocess.run([sys.executable, "-W", "always", "-c", code, str(tmp_path / "dist")],
+                       cwd=src, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    said = p.stdout + p.stderr
+    assert "Please be careful with folders" not in said and "meta path finder" not in said
+    with zipfile.ZipFile(tmp_path / "dist" / p.stdout.split()[-1]) as z:
+        pth, = [n for n in z.namelist() if n.endswith(".pth")]
+        assert z.read(pth).decode().strip() == str(src)
 
 
 RUNTIME_FILE = "binaries/linux64/python.cfg"

@@ -145,6 +145,33 @@ def test_params_lists_every_parameter_with_unit_tag_and_origin(ssp_file, tmp_pat
     assert code == 6 and "no such component" in err
 
 
+def test_params_tags_derived_values_with_their_derivation():
+    import json
+    real = ROOT / "build" / "antenna_servo.ssp"
+    code, out, err = run_cli("params", real, "--parameter-set", "el", "--component", "amplifier",
+                             "--format", "json")
+    assert code == 0, err
+    el = {r["name"]: r for r in json.loads(out)}
+    # EL gain: the paper's AZ 7.61 scaled by the formula's EL/AZ ratio (the formula: 7.683)
+    gain = el["comp_gain"]
+    assert gain["value"] == pytest.approx(7.770) and gain["tag"] == "derived"
+    assert "7.61" in gain["description"] and "7.683" in gain["description"]
+    assert el["tach_pole"]["value"] == 1163 and el["tach_pole"]["tag"] == "derived"
+    assert "7.847" in el["tach_pole"]["description"]
+    assert el["comp_pole_2"]["value"] == 84.01 and el["comp_pole_2"]["tag"] == "paper"
+    assert el["k_c"]["tag"] == "derived" and el["limiter_gain"]["tag"] == "paper"
+    # the AZ set's values for the same parameters are read from the paper (Fig. 3)
+    code, out, _ = run_cli("params", real, "--parameter-set", "az", "--component", "amplifier",
+                           "--format", "json")
+    az = {r["name"]: r for r in json.loads(out)}
+    assert az["comp_gain"]["tag"] == "paper" and az["tach_pole"]["tag"] == "paper"
+    code, out, _ = run_cli("params", real, "--parameter-set", "dss14", "--component", "motor")
+    line = next(l for l in out.splitlines() if l.startswith("motor.bias_torque"))
+    assert "[derived]" in line and "150 psi x V/12" in line
+    line = next(l for l in out.splitlines() if l.startswith("motor.leakage"))
+    assert "[derived]" in line
+
+
 def test_parameter_values_with_units_are_converted_or_refused(ssp_file):
     s = servo_system.load(ssp_file, parameters={"motor.coulomb_friction": "81.3 N*m"})
     assert s.parameters["motor"]["coulomb_friction"] == pytest.approx(81.3 / 1.3558179483314004,
@@ -172,6 +199,11 @@ def test_compare_reports_the_differences_of_a_swapped_valve(ssp_file, tmp_path):
     expected = np.max(np.abs(b[:, j] - a[:, j]))
     line = next(l for l in out.splitlines() if l.strip().startswith("motor.pressure") and "psi" in l)
     assert float(line.split()[-4]) == pytest.approx(expected, rel=1e-3) and expected > 1.0
+    # by default: the system outputs first (named in the sidecars), pressure first, no 0/1 flag
+    code, out, err = run_cli("compare", base, swapped)
+    assert code == 0, err
+    shown = [l.split()[0] for l in out.splitlines() if "swapped (" in l and "|" not in l][:4]
+    assert shown[0] == "motor.pressure" and "motor.stuck" not in shown, out
     # a result against itself differs nowhere; an unknown column is refused
     code, out, _ = run_cli("compare", base, base, "--signal", "motor.pressure")
     line = next(l for l in out.splitlines() if l.strip().startswith("motor.pressure") and "psi" in l)

@@ -120,3 +120,18 @@ def test_a_swapped_block_with_another_compatible_unit_is_converted(tmp_path):
     np.testing.assert_allclose(swapped["motor.pressure"], base["motor.pressure"], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(swapped["dac.rate_command"], base["dac.rate_command"] * math.pi / 180,
                                rtol=1e-12)
+
+
+def test_flow_units_in_typographic_spelling_and_the_shipped_example_are_read(tmp_path):
+    from antenna_servo.fmi.units import ascii_name
+    from antenna_servo.fmus.variant import EXAMPLE_TABLE, read_table
+    assert [ascii_name(u) for u in ("in³/s", "ft·lbf", "°/s", "ft*lbf", "in^3/s", "µrad")] == \
+        ["in3/s", "ft.lbf", "deg/s", "ft.lbf", "in3/s", "urad"]
+    table = tmp_path / "flow.csv"
+    table.write_text("flow [in³/s],current [mA]\n-383,-10\n0,0\n383,10\n", encoding="utf-8")
+    assert read_table(table) == ([-10.0, 0.0, 10.0], [-383.0, 0.0, 383.0])
+    currents, flows = read_table(EXAMPLE_TABLE)       # the README's example, shipped
+    assert len(currents) == 9 and currents[0] == -10.0 and flows[-1] == 348.9
+    table.write_text("current [mA],flow [m³/s]\n0,0\n1,1\n", encoding="utf-8")
+    with pytest.raises(Exception, match="must be in in3/s, not m3/s"):
+        read_table(table)
