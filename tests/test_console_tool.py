@@ -122,6 +122,9 @@ def test_installed_tool_builds_and_runs_from_another_folder(installed, tmp_path)
     assert code == 0, err
     built = work / "build/antenna_servo.ssp"
     _same_build(built.read_bytes(), (ROOT / "build/antenna_servo.ssp").read_bytes(), py)
+    # the example studies come with the wheel and are found by name
+    code, out, err = _run(tool, work, "sweep", built, "--example", "monte_carlo", "--check")
+    assert code == 0 and "study 'montecarlo-tolerances' (monte-carlo): 20 runs" in out, err
 
     code, out, err = _run(tool, work, "run", built, *RUN, "--csv", "out.csv", "--summary")
     assert code == 0, err
