@@ -146,6 +146,9 @@ def metadata(system, result, inputs=None, status="complete", message=""):
         "columns": {c: result.units.get(c) or "" for c in result.columns},
         "error_estimate": (result.error_estimate.as_dict() if result.error_estimate is not None
                            else {"none": result.error_estimate_note}),
+        # the system's outputs as the CSV columns that carry them (compare shows these first)
+        "system_outputs": {name: f"{comp}.{var}" for name, (comp, var, *_)
+                           in system.system_outputs.items()},
         "status": status, "message": message, "ended_by": result.ended_by,
         "rows_in_memory": int(len(result.time)), "wall_time_s": result.wall_time,
         "warnings": list(result.warnings),

@@ -106,6 +106,7 @@ class System:
         self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
         self._resolve_connections()
         self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
+        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
         self.parameters = self._resolve_parameters(extra_parameters or {})
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
         internal = [l for l in self.links if l.src is not None]
@@ -314,6 +315,8 @@ class System:
             value = v.value
             if v.origin == "parameter override" and fv.type == "Real" and v.type == "Integer":
                 value, vtype = float(value), "Real"
+            elif fv.type == "Enumeration" and v.type in ("Enumeration", "String"):
+                value, vtype = _enumeration_value(v, full, fv, info), "Integer"
             else:
                 vtype = v.type
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
@@ -330,6 +333,7 @@ class System:
                 value = us.convert(value, ut)
             params[comp][var] = value
             self.parameter_origins[full] = v.origin
+            self.parameter_notes[full] = v.description
         return params
 
     def _constraint(self, comp):
@@ -610,13 +614,26 @@ class System:
         return out
 
 
+def _enumeration_value(v, full, fv, info):
+    """The value of the item an SSV (or --parameter) names for an Enumeration variable: SSP 1.0
+    binds enumerations by item name, resolved through the FMU's declared type."""
+    value = fv.item_value(str(v.value))
+    if value is None:
+        kind = f"enumeration type '{fv.declared_type}'" if fv.declared_type else "the enumeration"
+        raise UnknownReferenceError(
+            f"{v.origin}: parameter '{full}': '{v.value}' is not an item of {kind} of "
+            f"{info.path.name} (items: {', '.join(fv.items or {}) or 'none declared'})")
+    return value
+
+
 def _quantity(text):
     """(value, unit name) of '60 ft*lbf' or '81.3N.m' ('*' spelled '.'), else None."""
     import re
-    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][\w.*/^-]*)\s*", text)
+    from ..fmi.units import ascii_name
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-zµμ°][\w.*·/^³²-]*)\s*", text)
     if not m or m.group(2).lower() in ("nan", "inf", "infinity", "e"):
         return None
-    return float(m.group(1)), m.group(2).replace("*", ".")
+    return float(m.group(1)), ascii_name(m.group(2))
 
 
 def _rename_ports(spec, comp, mapping, where):

@@ -3,6 +3,9 @@
     python -m antenna_servo.ssp.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
         --input controller.position_command=1.797596e-05 --csv results/libcosim_az.csv
 
+prints where it wrote the CSV and the system outputs' last values.  ecos's own command-line
+tool is ssp/ecos_tool.py.
+
 Both engines (libcosim 0.11.2, ecos 0.7.2) reject the default SystemStructure.ssd
 (its system-level connections have no startElement/endElement) and ignore
 system-level parameter bindings, so they load the engine variant
@@ -49,16 +52,23 @@ def import_ecospy():
     loading it with RTLD_GLOBAL first lets the loader resolve ecos's dependency by its soname,
     without root and without a system package.  A system libtbb12 is used when no wheel is
     installed."""
+    tbb = tbb_library()
+    if tbb is not None:
+        ctypes.CDLL(str(tbb), mode=ctypes.RTLD_GLOBAL)
+    import ecospy
+    return ecospy
+
+
+def tbb_library():
+    """The libtbb.so.12 of PyPI's `tbb` wheel, or None when it is not installed."""
     try:
         files = importlib.metadata.distribution("tbb").files or []
     except importlib.metadata.PackageNotFoundError:
         files = []
     for f in files:
         if f.name == "libtbb.so.12":
-            ctypes.CDLL(str(f.locate()), mode=ctypes.RTLD_GLOBAL)
-            break
-    import ecospy
-    return ecospy
+            return Path(f.locate()).resolve()
+    return None
 
 
 def extract(package, dest):
@@ -215,6 +225,11 @@ def main(argv=None):
         print(f"ssp.engines: error: {exc}", file=sys.stderr)
         return 1
     print(f"{args.engine}: {n} steps to t={times[-1]:.6g} s in {wall:.2f} s -> {args.csv}")
+    for name, (comp, var, unit) in SYSTEM_OUTPUTS.items():     # the Fig. 9 signals at the end
+        column = series.get(f"{comp}.{var}")
+        if column:
+            print(f"  {name:<14} {column[-1]:<12.6g} {unit:<6} (peak-to-peak "
+                  f"{max(column) - min(column):.6g})")
     return 0
 
 
