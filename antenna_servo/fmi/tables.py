@@ -17,6 +17,14 @@ from .errors import CorruptFileError, FileMissingError, StimulusError
 
 #: a stimulus CSV file may be at most this large
 MAX_CSV_BYTES = 256 << 20
+_NEEDS_QUOTES = re.compile(r'[,"\r\n]')
+
+
+def csv_line(fields):
+    """One CSV line per RFC 4180: a field with a comma, a quote, CR or LF is quoted (its quotes
+    doubled), so a name with a newline stays one header cell; ends with "\\n"."""
+    return ",".join('"' + f.replace('"', '""') + '"' if _NEEDS_QUOTES.search(f) else f
+                    for f in map(str, fields)) + "\n"
 
 
 def read_csv_columns(path):

@@ -13,9 +13,9 @@ import sys
 import traceback
 from pathlib import Path
 
-from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, RunTimeoutError
+from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, OutputError, RunTimeoutError
 from .guard import HANG_GRACE_S
-from .outputs import PARTIAL_SUFFIX, check_path
+from .outputs import PARTIAL_SUFFIX, check_path, refuse_unless_regular
 from ..fmi.process import exit_now
 
 EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
@@ -331,12 +331,16 @@ def cmd_run(args, out):
     check_path(args.csv, "--csv")
     check_path(args.parquet, "--parquet", (".parquet",))
     check_path(args.mat, "--mat", (".mat",))
+    from .results import sidecar_path
+    for f in (args.csv, args.plot, args.parquet, args.mat):
+        if f:
+            refuse_unless_regular(sidecar_path(f), f"the sidecar of {f}")
 
     def on_hang(guard):     # an FMU call that never returns: report, keep the rows, leave
         kept = ""
         if args.csv:
             partial = Path(args.csv + PARTIAL_SUFFIX)
-            if partial.exists():
+            if os.path.isfile(partial) and not os.path.islink(partial):
                 os.replace(partial, args.csv)
                 kept = f" (rows so far kept in {args.csv})"
         print(f"error: wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
@@ -358,8 +362,11 @@ def cmd_run(args, out):
         result = execute(system, options)
     except OrchestratorError as exc:
         if exc.result is not None:
-            _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
-        if exc.result is not None and args.csv:
+            try:
+                _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
+            except OutputError:         # a full disk: the run's own error is the one to give
+                pass
+        if exc.result is not None and args.csv and not isinstance(exc, OutputError):
             exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "
                         f"kept in {args.csv})",)
         raise

@@ -126,6 +126,6 @@ def figure(runs, names, path, title=None):
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title or "comparison: " + " vs ".join(r.label for r in runs), fontsize=9)
     fig.tight_layout()
-    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    replace_with(path, lambda f: fig.savefig(f, dpi=110, format="png"), "--plot")
     plt.close(fig)
     return Path(path)

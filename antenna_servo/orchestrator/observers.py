@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..fmi.tables import csv_line
 from .errors import NonFiniteError
 from .outputs import PartialFile, check_path
 from .results import CouplingDefect
@@ -171,16 +172,13 @@ class CsvRecorder(Observer):
     def __init__(self, path, columns, units=None):
         self.path = check_path(path, "--csv")
         self._out = PartialFile(self.path, "--csv")
-        self._f = self._out.file
         units = units or {}
         header = ["time [s]"] + [f"{c} [{units[c]}]" if units.get(c) else c for c in columns]
-        self._f.write(",".join(header) + "\n")
-        self._f.flush()
+        self._out.write(csv_line(header))
         self.rows = 0
 
     def write(self, t, row):
-        self._f.write(",".join([repr(t), *map(repr, row)]) + "\n")
-        self._f.flush()
+        self._out.write(",".join([repr(t), *map(repr, row)]) + "\n")
         self.rows += 1
 
     def row(self, k, t, values):

@@ -11,7 +11,7 @@ def save(fig, path):
     import matplotlib.pyplot as plt
     from pathlib import Path
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    replace_with(path, lambda f: fig.savefig(f, dpi=120, format="png"), "--plot")
     plt.close(fig)
     return path
 

@@ -156,7 +156,7 @@ def write_sidecar(path, meta):
     """Write `meta` as the sidecar of the result file `path` (atomic); returns its path."""
     target = sidecar_path(path)
     text = json.dumps(meta, indent=2, default=str) + "\n"
-    replace_with(target, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    replace_with(target, lambda f: f.write(text.encode("utf-8")), "sidecar")
     return target
 
 
@@ -185,7 +185,7 @@ def write_parquet(result, path, meta=None):
         pa.field(c, pa.float64(), metadata={"unit": result.units.get(c) or ""}) for c in result.columns]
     schema = pa.schema(fields, metadata={"run": json.dumps(meta or {}, default=str)})
     table = pa.Table.from_arrays(arrays, schema=schema)
-    replace_with(path, lambda tmp: pq.write_table(table, tmp))
+    replace_with(path, lambda f: pq.write_table(table, f), "--parquet")
     return Path(path)
 
 
@@ -197,5 +197,5 @@ def write_mat(result, path):
     content = {"time": np.asarray(result.time), "data": np.asarray(result.data),
                "columns": np.array(list(result.columns), dtype=object),
                "units": np.array([result.units.get(c) or "" for c in result.columns], dtype=object)}
-    replace_with(path, lambda tmp: savemat(tmp, content, do_compression=True))
+    replace_with(path, lambda f: savemat(f, content, do_compression=True), "--mat")
     return Path(path)

@@ -6,6 +6,7 @@ EXIT_FAILED_RUNS = 1       # the study ran, but some runs failed
 EXIT_BAD_INPUT = 2         # a bad study file, package, scheduler or output folder
 EXIT_INTERRUPTED = 130
 EXIT_UNEXPECTED = 3        # a bug: reported in one line (--debug shows the traceback)
+EXIT_OUTPUT = 14           # an output file that is not a regular file, or cannot be written (as the master's)
 
 
 def parser(prog="python -m antenna_servo.studies"):
@@ -40,6 +41,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     from .store import StoreError
     from .study import check_against_system, run_study
     from antenna_servo import orchestrator
+    from antenna_servo.orchestrator.errors import OutputError
     try:
         if args.workers is not None and args.workers < 1:
             raise StudyError(f"--workers {args.workers}: must be at least 1")
@@ -70,7 +72,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         if args.debug:
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return EXIT_OUTPUT if isinstance(exc, OutputError) else EXIT_BAD_INPUT
     except Exception as exc:    # a bug, not bad input: one line all the same
         if args.debug:
             raise

@@ -69,8 +69,11 @@ def summary_plot(rows, figure, x, y=None, path="summary.png", units=None, title=
         ax.set_ylabel(label(y))
     ax.set_title(title or f"{figure}: {len(ok)} runs" + (f", {len(bad)} failed" if bad else ""),
                  fontsize=10)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from ..orchestrator.outputs import replace_with
+    try:
+        replace_with(path, lambda f: fig.savefig(f, dpi=110, format="png"), "study output")
+    finally:
+        plt.close(fig)
     return path
 
 

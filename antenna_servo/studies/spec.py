@@ -23,6 +23,7 @@ import numpy as np
 
 from ..orchestrator.execution import ALGORITHMS
 from .figures import METRICS, DEFAULT_FIGURES
+from .store import FORMULA_START
 
 SUFFIXES = {".toml": "toml", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 TOP_KEYS = {"study", "stimulus", "parameters", "grid", "monte_carlo", "figures", "plot"}
@@ -335,6 +336,9 @@ def _figures(path, spec):
     out = []
     for name, f in spec.items():
         key = f"figures.{name}"
+        if str(name).startswith(FORMULA_START):    # a column a spreadsheet would evaluate
+            raise StudyError(f"{path}: {key}: a figure name may not start with "
+                             "=, +, -, @, a tab or CR (a spreadsheet would read it as a formula)")
         f = _table(path, key, f)
         _unknown(path, key, f, {"metric", "signal", "from", "to", "reference"})
         if "metric" not in f or "signal" not in f:

@@ -16,10 +16,14 @@ FMU variable's unit), the figures (units in study.json), status ("ok" or
 worker (host:pid).
 """
 import csv
+import io
 import json
 import os
 import time
 from pathlib import Path
+
+from ..orchestrator.errors import OutputError
+from ..orchestrator.outputs import refuse_unless_regular, replace_with
 
 LEAD = ["run_key", "run_index", "sample"]
 TAIL = ["status", "message", "wall_time", "worker"]
@@ -29,6 +33,16 @@ class StoreError(Exception):
     """An output folder that holds the results of a different study."""
 
     exit_code = 2
+
+
+#: a cell starting with one of these is a formula to a spreadsheet (OWASP, CSV injection)
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def inert_cell(text):
+    """`text` as a spreadsheet shows it and never evaluates it: a leading ' before a formula
+    start.  Numbers are written by repr and never pass here, so -1.5 stays a number."""
+    return "'" + text if text.startswith(FORMULA_START) else text
 
 
 def _parse(text, kind):
@@ -79,6 +93,8 @@ class ResultStore:
         study killed mid-write) is dropped.
         """
         self.folder.mkdir(parents=True, exist_ok=True)
+        for path in (self.csv_path, self.parquet_path, self.meta_path):
+            refuse_unless_regular(path, "study output")
         rewrite = False
         if self.csv_path.exists() and self.csv_path.stat().st_size > 0:
             text = self.csv_path.read_bytes().decode("utf-8", "replace")
@@ -88,7 +104,7 @@ class ResultStore:
                 rewrite = True
             reader = csv.reader(text.splitlines())
             header = next(reader, None)
-            if header is not None and header != self.columns:
+            if header is not None and header != self.header():
                 raise StoreError(
                     f"{self.csv_path}: holds the results of a study with other columns "
                     f"({', '.join(header)}); choose another --out folder or remove it")
@@ -115,22 +131,32 @@ class ResultStore:
             rewrite = rewrite or bool(failed)
         if rewrite or not self.csv_path.exists() or self.csv_path.stat().st_size == 0:
             self._rewrite_csv()
-        self._file = open(self.csv_path, "a", newline="", encoding="utf-8")
+        try:        # never through a link planted at runs.csv (refused above, and O_NOFOLLOW)
+            fd = os.open(self.csv_path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW)
+        except OSError as exc:
+            raise OutputError(f"study output {self.csv_path}: cannot be written "
+                              f"({exc.strerror or exc})") from None
+        self._file = os.fdopen(fd, "a", newline="", encoding="utf-8")
         self._writer = csv.writer(self._file)
         self.meta["columns"] = self.columns
-        tmp = self.meta_path.with_suffix(".json.part")
-        tmp.write_text(json.dumps(self.meta, indent=2, default=str) + "\n", encoding="utf-8")
-        os.replace(tmp, self.meta_path)
+        text = json.dumps(self.meta, indent=2, default=str) + "\n"
+        replace_with(self.meta_path, lambda f: f.write(text.encode("utf-8")), "study output")
         return set(self.rows)
 
     def _rewrite_csv(self):
-        tmp = self.csv_path.with_suffix(".csv.part")
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        def write(f):
+            fh = io.TextIOWrapper(f, encoding="utf-8", newline="")
             w = csv.writer(fh)
-            w.writerow(self.columns)
+            w.writerow(self.header())
             for row in self.rows.values():
                 w.writerow([self._text(row.get(c)) for c in self.columns])
-        os.replace(tmp, self.csv_path)
+            fh.flush()
+            fh.detach()
+        replace_with(self.csv_path, write, "study output")
+
+    def header(self):
+        """The CSV header: the columns, none of them a spreadsheet formula."""
+        return [inert_cell(c) for c in self.columns]
 
     @staticmethod
     def _text(v):
@@ -138,15 +164,21 @@ class ResultStore:
             return ""
         if isinstance(v, float):
             return repr(v)          # shortest text that reads back to the same float
-        return str(v).replace("\r", " ").replace("\n", " ")
+        if isinstance(v, str):
+            return inert_cell(v.replace("\r", " ").replace("\n", " "))
+        return str(v)
 
     # ------------------------------------------------------------------ write
     def add(self, row):
         """Append one finished run (a dict over the columns) and flush it to disk."""
         self.rows[row["run_key"]] = row
-        self._writer.writerow([self._text(row.get(c)) for c in self.columns])
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        try:
+            self._writer.writerow([self._text(row.get(c)) for c in self.columns])
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:       # a full disk: the rows stored so far stay as they were
+            raise OutputError(f"study output {self.csv_path}: cannot be written "
+                              f"({exc.strerror or exc})") from None
         if time.monotonic() - self._last_parquet >= self.parquet_interval:
             self.write_parquet()
 
@@ -168,9 +200,7 @@ class ResultStore:
         meta = {"study": json.dumps({k: v for k, v in self.meta.items() if k != "study_text"},
                                     default=str)}
         table = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
-        tmp = self.parquet_path.with_suffix(".parquet.part")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.parquet_path)
+        replace_with(self.parquet_path, lambda f: pq.write_table(table, f), "study output")
         self._last_parquet = time.monotonic()
 
     def close(self):

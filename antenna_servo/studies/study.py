@@ -3,6 +3,7 @@ import hashlib
 from pathlib import Path
 
 from .execute import Progress, Report, execute, start_client
+from ..orchestrator.outputs import refuse_unless_regular
 from .plot import summary_plot
 from .spec import Study, StudyError, load_study
 from .store import ResultStore
@@ -125,6 +126,8 @@ def run_study(study, package, out=None, scheduler=None, workers=None, progress=N
             "study_text": study.path.read_text(encoding="utf-8"), "package": str(package),
             "package_sha256": digest, "runs": len(runs), "units": units,
             "experiment": study.experiment()}
+    if plot:
+        refuse_unless_regular(out / "summary.png", "study output")
     store = ResultStore(out, study.varied, figures, _types(study), meta)
     old_meta = store.meta_path
     previous = None
