@@ -115,3 +115,70 @@ def test_study_outputs_are_never_written_through_links(tmp_path):
         with pytest.raises(OutputError, match=f"{name}: not a regular file"):
             store.open()
     assert victim.read_text() == "precious\n"
+
+
+# ---------------------------------------------------------------------- text (item 7)
+def _renamed(name):
+    """ssd_text arguments with the valve component called `name` (and no parameter set)."""
+    from fmus_for_tests.ssp_text import BLOCKS, CONNECTIONS, CONNECTORS
+    attr = name.replace("&", "&amp;").replace('"', "&quot;").replace("\n", "&#10;")
+    swap = lambda b, new: new if b == "valve" else b       # noqa: E731
+    return dict(blocks=[swap(b, attr) for b in BLOCKS],    # ssd_text writes component names raw
+                connectors={swap(b, attr): c for b, c in CONNECTORS.items()},
+                connections=[(swap(a, name), b, swap(c, name), d) for a, b, c, d in CONNECTIONS],
+                sources={attr: "resources/valve.fmu"}, binding=None)
+
+
+def test_names_with_control_characters_give_one_line_errors(tmp_path, package):
+    from fmus_for_tests.ssp_text import CONNECTIONS, ssd_text, write_package
+    forged = "flow\nerror: forged line\r\u202e\x9b2J"
+    connections = [(a, b, c, forged if d == "flow" else d) for a, b, c, d in CONNECTIONS]
+    pkg = write_package(tmp_path / "p", ROOT / "build" / "fmus", ssd=ssd_text(connections=connections))
+    code, _, err = cli("check", pkg)
+    assert code == 6 and one_error_line(err) and "forged" in err, err
+    assert "flow\\nerror: forged line\\r\\u202e\\x9b2J" in err, err
+    # an argument the user typed is shown escaped as well: no screen is cleared
+    code, _, err = cli("plan", package, "--parameter", "dac.bi\x1b[2Jts=3")
+    assert code == 6 and one_error_line(err) and "\\x1b[2J" in err and "\x1b" not in err, err
+
+
+def test_a_csv_header_quotes_names_per_rfc_4180(tmp_path):
+    import csv
+    from fmus_for_tests.ssp_text import ssd_text, write_package
+    name = 'va,l"ve\nB'
+    pkg = write_package(tmp_path / "p", ROOT / "build" / "fmus", ssd=ssd_text(**_renamed(name)))
+    out = tmp_path / "o.csv"
+    code, _, err = cli("run", pkg, "--stop-time", "0.05", "--quiet", "--csv", out)
+    assert code == 0, err
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert f"{name}.flow [in3/s]" in rows[0] and all(len(r) == len(rows[0]) for r in rows)
+    assert len(rows) == 7          # the header and 6 rows: the newline did not split the header
+
+
+def test_a_long_attribute_is_cut_in_the_error(tmp_path):
+    from fmus_for_tests.ssp_text import CONNECTIONS, ssd_text, write_package
+    long = "q" * 100_000
+    connections = [(a, b, c, long if d == "flow" else d) for a, b, c, d in CONNECTIONS]
+    pkg = write_package(tmp_path / "p", ROOT / "build" / "fmus", ssd=ssd_text(connections=connections))
+    code, _, err = cli("check", pkg)
+    assert code == 6 and one_error_line(err) and "characters cut" in err and len(err) < 2000, err[:300]
+
+
+def test_study_cells_never_become_formulas(tmp_path, package):
+    from antenna_servo.studies.spec import StudyError, load_study
+    from antenna_servo.studies.store import ResultStore, read_rows
+    f = tmp_path / "s.toml"
+    f.write_text('[study]\nstop_time = 0.1\n[grid]\n"dac.bits" = [10, 12]\n'
+                 '[figures]\n"=HYPERLINK(1)" = { metric = "max", signal = "pressure" }\n')
+    with pytest.raises(StudyError, match="may not start with"):
+        load_study(f)
+    store = ResultStore(tmp_path / "out", ["dac.bits"], ["p2p"], {"dac.bits": "int"})
+    store.open()
+    store.add({"run_key": "k", "run_index": 0, "sample": None, "dac.bits": -3, "p2p": -1.5,
+               "status": "failed", "message": "=cmd|' /C calc'!A0", "wall_time": 1.0,
+               "worker": "@host:1"})
+    store.close()
+    row = read_rows(tmp_path / "out")[0]
+    assert row["message"] == "'=cmd|' /C calc'!A0" and row["worker"] == "'@host:1"
+    assert row["dac.bits"] == "-3" and row["p2p"] == "-1.5"       # numbers stay numbers

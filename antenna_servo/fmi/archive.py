@@ -29,6 +29,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from .errors import CorruptFileError, FileMissingError, UnsafeArchiveError
+from .files import require_file
 
 #: an archive may unpack to at most this many bytes in all
 MAX_TOTAL_BYTES = 4 << 30
@@ -109,8 +110,7 @@ def _check_infos(zf, archive):
 def safe_extract(archive, target):
     """Extract `archive` into `target` after checking every entry."""
     archive = Path(archive)
-    if not archive.is_file():
-        raise FileMissingError(f"{archive}: file not found")
+    require_file(archive)
     try:
         with zipfile.ZipFile(archive) as zf:
             infos = _check_infos(zf, archive)
@@ -155,8 +155,7 @@ def _digest(archive):
 def extract_once(archive):
     """Extract `archive` into the cache (once per content); return the folder."""
     archive = Path(archive)
-    if not archive.is_file():
-        raise FileMissingError(f"{archive}: file not found")
+    require_file(archive)
     st = archive.stat()
     key = (str(archive.resolve()), st.st_size, st.st_mtime_ns)
     folder = _CACHE.get(key)

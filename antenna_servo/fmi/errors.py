@@ -17,7 +17,8 @@ class HostError(Exception):
 
     def __str__(self):
         from .archive import public     # name a package's member, not its temporary copy
-        return public(super().__str__())
+        from .text import one_line      # one printable line, whatever the names hold
+        return one_line(public(super().__str__()))
 
 
 class FileMissingError(HostError):

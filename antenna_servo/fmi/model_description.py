@@ -14,6 +14,7 @@ from typing import Optional
 
 from .archive import extract_once
 from .errors import CorruptFileError, FileMissingError, UnknownReferenceError
+from .files import require_file
 from .names import STEP_ANNOTATION
 from .units import UnitTable, from_base_unit_attrs
 
@@ -86,8 +87,7 @@ _INFO = {}
 def read_fmu(path):
     """FmuInfo of the FMU at `path` (extracted and read once per process and file version)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
+    require_file(path)
     folder = extract_once(path)
     st = path.stat()
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns)

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CorruptFileError, FileMissingError, StimulusError
+from .errors import CorruptFileError, StimulusError
+from .files import require_file
 
 
 #: a stimulus CSV file may be at most this large
@@ -36,8 +37,7 @@ def read_csv_columns(path):
     file's content (it may not be a CSV at all).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
+    require_file(path)
     try:
         if path.stat().st_size > MAX_CSV_BYTES:
             raise StimulusError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB")
@@ -86,8 +86,7 @@ def read_port_map(path):
     import json        # here, not at the top: loading a system should not pay for them
     import tomllib
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found (--port-map)")
+    require_file(path, "--port-map")
     try:
         text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)

@@ -17,6 +17,7 @@ from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, OutputError, RunTi
 from .guard import HANG_GRACE_S
 from .outputs import PARTIAL_SUFFIX, check_path, refuse_unless_regular
 from ..fmi.process import exit_now
+from ..fmi.text import say
 
 EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
 5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
@@ -343,8 +344,8 @@ def cmd_run(args, out):
             if os.path.isfile(partial) and not os.path.islink(partial):
                 os.replace(partial, args.csv)
                 kept = f" (rows so far kept in {args.csv})"
-        print(f"error: wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
-              f"returned for {HANG_GRACE_S:g} s more{kept}", file=sys.stderr)
+        say("error", f"wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
+                     f"returned for {HANG_GRACE_S:g} s more{kept}")
         exit_now(RunTimeoutError.exit_code)
 
     max_memory = None if args.max_memory is None else args.max_memory * (1 << 20)
@@ -376,14 +377,13 @@ def cmd_run(args, out):
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
     if not args.quiet and args.log_level != "error":
-        from ..fmi.archive import public
         for w in result.warnings:
-            print(f"warning: {public(w)}", file=sys.stderr)
+            say("warning", w)
     if not args.quiet and args.log_level in ("info", "debug"):
         for component, messages in result.messages.items():
             for status, text in messages:
                 if status == "ok":        # warnings and errors are reported above or as errors
-                    print(f"info: {component}: {text}", file=sys.stderr)
+                    say("info", f"{component}: {text}")
     from .reports import choose
     report = choose(system, args.reports)
     if args.plot:
@@ -406,20 +406,20 @@ def main(argv=None, out=None, prog="python -m antenna_servo.orchestrator", repor
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
                 "params": cmd_params, "compare": cmd_compare}[args.command](args, out)
     except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return 2
     except OrchestratorError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
+        say("error", "interrupted")
         return INTERRUPTED_EXIT_CODE
     except Exception as exc:   # a bug, not bad input: say so briefly
         if args.debug:
             traceback.print_exc()
         else:
-            print(f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
-                  "traceback)", file=sys.stderr)
+            say("error", f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
+                         "traceback)")
         return 1

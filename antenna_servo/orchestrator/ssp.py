@@ -15,6 +15,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..fmi.archive import extract_once, is_zip
+from ..fmi.files import not_regular, require_file
 from ..fmi.names import FMU_TYPE, NS, OSP_NS
 from ..fmi.names import OSP_ANNOTATION as OSP_TYPE
 from ..fmi.names import STEP_ANNOTATION as STEP_TYPE
@@ -44,8 +45,7 @@ def _schema(kind):
 def parse_xml(path, kind):
     """Parse `path` and validate it against the SSP schema `kind` ('ssd', 'ssv' or 'ssm')."""
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
+    require_file(path)
     try:
         tree = ET.parse(path)
     except ET.ParseError as exc:
@@ -81,6 +81,8 @@ def locate(path):
         raise FileMissingError(f"{p}: file not found")
     if p.is_dir():
         root = p
+    elif not_regular(p):
+        raise FileMissingError(f"{p}: {not_regular(p)}")
     elif is_zip(p):
         root = extract_once(p)
     elif p.suffix.lower() == ".ssp":

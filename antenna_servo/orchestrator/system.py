@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fmi import steps
+from ..fmi.files import require_file
 from ..fmi.model_description import read_fmu
 from ..fmi.tables import read_port_map
 from . import holds as holds_mod
@@ -636,8 +637,7 @@ def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None, 
         if comp not in spec.components:
             raise UnknownReferenceError(f"--swap {comp}={fmu}: no component '{comp}' in "
                                         f"{spec.ssd_file} (components: {', '.join(spec.components)})")
-        if not Path(fmu).is_file():
-            raise FileMissingError(f"{fmu}: file not found (--swap {comp})")
+        require_file(fmu, f"--swap {comp}")
         spec.components[comp].source = Path(fmu).resolve()
     for comp, mapping in (port_maps or {}).items():
         if comp not in (swaps or {}):

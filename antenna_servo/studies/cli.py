@@ -42,6 +42,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     from .study import check_against_system, run_study
     from antenna_servo import orchestrator
     from antenna_servo.orchestrator.errors import OutputError
+    from antenna_servo.fmi.text import one_line, say
     try:
         if args.workers is not None and args.workers < 1:
             raise StudyError(f"--workers {args.workers}: must be at least 1")
@@ -58,7 +59,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         report = run_study(study, args.ssp, out=args.out, scheduler=args.scheduler,
                            workers=args.workers, progress=args.progress,
                            retry_failed=args.retry_failed, allowed_failures=args.allowed_failures,
-                           plot=not args.no_plot, log=lambda m: print(m, file=sys.stderr))
+                           plot=not args.no_plot, log=lambda m: print(one_line(m), file=sys.stderr))
     except KeyboardInterrupt:
         print("interrupted: the finished runs are stored; run the same command again to resume",
               file=sys.stderr)
@@ -66,18 +67,18 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     except (StudyError, StoreError) as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return EXIT_BAD_INPUT
     except orchestrator.OrchestratorError as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return EXIT_OUTPUT if isinstance(exc, OutputError) else EXIT_BAD_INPUT
     except Exception as exc:    # a bug, not bad input: one line all the same
         if args.debug:
             raise
-        print(f"error: unexpected {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
-              "(rerun with --debug for the traceback)", file=sys.stderr)
+        say("error", f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
+                     "traceback)")
         return EXIT_UNEXPECTED
     n = len(report.executed)
     print(f"{report.total} runs: {report.skipped} already done, {n} run now "
@@ -87,6 +88,6 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     print(f"results: {report.out / 'runs.csv'}, {report.out / 'runs.parquet'}"
           + (f"; plot: {report.plot}" if report.plot else ""))
     if report.stored_failed:      # skipped, but not successful: a resume must not look clean
-        print(f"error: {len(report.stored_failed)} of the runs already done had failed (first: "
-              f"{report.stored_failed[0]}); --retry-failed runs them again", file=sys.stderr)
+        say("error", f"{len(report.stored_failed)} of the runs already done had failed (first: "
+                     f"{report.stored_failed[0]}); --retry-failed runs them again")
     return EXIT_FAILED_RUNS if report.failed or report.stored_failed else 0

@@ -34,11 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fmi.files import not_regular
+from ..fmi.tables import MAX_CSV_BYTES
+from ..fmi.text import say
 from . import signature as sig
 from .diagnose_fit import (DEFAULT, PAIR_CORRELATION, PARAMETERS, STIMULUS,  # noqa: F401
                            Diagnoser, Diagnosis, simulate_trace, verdict)
 
 EXIT_USAGE, EXIT_MISSING, EXIT_BAD_TRACE, EXIT_UNDECIDABLE = 2, 3, 4, 20
+#: a trace's times (s) and values must lie within these (the master's own bound on times)
+MAX_TIME_S = 1e9
+MAX_VALUE = 1e12
 
 
 class TraceError(ValueError):
@@ -54,8 +60,18 @@ def read_trace(path):
     """{signal: (t [s], values in the model's unit)} from a CSV with 'name [unit]' headers."""
     from antenna_servo.fmi.units import KNOWN
     path = Path(path)
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    why = not_regular(path)
+    if why is not None:
+        raise TraceError(f"{path}: {why}")
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise TraceError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB")
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError:
+        raise TraceError(f"{path}: not a UTF-8 text file (a trace is a CSV)") from None
+    except (csv.Error, OSError) as exc:
+        raise TraceError(f"{path}: not a readable CSV file ({exc})") from None
     if len(rows) < 3:
         raise TraceError(f"{path}: fewer than two data rows")
     heads = [h.strip() for h in rows[0]]
@@ -63,14 +79,19 @@ def read_trace(path):
     for h in heads:
         name, _, unit = h.partition("[")
         parsed.append((name.strip(), unit.rstrip("]").strip()))
+    body = [(i, r) for i, r in enumerate(rows[1:], 2) if r]
+    for i, r in body:
+        if len(r) != len(heads):
+            raise TraceError(f"{path}: row {i} has {len(r)} values, the header {len(heads)}")
     try:
-        data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
-    except ValueError as exc:
-        raise TraceError(f"{path}: a value is not a number ({exc})") from None
-    if data.shape[1] != len(heads):
-        raise TraceError(f"{path}: rows have {data.shape[1]} values, the header {len(heads)}")
+        data = np.array([[float(x) for x in r] for _, r in body], dtype=float)
+    except ValueError:
+        raise TraceError(f"{path}: a value is not a number") from None
     if not np.all(np.isfinite(data)):
         raise TraceError(f"{path}: non-finite values")
+    if np.any(np.abs(data) > MAX_VALUE):
+        raise TraceError(f"{path}: a value beyond {MAX_VALUE:g} (times within 1e9 s, signals "
+                         "in their units)")
     names = [n for n, _ in parsed]
     if "time" not in names:
         raise TraceError(f"{path}: no 'time [s]' column (columns: {', '.join(heads)})")
@@ -79,6 +100,8 @@ def read_trace(path):
     if tu not in _TIME_UNITS:
         raise TraceError(f"{path}: column 'time': unit '{tu}' (use s or ms)")
     t = data[:, k] * _TIME_UNITS[tu]
+    if np.any(np.abs(t) > MAX_TIME_S):
+        raise TraceError(f"{path}: column 'time': beyond {MAX_TIME_S:g} s")
     if np.any(np.diff(t) <= 0):
         raise TraceError(f"{path}: column 'time' is not increasing")
     out = {}
@@ -191,23 +214,22 @@ def main(argv=None, prog="python -m antenna_servo.studies.diagnose"):
     ap.add_argument("--out", default="results/diagnosis", help="output folder")
     args = ap.parse_args(argv)
     for p in (args.ssp, args.trace):
-        if not Path(p).is_file():
-            print(f"error: {p}: no such file", file=sys.stderr)
+        if not_regular(p):
+            say("error", f"{p}: {not_regular(p)}")
             return EXIT_MISSING
     names = [n.strip() for n in args.parameters.split(",") if n.strip()]
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown:
-        print(f"error: --parameters: unknown {', '.join(unknown)} (known: {', '.join(PARAMETERS)})",
-              file=sys.stderr)
+        say("error", f"--parameters: unknown {', '.join(unknown)} (known: {', '.join(PARAMETERS)})")
         return EXIT_USAGE
     try:
         trace = read_trace(args.trace)
         sig.signature(trace)              # decide before starting workers
     except TraceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return EXIT_BAD_TRACE
     except sig.SignatureError as exc:
-        print(f"cannot decide: {args.trace}: {exc}", file=sys.stderr)
+        say("cannot decide", f"{args.trace}: {exc}")
         return EXIT_UNDECIDABLE
     dg = Diagnoser(args.ssp, names, args.parameter_set, workers=args.workers)
     try:
