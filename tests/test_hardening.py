@@ -52,8 +52,9 @@ def test_no_command_leaves_anything_in_the_temp_directory(ssp_file, tmp_path):
     p.wait()
     assert list(tmp.iterdir()) == []
     # the archives were extracted once, into the cache, by content
-    entries = [e for e in (tmp_path / "cache").iterdir() if not e.name.startswith(".")]
+    entries = [e for e in (tmp_path / "cache").iterdir() if e.is_dir() and not e.name.startswith(".")]
     assert 1 <= len(entries) <= 8 and all(len(e.name) == 64 for e in entries)
+    assert all((tmp_path / "cache" / f"{e.name}.manifest").is_file() for e in entries)
     # the killed run's rows stay readable under the .partial name
     rows = (tmp_path / "k.csv.partial").read_text().splitlines()
     assert rows[0].startswith("time [s],") and len(rows) > 2
@@ -69,11 +70,13 @@ def _wait_for_rows(path, rows=3, limit=120):
 
 
 def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
-    from antenna_servo.fmi import archive
-    monkeypatch.setattr(archive, "_ROOT", tmp_path)
-    monkeypatch.setattr(archive, "_CACHE", {})
+    from antenna_servo.fmi import archive, cache
+    tmp_path.chmod(0o700)
+    monkeypatch.setattr(cache, "_ROOT", tmp_path)
+    monkeypatch.setattr(cache, "_CACHE", {})
+    monkeypatch.setattr(cache, "_LOCKS", {})
     monkeypatch.setenv("ANTENNA_SERVO_CACHE_MAX_MB", "1")
-    old = time.time() - 2 * archive.CACHE_GRACE_S
+    old = time.time() - 2 * cache.CACHE_GRACE_S
     made = []
     for i in range(4):
         z = tmp_path.parent / f"a{i}.zip"
@@ -82,7 +85,10 @@ def test_the_cache_is_trimmed_to_its_bound(tmp_path, monkeypatch):
         folder = archive.extract_once(z)
         os.utime(folder, (old + i, old + i))
         made.append(folder)
-    archive._trim(tmp_path, keep=made[-1])
+    for f in list(cache._LOCKS.values())[:-1]:     # as if the processes that used them had ended
+        f.close()
+    cache._LOCKS = {made[-1].name: cache._LOCKS[made[-1].name]}
+    cache._trim(tmp_path, keep=made[-1])
     left = sorted(p for p in tmp_path.iterdir() if len(p.name) == 64)
     # 4 x 0.4 MB over a 1 MiB bound: the two oldest go, the newest (in use) stays
     assert left == sorted(made[2:])

@@ -1,30 +1,16 @@
-"""Safe extraction of .ssp and .fmu archives into one bounded, shared cache.
+"""Safe extraction of .ssp and .fmu archives (the cache they are extracted into: cache.py).
 
 An entry is refused (UnsafeArchiveError) if its name is absolute, has a drive
-letter, contains a '..' component, is a symbolic link, is flagged UTF-8 but is not, or
-uses a compression method zipfile cannot read; an archive whose entries would
+letter, contains a '..' component, is a symbolic link, is flagged UTF-8 but is not,
+appears twice, or uses a compression method zipfile cannot read; an archive whose entries would
 unpack to more than MAX_TOTAL_BYTES, or any entry to more than MAX_RATIO times
 its compressed size (a zip bomb), is refused before anything is written.
-
-Extracted archives live in a cache folder named by the archive's SHA-256, so
-they survive the process and nothing is left in the temporary directory by a
-run that succeeds, fails, is interrupted or is killed (`kill -9`).  The cache
-is `$ANTENNA_SERVO_CACHE`, else `$XDG_CACHE_HOME/antenna-servo/archives`, else
-`~/.cache/antenna-servo/archives`.  Each process that extracts trims it to at
-most CACHE_MAX_BYTES (`$ANTENNA_SERVO_CACHE_MAX_MB`, default 2048) by removing
-the least recently used entries that no process has used for CACHE_GRACE_S.
-An entry is made in a folder of its own and renamed into place when complete,
-so concurrent processes never see half an archive.  If no cache folder can be
-written, a per-process temporary folder is used and removed at exit.
+`public` names a file inside an extracted archive by the archive, never by its cached copy.
 """
-import atexit
-import hashlib
 import os
 import re
 import shutil
 import stat
-import tempfile
-import time
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -37,41 +23,7 @@ MAX_TOTAL_BYTES = 4 << 30
 MAX_RATIO = 200
 #: entries smaller than this are not checked for their ratio (tiny files compress well)
 RATIO_FLOOR = 1 << 20
-CACHE_GRACE_S = 600.0
-_STALE_PARTIAL_S = 3600.0
-
-_CACHE = {}     # (resolved path, size, mtime_ns) -> extraction folder, in this process
-_ROOT = None
 _ORIGIN = {}    # extraction folder (as text) -> the archive it came from, as the user named it
-
-
-def cache_root():
-    """The extraction cache folder (created on first use)."""
-    global _ROOT
-    if _ROOT is not None:
-        return _ROOT
-    env = os.environ.get("ANTENNA_SERVO_CACHE")
-    if env:
-        root = Path(env)
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-        root = Path(base) / "antenna-servo" / "archives"
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        probe = Path(tempfile.mkdtemp(prefix=".probe-", dir=root))
-        probe.rmdir()
-    except OSError:
-        root = Path(tempfile.mkdtemp(prefix="antenna_servo_"))
-        atexit.register(shutil.rmtree, root, True)
-    _ROOT = root
-    return root
-
-
-def cache_max_bytes():
-    try:
-        return int(float(os.environ.get("ANTENNA_SERVO_CACHE_MAX_MB", "2048")) * (1 << 20))
-    except ValueError:
-        return 2048 << 20
 
 
 def check_entry(name, archive):
@@ -86,8 +38,13 @@ def check_entry(name, archive):
 
 def _check_infos(zf, archive):
     total = 0
+    seen = set()
     for info in zf.infolist():
         check_entry(info.filename, archive)
+        name = info.filename.replace("\\", "/").rstrip("/")
+        if name in seen:       # `unzip` and zipfile would disagree on which copy is the file
+            raise CorruptFileError(f"{archive}: zip entry '{info.filename}' appears more than once")
+        seen.add(name)
         if stat.S_ISLNK(info.external_attr >> 16):
             raise UnsafeArchiveError(f"{archive}: zip entry '{info.filename}' is a symbolic link")
         if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2,
@@ -141,52 +98,6 @@ def safe_extract(archive, target):
     return target
 
 
-def _digest(archive):
-    h = hashlib.sha256()
-    with open(archive, "rb") as f:
-        while True:
-            chunk = f.read(1 << 20)
-            if not chunk:
-                break
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def extract_once(archive):
-    """Extract `archive` into the cache (once per content); return the folder."""
-    archive = Path(archive)
-    require_file(archive)
-    st = archive.stat()
-    key = (str(archive.resolve()), st.st_size, st.st_mtime_ns)
-    folder = _CACHE.get(key)
-    if folder is not None and folder.is_dir():
-        return _named(folder, archive)
-    try:
-        digest = _digest(archive)
-    except OSError as exc:
-        raise FileMissingError(f"{archive}: cannot be read ({exc.strerror or exc})") from None
-    root = cache_root()
-    folder = root / digest
-    if folder.is_dir():
-        _touch(folder)
-    else:
-        partial = Path(tempfile.mkdtemp(prefix=f".{digest[:16]}-", suffix=".partial", dir=root))
-        try:
-            safe_extract(archive, partial)
-            try:
-                os.rename(partial, folder)
-            except OSError:          # another process finished the same archive first
-                if not folder.is_dir():
-                    raise
-                shutil.rmtree(partial, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
-        _trim(root, keep=folder)
-    _CACHE[key] = folder
-    return _named(folder, archive)
-
-
 def _named(folder, archive):
     for name in {str(folder), str(folder.resolve())}:
         _ORIGIN[name] = str(archive)
@@ -208,73 +119,21 @@ def public(text):
     return text
 
 
+def extract_once(archive):
+    """Extract `archive` into the verified cache (once per content); return the folder."""
+    from .cache import extract_once as extract     # the cache stands on this module
+    return extract(archive)
+
+
 def extract_bytes(data, digest=None):
-    """Extract an archive given as bytes (e.g. a package sent to a worker) into the cache;
-    return the folder.  The bytes pass through one partial file in the cache folder."""
-    digest = digest or hashlib.sha256(data).hexdigest()
-    folder = cache_root() / digest
-    if folder.is_dir():
-        _touch(folder)
-        return folder
-    fd, tmp = tempfile.mkstemp(prefix=f".{digest[:16]}-", suffix=".partial", dir=cache_root())
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        return extract_once(tmp)
-    finally:
-        os.unlink(tmp)
+    """Extract an archive given as bytes into the verified cache; return the folder."""
+    from .cache import extract_bytes as extract
+    return extract(data, digest)
 
 
-def _touch(folder):
-    try:
-        os.utime(folder)
-    except OSError:
-        pass
-
-
-def _size(folder):
-    total = 0
-    for dirpath, _, files in os.walk(folder):
-        for f in files:
-            try:
-                total += os.lstat(os.path.join(dirpath, f)).st_size
-            except OSError:
-                pass
-    return total
-
-
-def _trim(root, keep):
-    """Remove stale partial extractions and the least recently used entries over the bound."""
-    now = time.time()
-    entries = []
-    try:
-        names = os.listdir(root)
-    except OSError:
-        return
-    for name in names:
-        path = root / name
-        try:
-            mtime = path.stat().st_mtime
-        except OSError:
-            continue
-        if name.endswith(".partial"):
-            if now - mtime > _STALE_PARTIAL_S:     # left by a process killed mid-extraction
-                if path.is_dir():
-                    shutil.rmtree(path, ignore_errors=True)
-                else:
-                    path.unlink(missing_ok=True)
-            continue
-        if path.is_dir() and len(name) == 64:
-            entries.append((mtime, path, _size(path)))
-    total = sum(s for _, _, s in entries)
-    limit = cache_max_bytes()
-    for mtime, path, size in sorted(entries):
-        if total <= limit:
-            break
-        if path == keep or now - mtime < CACHE_GRACE_S:
-            continue
-        shutil.rmtree(path, ignore_errors=True)
-        total -= size
+def cache_root():
+    from .cache import cache_root as root
+    return root()
 
 
 def is_zip(path):

@@ -66,3 +66,9 @@ class LimitError(HostError):
 class StimulusError(HostError):
     """A stimulus specification or data file (CSV table) that cannot be used."""
     exit_code = 12
+
+
+class CacheError(HostError):
+    """An archive cache folder that is not safe to run code from: owned by another user, or
+    writable by others (cache.py)."""
+    exit_code = 17

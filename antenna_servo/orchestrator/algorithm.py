@@ -342,8 +342,9 @@ class Engine:
 
     def compile_adaptive(self, variable, point=()):
         """(afull, apart) of `adaptive_source`, compiled in the run's namespace."""
-        exec(compile(self.adaptive_source(variable, point), f"<adaptive {self.algorithm}>", "exec"),
-             self._ns)
+        source = self.adaptive_source(variable, point)
+        self._ns["SOURCES"][f"<adaptive {self.algorithm}>"] = source.splitlines()
+        exec(compile(source, f"<adaptive {self.algorithm}>", "exec"), self._ns)
         return self._ns["afull"], self._ns["apart"]
 
     def source(self):
@@ -373,7 +374,11 @@ class Engine:
                    "FA": [float(l.factor) for l in self.links],
                    "FB": [float(l.offset) for l in self.links], "Q": self.hist[0],
                    "QR": self.hist[1]})
-        exec(compile(self.source(), f"<schedule {self.algorithm}>", "exec"), ns)
+        source = self.source()
+        # what guard.hung_call reads to name the component a stuck call belongs to
+        ns.update({"NAMES": list(self.names),
+                   "SOURCES": {f"<schedule {self.algorithm}>": source.splitlines()}})
+        exec(compile(source, f"<schedule {self.algorithm}>", "exec"), ns)
         self._ns = ns
         self._loop, self._tail, self._final, self._sweep = ns["loop"], ns["tail"], ns["final"], ns["sweep"]
 

@@ -344,8 +344,10 @@ def cmd_run(args, out):
             if os.path.isfile(partial) and not os.path.islink(partial):
                 os.replace(partial, args.csv)
                 kept = f" (rows so far kept in {args.csv})"
-        say("error", f"wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
-                     f"returned for {HANG_GRACE_S:g} s more{kept}")
+        where = guard.hung_call()
+        say("error", f"wall-clock limit of {guard.timeout:g} s reached and an FMU call "
+                     f"{'(' + where + ') ' if where else ''}has not returned for "
+                     f"{HANG_GRACE_S:g} s more{kept}")
         exit_now(RunTimeoutError.exit_code)
 
     max_memory = None if args.max_memory is None else args.max_memory * (1 << 20)

@@ -10,7 +10,7 @@ The errors of the FMI layer underneath (files, archives, references, units, step
 FMU calls, limits) are the master's too: they are named here so that this module is the
 master's complete table of exit codes.
 """
-from ..fmi.errors import (CorruptFileError, FileMissingError, FmuError, HostError,  # noqa: F401
+from ..fmi.errors import (CacheError, CorruptFileError, FileMissingError, FmuError, HostError,  # noqa: F401
                           LimitError, MismatchError, StepError, StimulusError,
                           UnknownReferenceError, UnsafeArchiveError)
 

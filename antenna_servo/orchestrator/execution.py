@@ -33,6 +33,10 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 
 #: bytes the rows a Result keeps in memory may take, unless a run says otherwise
 MAX_MEMORY = 1 << 30
+#: base steps a run may take without --timeout (the 40 s AZ case takes 40,000)
+MAX_TICKS = 10 ** 8
+#: the order of base steps per second of wall time on the servo (for the estimate only)
+TICKS_PER_S = 10_000
 
 #: option: (lowest, lowest allowed?, highest); every value must be a number, not NaN
 _RANGES = {"output_interval": (0.0, True, steps.MAX_SECONDS), "keep": (0.0, False, steps.MAX_SECONDS),
@@ -172,6 +176,18 @@ def _links(system, plan, stimuli, extra):
     return [dataclasses.replace(l, index=i) for i, l in enumerate(links)]
 
 
+def _bound_length(o, plan, n_ticks):
+    """LimitError, with the estimate, for a run of more than MAX_TICKS base steps without a
+    wall-clock limit: a mistyped sample period (1e-9 s) must not start a run of days."""
+    if n_ticks <= MAX_TICKS or o.timeout is not None:
+        return
+    calls = sum(n_ticks // max(1, b.factor) for b in plan.blocks.values())
+    raise LimitError(f"the run would take {n_ticks:.3g} base steps of "
+                     f"{steps.fmt_time(plan.base)} ({calls:.3g} FMU steps; at about "
+                     f"{TICKS_PER_S:g} base steps/s, {n_ticks / TICKS_PER_S / 3600:.3g} h); at most "
+                     f"{MAX_TICKS:.0e} without a wall-clock limit: give --timeout S to run it anyway")
+
+
 def _row_capacity(o, n_rows, row_dt, n_columns, notes):
     """Rows kept in memory (None: all), within the memory budget (LimitError if the rows
     would not fit and no CSV gets them)."""
@@ -263,6 +279,7 @@ def execute(system, o):
 
     n_rows = n_ticks // every + 1 + (0 if n_ticks % every == 0 else 1)
     capacity = _row_capacity(o, n_rows, every * float(plan.base), len(columns), notes)
+    _bound_length(o, plan, n_ticks)
     units = {c: system.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
     sinks = _sinks(o, columns, units, capacity, start, stop)
     recording = Recording(columns, every, sinks)

@@ -1,4 +1,4 @@
-"""Stopping a run on request: Ctrl-C, SIGTERM and a wall-clock limit.
+"""Stopping a run on request: Ctrl-C, SIGTERM, SIGHUP and a wall-clock limit.
 
 A signal does not raise inside whatever code is running (that would be an FMU's Python code
 for pythonfmu blocks, which would then report an error of its own and be blamed for it): the
@@ -8,13 +8,41 @@ KeyboardInterrupt at once.  If the run is still inside one FMU call `HANG_GRACE_
 wall-clock limit (an FMU that never returns), `on_hang` is called from the timer thread; the
 command line uses it to report the timeout and end the process.
 """
+import re
 import signal
+import sys
 import threading
 import time
 
 from .errors import InterruptedRun, RunTimeoutError
 
 HANG_GRACE_S = 10.0
+#: the signals that stop a run as Ctrl-C does (a closed terminal sends SIGHUP)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+_CALLS = {"DS": "fmi2DoStep", "GR": "fmi2GetReal", "SR": "fmi2SetReal"}
+_CALL_IN_LINE = re.compile(r"\b(DS|GR|SR)(\d+)\(")
+
+
+def hung_call(thread_id):
+    """'valve in fmi2DoStep': the FMU call thread `thread_id` is inside, read from its stack (the
+    Engine's generated schedule, or an fmi.instance.Instance method), else None."""
+    frame = sys._current_frames().get(thread_id)
+    while frame is not None:
+        sources = frame.f_globals.get("SOURCES")
+        lines = sources.get(frame.f_code.co_filename) if isinstance(sources, dict) else None
+        if lines and 0 < frame.f_lineno <= len(lines):
+            m = _CALL_IN_LINE.search(lines[frame.f_lineno - 1])
+            if m:
+                return f"{frame.f_globals['NAMES'][int(m.group(2))]} in {_CALLS[m.group(1)]}"
+        owner = frame.f_locals.get("self") if frame.f_code.co_filename.endswith("instance.py") else None
+        if owner is not None and hasattr(owner, "info") and hasattr(owner, "name"):
+            what = frame.f_locals.get("what")
+            return f"{owner.name}" + (f" in {what}" if isinstance(what, str) else
+                                      f" in {frame.f_code.co_name}")
+        frame = frame.f_back
+    return None
 
 
 class RunGuard:
@@ -28,6 +56,11 @@ class RunGuard:
         self._old = {}
         self._timer = None
         self.started = time.monotonic()
+        self.thread_id = threading.get_ident()    # the thread that makes the FMU calls
+
+    def hung_call(self):
+        """The stuck FMU call of the run ('valve in fmi2DoStep'), where it can be told."""
+        return hung_call(self.thread_id)
 
     def _signal(self, signum, frame):
         if self.reason == "interrupted" and signum == signal.SIGINT:
@@ -43,7 +76,7 @@ class RunGuard:
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in STOP_SIGNALS:
                 try:
                     self._old[sig] = signal.signal(sig, self._signal)
                 except (ValueError, OSError):

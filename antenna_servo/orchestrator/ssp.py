@@ -42,12 +42,28 @@ def _schema(kind):
     return xmlschema.XMLSchema(str(folder / SCHEMAS[kind]))
 
 
+#: an SSD, SSV or SSM file may be at most this large, and an attribute this long (names,
+#: sources and values are far shorter; the bound keeps parsing and the schema check brief)
+MAX_XML_BYTES = 64 << 20
+MAX_ATTRIBUTE_CHARS = 1 << 16
+
+
 def parse_xml(path, kind):
     """Parse `path` and validate it against the SSP schema `kind` ('ssd', 'ssv' or 'ssm')."""
     path = Path(path)
     require_file(path)
+    size = path.stat().st_size
+    if size > MAX_XML_BYTES:
+        raise CorruptFileError(f"{path}: {size >> 20} MiB; an SSP description file may be at "
+                               f"most {MAX_XML_BYTES >> 20} MiB")
     try:
-        tree = ET.parse(path)
+        # one feed of the whole text: expat reparses a token cut by a buffer boundary, and
+        # ET.parse's 64 kB reads made a 50 MB attribute cost 30 s (quadratic)
+        parser = ET.XMLParser()
+        parser.feed(path.read_bytes())
+        tree = ET.ElementTree(parser.close())
+    except OSError as exc:
+        raise CorruptFileError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     except ET.ParseError as exc:
         raise CorruptFileError(f"{path}: not well-formed XML ({exc})") from None
     except (LookupError, ValueError) as exc:      # an encoding expat cannot read
@@ -55,6 +71,12 @@ def parse_xml(path, kind):
     except RecursionError:
         raise CorruptFileError(f"{path}: elements nested too deeply") from None
     root = tree.getroot()
+    for element in root.iter():
+        for name, value in element.attrib.items():
+            if len(value) > MAX_ATTRIBUTE_CHARS:
+                tag = element.tag.rsplit("}", 1)[-1]
+                raise CorruptFileError(f"{path}: attribute '{name}' of <{tag}> is {len(value)} "
+                                       f"characters long; at most {MAX_ATTRIBUTE_CHARS}")
     expected = {"ssd": _q("ssd", "SystemStructureDescription"), "ssv": _q("ssv", "ParameterSet"),
                 "ssm": _q("ssm", "ParameterMapping")}[kind]
     if root.tag != expected:

@@ -36,6 +36,8 @@ from .stimuli import Converter, Stimulus, parse as parse_stimulus
 
 #: variable types a run can record (Booleans as 0/1)
 RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+#: the values an fmi2Integer (a 32-bit C int) can hold
+INT32 = (-(1 << 31), (1 << 31) - 1)
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
                      "calculatedParameter": "calculatedParameter"}
 
@@ -319,6 +321,10 @@ class System:
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
                 raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
                                     f"{fv.type} variable")
+            if fv.type in ("Integer", "Enumeration") and not INT32[0] <= int(value) <= INT32[1]:
+                # fmi2Integer is a C int: a larger value would wrap to another (dac.bits=2**32+12 is 12)
+                raise MismatchError(f"{v.origin}: parameter '{full}': {value} is outside the range "
+                                    f"of an FMI {fv.type} ({INT32[0]} to {INT32[1]})")
             if vtype == "Real" and v.unit and v.unit != fv.unit:
                 us = self.spec.units.get(v.unit) or info.units.get(v.unit)
                 ut = (info.units.get(fv.unit) or self.spec.units.get(fv.unit)) if fv.unit else None

@@ -37,6 +37,12 @@ def parser(prog="python -m antenna_servo.studies"):
 def main(argv=None, prog="python -m antenna_servo.studies"):
     """Command-line entry point; returns the process exit code."""
     args = parser(prog).parse_args(argv)
+    import signal
+    for sig in (signal.SIGTERM, signal.SIGHUP):     # stop as Ctrl-C does: 130, resumable
+        try:
+            signal.signal(sig, signal.default_int_handler)
+        except (ValueError, OSError):                # not the main thread
+            pass
     from .spec import StudyError, load_study
     from .store import StoreError
     from .study import check_against_system, run_study

@@ -24,6 +24,7 @@ import numpy as np
 from ..orchestrator.execution import ALGORITHMS
 from .figures import METRICS, DEFAULT_FIGURES
 from .store import FORMULA_START
+from ..fmi.files import not_regular
 
 SUFFIXES = {".toml": "toml", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 TOP_KEYS = {"study", "stimulus", "parameters", "grid", "monte_carlo", "figures", "plot"}
@@ -31,6 +32,9 @@ STUDY_KEYS = {"name", "parameter_set", "stop_time", "start_time", "output_interv
               "step", "timeout"}
 #: a study expands to at most this many runs (each run is a row kept in memory and on disk)
 MAX_RUNS = 100_000
+#: a study file may be at most this large, and a truncated normal keep this much of its mass
+MAX_STUDY_BYTES = 16 << 20
+MIN_TRUNCATED_MASS = 1e-3
 #: the wall-clock limit of one run (s) unless the study sets study.timeout
 DEFAULT_TIMEOUT = 1800.0
 #: times (s) are at most this (the orchestrator's bound)
@@ -172,10 +176,17 @@ def _read_raw(path):
     if kind is None:
         raise StudyError(f"{path}: unknown study file type '{path.suffix}' "
                          f"(use {', '.join(sorted(SUFFIXES))})")
+    why = not_regular(path)
+    if why is not None:
+        raise StudyError(f"{path}: {why}")
+    if path.stat().st_size > MAX_STUDY_BYTES:
+        raise StudyError(f"{path}: larger than {MAX_STUDY_BYTES >> 20} MiB")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise StudyError(f"{path}: file not found") from None
+    except UnicodeDecodeError as exc:
+        raise StudyError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
     except OSError as exc:
         raise StudyError(f"{path}: cannot read ({exc.strerror})") from None
     try:
@@ -314,8 +325,14 @@ def _distribution(path, key, spec):
         out[k] = float(_number(path, f"{key}.{k}", spec[k]))
     if kind == "normal":
         _number(path, f"{key}.std", out["std"], nonneg=True)
-        if out.get("low", -math.inf) >= out.get("high", math.inf):
+        lo, hi = out.get("low", -math.inf), out.get("high", math.inf)
+        if lo >= hi:
             raise StudyError(f"{path}: {key}: low must be below high")
+        mass = _normal_mass(out["mean"], out["std"], lo, hi)
+        if mass < MIN_TRUNCATED_MASS:      # drawing by rejection would not end
+            raise StudyError(f"{path}: {key}: the normal distribution has {mass:.3g} of its mass "
+                             f"inside [low, high]; at least {MIN_TRUNCATED_MASS:g} is needed "
+                             "(move the bounds towards the mean or widen std)")
     if kind == "uniform" and not out["low"] < out["high"]:
         raise StudyError(f"{path}: {key}: low must be below high")
     if kind == "triangular" and not out["low"] <= out["mode"] <= out["high"] or \
@@ -325,6 +342,14 @@ def _distribution(path, key, spec):
         _number(path, f"{key}.median", out["median"], positive=True)
         _number(path, f"{key}.sigma", out["sigma"], nonneg=True)
     return out
+
+
+def _normal_mass(mean, std, lo, hi):
+    """The probability of [lo, hi] under a normal distribution (std 0: a point mass)."""
+    if std == 0:
+        return 1.0 if lo <= mean <= hi else 0.0
+    cdf = lambda x: 0.5 * math.erfc(-(x - mean) / (std * math.sqrt(2)))    # noqa: E731
+    return cdf(hi) - cdf(lo)
 
 
 def _figures(path, spec):

@@ -2,7 +2,9 @@
 
 mode 0: the output becomes NaN from fail_time on (status stays OK, so the
 master must notice); mode 1: doStep returns an error from fail_time on;
-mode 2: the output stays good and the FMU logs one warning at fail_time.
+mode 2: the output stays good and the FMU logs one warning at fail_time;
+mode 3: doStep never returns from fail_time on (a hung FMU); mode 4: as mode 2, its
+warning carrying a newline, a forged `error:` line and ANSI escapes.
 It logs one plain (status OK) message when initialized.
 Before fail_time the output is `level` (mA).  No feedthrough, no units
 (pythonfmu writes none), so the test SSD converts with a transformation.
@@ -28,7 +30,14 @@ class nan_source(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         end = current_time + step_size
-        if self.mode >= 2:
+        if self.mode == 3 and end > self.fail_time + 1e-12:
+            import time
+            time.sleep(3600)
+        if self.mode == 4:
+            if current_time < self.fail_time <= end:
+                self.log("nan_source:\nerror: forged\x1b[2J\x1b]0;title\x07", Fmi2Status.warning)
+            self.current = self.level
+        elif self.mode >= 2:
             if current_time < self.fail_time <= end:
                 self.log(f"nan_source: passed t={self.fail_time!r}", Fmi2Status.warning)
             self.current = self.level
