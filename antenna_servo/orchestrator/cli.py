@@ -23,7 +23,8 @@ EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/i
 5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
 8 step refused, 9 algebraic loop, 10 FMU error, 11 non-finite value, 12 bad stimulus,
 13 unsupported SSP feature, 14 output file cannot be written or is in use, 15 beyond a limit
-(memory, schedule length), 16 wall-clock timeout, 130 interrupted (Ctrl-C, SIGTERM)"""
+(memory, schedule length, run length), 16 wall-clock timeout, 17 unsafe archive cache folder,
+130 interrupted (Ctrl-C, SIGTERM, SIGHUP)"""
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
 ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], chirp:AMP,F0_HZ,F1_HZ,DURATION[@T0]
