@@ -156,12 +156,14 @@ def test_a_csv_header_quotes_names_per_rfc_4180(tmp_path):
     assert len(rows) == 7          # the header and 6 rows: the newline did not split the header
 
 
-def test_a_long_attribute_is_cut_in_the_error(tmp_path):
+def test_a_long_attribute_is_cut_in_the_error(tmp_path, package):
     from fmus_for_tests.ssp_text import CONNECTIONS, ssd_text, write_package
-    long = "q" * 100_000
+    long = "q" * 60_000           # below the attribute bound (a longer one is refused as such)
     connections = [(a, b, c, long if d == "flow" else d) for a, b, c, d in CONNECTIONS]
     pkg = write_package(tmp_path / "p", ROOT / "build" / "fmus", ssd=ssd_text(connections=connections))
     code, _, err = cli("check", pkg)
+    assert code == 6 and one_error_line(err) and "characters cut" in err and len(err) < 2000, err[:300]
+    code, _, err = cli("check", package, "--parameter", "dac." + "z" * 100_000 + "=1")   # 100 kB typed
     assert code == 6 and one_error_line(err) and "characters cut" in err and len(err) < 2000, err[:300]
 
 
