@@ -17,7 +17,8 @@ class HostError(Exception):
 
     def __str__(self):
         from .archive import public     # name a package's member, not its temporary copy
-        return public(super().__str__())
+        from .text import one_line      # one printable line, whatever the names hold
+        return one_line(public(super().__str__()))
 
 
 class FileMissingError(HostError):
@@ -65,3 +66,9 @@ class LimitError(HostError):
 class StimulusError(HostError):
     """A stimulus specification or data file (CSV table) that cannot be used."""
     exit_code = 12
+
+
+class CacheError(HostError):
+    """An archive cache folder that is not safe to run code from: owned by another user, or
+    writable by others (cache.py)."""
+    exit_code = 17

@@ -12,12 +12,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CorruptFileError, FileMissingError, StimulusError
+from .errors import CorruptFileError, StimulusError
+from .files import require_file
 from .units import ascii_name
 
 
 #: a stimulus CSV file may be at most this large
 MAX_CSV_BYTES = 256 << 20
+_NEEDS_QUOTES = re.compile(r'[,"\r\n]')
+
+
+def csv_line(fields):
+    """One CSV line per RFC 4180: a field with a comma, a quote, CR or LF is quoted (its quotes
+    doubled), so a name with a newline stays one header cell; ends with "\\n"."""
+    return ",".join('"' + f.replace('"', '""') + '"' if _NEEDS_QUOTES.search(f) else f
+                    for f in map(str, fields)) + "\n"
 
 
 def read_csv_columns(path):
@@ -30,8 +39,7 @@ def read_csv_columns(path):
     file's content (it may not be a CSV at all).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found")
+    require_file(path)
     try:
         if path.stat().st_size > MAX_CSV_BYTES:
             raise StimulusError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB")
@@ -80,8 +88,7 @@ def read_port_map(path):
     import json        # here, not at the top: loading a system should not pay for them
     import tomllib
     path = Path(path)
-    if not path.is_file():
-        raise FileMissingError(f"{path}: file not found (--port-map)")
+    require_file(path, "--port-map")
     try:
         text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)

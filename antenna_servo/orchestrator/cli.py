@@ -13,16 +13,18 @@ import sys
 import traceback
 from pathlib import Path
 
-from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, RunTimeoutError
+from .errors import INTERRUPTED_EXIT_CODE, OrchestratorError, OutputError, RunTimeoutError
 from .guard import HANG_GRACE_S
-from .outputs import PARTIAL_SUFFIX, check_path
+from .outputs import PARTIAL_SUFFIX, check_path, refuse_unless_regular
 from ..fmi.process import exit_now
+from ..fmi.text import say
 
 EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/invalid file,
 5 unsafe archive entry, 6 unknown component/connector/parameter, 7 type/unit/interface mismatch,
 8 step refused, 9 algebraic loop, 10 FMU error, 11 non-finite value, 12 bad stimulus,
 13 unsupported SSP feature, 14 output file cannot be written or is in use, 15 beyond a limit
-(memory, schedule length), 16 wall-clock timeout, 130 interrupted (Ctrl-C, SIGTERM)"""
+(memory, schedule length, run length), 16 wall-clock timeout, 17 unsafe archive cache folder,
+130 interrupted (Ctrl-C, SIGTERM, SIGHUP)"""
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
 ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], chirp:AMP,F0_HZ,F1_HZ,DURATION[@T0]
@@ -362,16 +364,22 @@ def cmd_run(args, out):
     check_path(args.csv, "--csv")
     check_path(args.parquet, "--parquet", (".parquet",))
     check_path(args.mat, "--mat", (".mat",))
+    from .results import sidecar_path
+    for f in (args.csv, args.plot, args.parquet, args.mat):
+        if f:
+            refuse_unless_regular(sidecar_path(f), f"the sidecar of {f}")
 
     def on_hang(guard):     # an FMU call that never returns: report, keep the rows, leave
         kept = ""
         if args.csv:
             partial = Path(args.csv + PARTIAL_SUFFIX)
-            if partial.exists():
+            if os.path.isfile(partial) and not os.path.islink(partial):
                 os.replace(partial, args.csv)
                 kept = f" (rows so far kept in {args.csv})"
-        print(f"error: wall-clock limit of {guard.timeout:g} s reached and an FMU call has not "
-              f"returned for {HANG_GRACE_S:g} s more{kept}", file=sys.stderr)
+        where = guard.hung_call()
+        say("error", f"wall-clock limit of {guard.timeout:g} s reached and an FMU call "
+                     f"{'(' + where + ') ' if where else ''}has not returned for "
+                     f"{HANG_GRACE_S:g} s more{kept}")
         exit_now(RunTimeoutError.exit_code)
 
     max_memory = None if args.max_memory is None else args.max_memory * (1 << 20)
@@ -391,8 +399,11 @@ def cmd_run(args, out):
         result = execute(system, options)
     except OrchestratorError as exc:
         if exc.result is not None:
-            _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
-        if exc.result is not None and args.csv:
+            try:
+                _write_sidecars(system, exc.result, args, inputs, "failed", str(exc))
+            except OutputError:         # a full disk: the run's own error is the one to give
+                pass
+        if exc.result is not None and args.csv and not isinstance(exc, OutputError):
             exc.args = (f"{exc.args[0]} (results up to t={exc.result.time[-1] if len(exc.result.time) else exc.result.start_time:g} s "
                         f"kept in {args.csv})",)
         raise
@@ -402,14 +413,13 @@ def cmd_run(args, out):
         result.write_mat(args.mat)
     _write_sidecars(system, result, args, inputs)
     if not args.quiet and args.log_level != "error":
-        from ..fmi.archive import public
         for w in result.warnings:
-            print(f"warning: {public(w)}", file=sys.stderr)
+            say("warning", w)
     if not args.quiet and args.log_level in ("info", "debug"):
         for component, messages in result.messages.items():
             for status, text in messages:
                 if status == "ok":        # warnings and errors are reported above or as errors
-                    print(f"info: {component}: {text}", file=sys.stderr)
+                    say("info", f"{component}: {text}")
     from .reports import choose
     report = choose(system, args.reports)
     if args.plot:
@@ -432,20 +442,20 @@ def main(argv=None, out=None, prog="python -m antenna_servo.orchestrator", repor
         return {"run": cmd_run, "plan": cmd_plan, "check": cmd_check,
                 "params": cmd_params, "compare": cmd_compare}[args.command](args, out)
     except argparse.ArgumentTypeError as exc:     # a malformed NAME=VALUE: a usage error
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return 2
     except OrchestratorError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
+        say("error", "interrupted")
         return INTERRUPTED_EXIT_CODE
     except Exception as exc:   # a bug, not bad input: say so briefly
         if args.debug:
             traceback.print_exc()
         else:
-            print(f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
-                  "traceback)", file=sys.stderr)
+            say("error", f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
+                         "traceback)")
         return 1

@@ -23,7 +23,6 @@ import argparse
 import ctypes
 import csv
 import importlib.metadata
-import os
 import sys
 import tempfile
 import time

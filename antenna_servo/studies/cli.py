@@ -12,6 +12,7 @@ EXIT_FAILED_RUNS = 1       # the study ran, but some runs failed
 EXIT_BAD_INPUT = 2         # a bad study file, package, scheduler or output folder
 EXIT_INTERRUPTED = 130
 EXIT_UNEXPECTED = 3        # a bug: reported in one line (--debug shows the traceback)
+EXIT_OUTPUT = 14           # an output file that is not a regular file, or cannot be written (as the master's)
 
 
 def parser(prog="python -m antenna_servo.studies"):
@@ -77,12 +78,17 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         return 0
     if args.ssp is None:
         p.error("the system package (.ssp) is required")
+    for sig in (signal.SIGTERM, signal.SIGHUP):     # stop as Ctrl-C does: 130, resumable
+        try:
+            signal.signal(sig, signal.default_int_handler)
+        except (ValueError, OSError):                # not the main thread
+            pass
     from .spec import StudyError, load_study
     from .store import StoreError
-    # SIGTERM stops a study as Ctrl-C does: runs cancelled, cluster closed, nothing leaked
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     from .study import check_against_system, run_study
     from antenna_servo import orchestrator
+    from antenna_servo.orchestrator.errors import OutputError
+    from antenna_servo.fmi.text import one_line, say
     try:
         if args.workers is not None and args.workers < 1:
             raise StudyError(f"--workers {args.workers}: must be at least 1")
@@ -99,7 +105,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         report = run_study(study, args.ssp, out=args.out, scheduler=args.scheduler,
                            workers=args.workers, progress=args.progress,
                            retry_failed=args.retry_failed, allowed_failures=args.allowed_failures,
-                           plot=not args.no_plot, log=lambda m: print(m, file=sys.stderr))
+                           plot=not args.no_plot, log=lambda m: print(one_line(m), file=sys.stderr))
     except KeyboardInterrupt:
         print("interrupted: the finished runs are stored; run the same command again to resume",
               file=sys.stderr)
@@ -107,18 +113,18 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     except (StudyError, StoreError) as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        say("error", exc)
         return EXIT_BAD_INPUT
     except orchestrator.OrchestratorError as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        say("error", exc)
+        return EXIT_OUTPUT if isinstance(exc, OutputError) else EXIT_BAD_INPUT
     except Exception as exc:    # a bug, not bad input: one line all the same
         if args.debug:
             raise
-        print(f"error: unexpected {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} "
-              "(rerun with --debug for the traceback)", file=sys.stderr)
+        say("error", f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for the "
+                     "traceback)")
         return EXIT_UNEXPECTED
     n = len(report.executed)
     print(f"{report.total} runs: {report.skipped} already done, {n} run now "
@@ -128,6 +134,6 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
     print(f"results: {report.out / 'runs.csv'}, {report.out / 'runs.parquet'}"
           + (f"; plot: {report.plot}" if report.plot else ""))
     if report.stored_failed:      # skipped, but not successful: a resume must not look clean
-        print(f"error: {len(report.stored_failed)} of the runs already done had failed (first: "
-              f"{report.stored_failed[0]}); --retry-failed runs them again", file=sys.stderr)
+        say("error", f"{len(report.stored_failed)} of the runs already done had failed (first: "
+                     f"{report.stored_failed[0]}); --retry-failed runs them again")
     return EXIT_FAILED_RUNS if report.failed or report.stored_failed else 0
