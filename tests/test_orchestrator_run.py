@@ -242,7 +242,7 @@ def test_observers_decide_what_the_compiled_loop_runs(system):
         assert "record(" not in bare and "clock()" not in bare and "MX[" not in bare
         rows, timing = RowList(), Timing()
         engine = Engine(insts, config, [Recording(["motor.pressure"], 10, [rows]), timing])
-        assert "if k % RE == 0: record(k, t)" in engine.source() and "clock()" in engine.source()
+        assert "if k % record_every == 0: record(k, t)" in engine.source() and "clock()" in engine.source()
         engine.initialize()
         engine.run()
         assert [k for k, _, _ in rows.rows] == list(range(0, 101, 10))   # every 10 ticks and t_end
