@@ -117,7 +117,7 @@ def test_trace_csv_with_units_and_the_command_line_errors(traces, tmp_path):
     short.write_text("time [s],pressure [psi]\n" + "".join(
         f"{a:.3f},{b:.3f}\n" for a, b in zip(t[t < 20.0], p[t < 20.0])))
     cases = [([str(SSP), str(bad)], 4, "bad.csv: column 'pressure': unit 'V'"),
-             ([str(SSP), str(tmp_path / "none.csv")], 3, "none.csv: no such file"),
+             ([str(SSP), str(tmp_path / "none.csv")], 3, "none.csv: file not found"),
              ([str(SSP), str(short)], 20, "too short to decide"),
              ([str(SSP), str(path), "--parameters", "motor.viscosity"], 2, "unknown motor.viscosity")]
     for args, code, text in cases:

@@ -145,7 +145,8 @@ def test_the_summary_reports_the_estimate_or_why_there_is_none(ssp_file):
     for extra, text in (([], "coupling error estimate over the first 0.1 s (step doubling, "
                              "2.5 ms against 1.25 ms): largest"),
                         (["--no-error-estimate"], "no coupling error estimate: not asked for"),
-                        (["--check-step", "0.2"], "no coupling error estimate: not with --check-step")):
+                        (["--check-step", "0.2"], "coupling error estimate over the first 0.2 s"),
+                        (["--check-step", "0.2"], "step-doubling check over 0.2 s")):
         out = io.StringIO()
         with contextlib.redirect_stderr(io.StringIO()):
             code = main(["run", str(ssp_file), "--stop-time", "4", "--input",

@@ -254,3 +254,14 @@ def test_observers_decide_what_the_compiled_loop_runs(system):
         RunOptions(keep=-1.0)
     with pytest.raises(errors.UnknownReferenceError, match="algorithm 'euler'"):
         RunOptions(algorithm="euler")
+
+
+def test_by_default_the_per_step_defect_warns_only_without_the_error_estimate(system):
+    """The servo's default run has a 23 % per-step defect on the valve current just after each
+    DAC step and a converged result: the estimate judges it, the local defect does not warn."""
+    r = system.run(stop_time=2.0, inputs=STEP)
+    worst = max((c for c in r.coupling if c.checked), key=lambda c: c.relative)
+    assert worst.relative > r.coupling_tolerance == 0.2
+    assert r.error_estimate is not None and not any("coupling defect" in w for w in r.warnings)
+    r = system.run(stop_time=2.0, inputs=STEP, error_estimate=False)
+    assert any("coupling defect" in w for w in r.warnings)

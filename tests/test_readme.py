@@ -49,7 +49,7 @@ def _installed_tool(out, folder):
     assert 600 < _number(r"pressure\s+peak-to-peak ([\d.]+) psi", out) < 1200
     assert 4.0 < _number(r"period \(mean crossings of pressure\): ([\d.]+) s", out) < 5.5
     assert (folder / "bode.png").stat().st_size > 10_000 and "gain margin" in out
-    assert "base 1 ms" in out and "Gauss-Seidel order" in out
+    assert "base 2.5 ms" in out and "Gauss-Seidel order" in out
     assert all(name in out for name in ("grid", "montecarlo", "sensitivity"))
     assert re.search(r"^antenna-servo \d+\.\d+", out, re.M)
 

@@ -155,12 +155,14 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
                    help="print step, wall time, real-time factor and the registered layer's lines "
                         "(the servo's limit-cycle amplitude/period) "
                         "(the default when neither --csv nor --plot is given)")
-    p.add_argument("--coupling-tolerance", type=float, default=0.2, metavar="REL",
+    p.add_argument("--coupling-tolerance", type=float, default=None, metavar="REL",
                    help="warn when a connection's largest per-step defect exceeds this fraction of "
-                        "its peak value (default 0.2)")
+                        "its peak value (default 0.2, and only on runs without the coupling-error "
+                        "estimate, which judges the run's error)")
     p.add_argument("--check-step", type=float, nargs="?", const=1.0, metavar="WINDOW_S",
-                   help="step-doubling check over the first WINDOW_S s (default 1) using FMU state "
-                        "save/restore; reports the estimated error of the chosen step")
+                   help="the coupling-error estimate over the first WINDOW_S s (default 1) "
+                        "instead of the run's first fortieth, on the recorded signals too; reports "
+                        "the estimated error of the chosen step")
     p.add_argument("--error-tolerance", type=float, default=0.05, metavar="REL",
                    help="warn when a connection's estimated coupling error (step doubling over "
                         "the run's first fortieth, at most 1 s) exceeds REL of the signal's range "

@@ -45,6 +45,14 @@ class Estimate:
     order: int                       # 1 or 2
     tolerance: float
     links: dict                      # label -> (error in the destination's unit, relative, unit)
+    columns: dict = dataclasses.field(default_factory=dict)   # column -> (error, range)
+
+    def step_check(self):
+        """The --check-step report: {"window", "step", "half_step", "error": {column: error},
+        "range": {column: its range over the window}}."""
+        return {"window": self.window, "step": self.step, "half_step": self.half_step,
+                "error": {k: e for k, (e, _) in self.columns.items()},
+                "range": {k: r for k, (_, r) in self.columns.items()}}
 
     def worst(self):
         """(label, error, relative, unit) of the connection with the largest relative error."""
@@ -62,20 +70,22 @@ class Estimate:
 
 
 def window_ticks(plan, n_ticks, window=None):
-    """Ticks of the estimate's window (whole schedule periods), or 0 when the run is too short
-    for one before its end."""
+    """Ticks of the estimate's window (whole schedule periods, ending before the run does), or
+    0 when the run is too short for one.  window: s (None: the default fraction)."""
     L = plan.hyperperiod
     span = float(plan.base) * n_ticks
     w = min(WINDOW_MAX, WINDOW_FRACTION * span) if window is None else window
-    n = int(round(w / float(plan.base))) // L * L
-    return n if 0 < n < n_ticks else 0
+    n = max(L, int(round(w / float(plan.base))) // L * L)
+    n = min(n, (n_ticks - 1) // L * L)
+    return n if n > 0 else 0
 
 
 class ErrorProbe:
     """Step doubling over the run's first window (module docstring).  `recording` is the
     observer the main engine carries (the window's rows at the plan's steps)."""
 
-    def __init__(self, system, plan, links, classes, every, n_window, tolerance):
+    def __init__(self, system, plan, links, classes, every, n_window, tolerance, columns=()):
+        """columns: recorded columns to estimate too (--check-step reports them)."""
         self.system, self.plan, self.n_window, self.every = system, plan, n_window, every
         self.tolerance = tolerance
         # the connections the estimate judges: Real, between two approximating blocks
@@ -83,8 +93,10 @@ class ErrorProbe:
                                                         classes) if checked and l.src is not None]
         self.units = {l.label: u for l, (_, u, _) in zip(
             (l for l in links if l.type == "Real"), classes)}
-        self.columns = list(dict.fromkeys(f"{l.src}.{l.src_var}" for l in self.checked))
-        self.order = 1 if any(l.hold == 0 for l in self.checked) else 2
+        self.columns = list(dict.fromkeys([f"{l.src}.{l.src_var}" for l in self.checked]
+                                          + list(columns)))
+        # the coupling's order: 1 with a zero-order hold anywhere on it (or nothing to judge)
+        self.order = 1 if not self.checked or any(l.hold == 0 for l in self.checked) else 2
         self.rows_h = RowList()
         self.recording = Recording(self.columns, every, [self.rows_h], name="record_estimate")
         self.classes = classes
@@ -125,17 +137,18 @@ class ErrorProbe:
         b = np.array([r for _, _, r in rows_half.rows], dtype=float)
         m = min(len(a), len(b))
         c = 2 ** self.order / (2 ** self.order - 1)
-        links = {}
+        links, columns = {}, {}
         if m:
             diff = c * np.abs(a[:m] - b[:m]).max(axis=0)
             span = np.ptp(b[:m], axis=0)
             col = {name: i for i, name in enumerate(self.columns)}
+            columns = {name: (float(diff[i]), float(span[i])) for name, i in col.items()}
             for l in self.checked:
                 i = col[f"{l.src}.{l.src_var}"]
                 rel = float(diff[i] / span[i]) if span[i] > 0 else 0.0
                 links[l.label] = (float(diff[i]), rel, self.units.get(l.label, ""))
         return Estimate(self.n_window * float(self.plan.base), float(self.plan.base),
-                        float(half.base), self.order, self.tolerance, links)
+                        float(half.base), self.order, self.tolerance, links, columns)
 
 
 def warnings(estimate):

@@ -27,12 +27,14 @@ from .error_estimate import DEFAULT_TOLERANCE, ErrorProbe, window_ticks
 from .error_estimate import warnings as estimate_warnings
 from .guard import RunGuard
 from .observers import (CouplingMonitor, CsvRecorder, Pacing, Progress, Recording, RowBuffer,
-                        RowList, Timing)
+                        Timing)
 from .progress import ProgressBar, simulated_time
 from .results import Result
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
+#: the coupling monitor's default tolerance (a fraction of each signal's peak)
+COUPLING_TOLERANCE = 0.2
 #: bytes the rows a Result keeps in memory may take, unless a run says otherwise
 MAX_MEMORY = 1 << 30
 #: base steps a run may take without --timeout (the 40 s AZ case takes 40,000)
@@ -62,7 +64,9 @@ class RunOptions:
     csv: path of a CSV file to stream the rows to.
     record: glob patterns of 'comp.var' to record (default: all Real outputs).
     coupling_tolerance: relative defect above which a connection into a continuous
-        block is reported in Result.warnings.
+        block is reported in Result.warnings (None: COUPLING_TOLERANCE, and then only on a
+        run without an error estimate: the estimate judges the run's error, the per-step
+        defect is local and reaches 23 % of its peak on the servo's converged default).
     check_step: window (s) for a step-doubling check at the start (None: off).
     error_estimate: estimate the coupling error by step doubling over the run's first window
         (error_estimate.py; Result.error_estimate) and warn per connection above
@@ -100,7 +104,7 @@ class RunOptions:
     output_interval: object = 0.01
     csv: object = None
     record: object = None
-    coupling_tolerance: object = 0.2
+    coupling_tolerance: object = None
     check_step: object = None
     error_estimate: bool = True
     error_tolerance: object = DEFAULT_TOLERANCE
@@ -252,7 +256,8 @@ def _new_result(system, o, plan, columns, units, start, stop, notes):
     """The Result before the run: what it will record, in which units, and the notes so far."""
     result = Result(np.empty(0), columns, np.empty((0, len(columns))), plan, o.algorithm, start,
                     stop, aliases=dict(system.output_aliases), csv_path=o.csv,
-                    coupling_tolerance=o.coupling_tolerance)
+                    coupling_tolerance=COUPLING_TOLERANCE if o.coupling_tolerance is None
+                    else o.coupling_tolerance)
     result.units = dict(units)
     for name, (comp, var, f, off, unit) in system.system_outputs.items():
         result.units[name] = unit
@@ -296,8 +301,9 @@ def execute(system, o):
     sinks = _sinks(o, columns, units, capacity, start, stop)
     recording = Recording(columns, every, sinks)
     classes = coupling_classes(system, links)
-    observers = [recording, CouplingMonitor(classes)]
-    probe, probe_note = _error_probe(system, o, plan, links, classes, every, n_ticks)
+    probe, probe_note = _error_probe(system, o, plan, links, classes, every, n_ticks, columns)
+    monitor = CouplingMonitor(classes, warn=o.coupling_tolerance is not None or probe is None)
+    observers = [recording, monitor]
     if probe is not None:
         observers.append(probe.recording)
     if o.timing:
@@ -321,10 +327,6 @@ def execute(system, o):
                                                 o.algorithm, start, n_ticks, stimuli, extra_out),
                         observers)
         engine.initialize()
-        if o.check_step:
-            result.step_check = _check_step(system, engine, recording, plan, start, every,
-                                            columns, inputs, float(o.check_step), classes)
-            engine.reset_inputs()
         engine.poll = guard.check
         guard.check(start)
         wall0 = time.perf_counter()
@@ -338,6 +340,8 @@ def execute(system, o):
                 half_stimuli, _ = system.stimuli(inputs, start, steps.halve(plan).base)
                 result.error_estimate = probe.run(engine, half_stimuli)
                 result.warnings += estimate_warnings(result.error_estimate)
+                if o.check_step:
+                    result.step_check = result.error_estimate.step_check()
             elif controller is None:
                 engine.run()
             else:
@@ -415,13 +419,23 @@ def _step_controller(system, engine, recording, plan, links, error_control, ever
                           first_ticks=system.TICKS_PER_BASE)
 
 
-def _error_probe(system, o, plan, links, classes, every, n_ticks):
-    """(ErrorProbe or None, why none) for the run's own coupling-error estimate."""
+def _error_probe(system, o, plan, links, classes, every, n_ticks, columns):
+    """(ErrorProbe or None, why none) for the run's own coupling-error estimate; with
+    check_step, over that window and on the recorded columns too."""
+    cannot = [n for n in system.components if not system.infos[n].can_get_set_state]
+    if o.check_step:
+        if cannot:
+            raise UnsupportedError("--check-step needs FMUs that can get and set their state "
+                                   f"({', '.join(cannot)} cannot)")
+        n_window = window_ticks(plan, n_ticks, float(o.check_step))
+        if not n_window:
+            raise UnsupportedError("--check-step: the run is shorter than two schedule periods")
+        return ErrorProbe(system, plan, links, classes, every, n_window,
+                          float(o.error_tolerance), columns), ""
     if not o.error_estimate:
         return None, "not asked for"
-    if o.check_step or o.error_control or o.real_time:
-        return None, "not with --check-step, --error-control or --real-time"
-    cannot = [n for n in system.components if not system.infos[n].can_get_set_state]
+    if o.error_control or o.real_time:
+        return None, "not with --error-control or --real-time"
     if cannot:
         return None, f"{', '.join(cannot)} cannot save and restore its state"
     n_window = window_ticks(plan, n_ticks)
@@ -433,38 +447,3 @@ def _error_probe(system, o, plan, links, classes, every, n_ticks):
     return probe, ""
 
 
-def _check_step(system, engine, recording, plan, start, every, columns, inputs, window, classes):
-    """Step-doubling: run `window` s at the plan and at half its steps from the same saved
-    state; the estimated error of the chosen step is 2*|y_h - y_h/2| (first-order coupling)."""
-    if not all(inst.info.can_get_set_state for inst in engine.instances.values()):
-        raise UnsupportedError("--check-step needs FMUs that can get and set their state")
-    L = plan.hyperperiod
-    n_w = max(L, int(round(window / float(plan.base))) // L * L)
-    n_w = min(n_w, engine.n_ticks - engine.n_ticks % L) or engine.n_ticks
-    half = steps.halve(plan)
-    stim2, _ = system.stimuli(inputs, start, half.base)
-    rows_a, rows_b = RowList(), RowList()
-    saved_sinks = recording.sinks
-    snap = engine.snapshot()
-    try:
-        recording.sinks = [rows_a]            # the check's rows go to neither CSV nor Result
-        engine.run(0, n_w)
-        engine.restore(snap)
-        # the half-step run: recorded and monitored (a non-finite value still stops it), not paced
-        eng2 = Engine(engine.instances, dataclasses.replace(
-            engine.config, plan=half, n_ticks=2 * n_w, stimuli=stim2),
-            [Recording(columns, 2 * every, [rows_b]), CouplingMonitor(classes)])
-        eng2.load_buffers(*snap[1])
-        eng2.run(0, 2 * n_w)
-        engine.restore(snap, free=True)
-    finally:
-        recording.sinks = saved_sinks
-    a = np.array([r for _, _, r in rows_a.rows])
-    b = np.array([r for _, _, r in rows_b.rows])
-    m = min(len(a), len(b))
-    diff = np.abs(a[:m] - b[:m]).max(axis=0) if m else np.zeros(len(columns))
-    span = np.ptp(b[:m], axis=0) if m else np.zeros(len(columns))
-    return {"window": n_w * float(plan.base), "step": float(plan.base),
-            "half_step": float(half.base),
-            "error": {c: 2 * float(d) for c, d in zip(columns, diff)},
-            "range": {c: float(s) for c, s in zip(columns, span)}}

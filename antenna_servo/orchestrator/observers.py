@@ -316,8 +316,10 @@ class CouplingMonitor(Observer):
     execution.coupling_classes.  Result.coupling; a checked link above the tolerance warns.
     """
 
-    def __init__(self, classes):
+    def __init__(self, classes, warn=True):
+        """warn: put the connections above the run's tolerance in its warnings."""
         self.classes = list(classes)
+        self.warn = warn
 
     def attach(self, engine):
         self.links = engine.links
@@ -354,7 +356,7 @@ class CouplingMonitor(Observer):
         result.coupling = [CouplingDefect(l.label, kind, self.defect[l.index], self.peak[l.index],
                                           unit, checked)
                            for l, (kind, unit, checked) in zip(self.links, self.classes)]
-        for c in result.coupling_warnings():
+        for c in (result.coupling_warnings() if self.warn else ()):
             result.warnings.append(f"coupling defect of {c.label} reached {c.max_defect:.3g} "
                                    f"{c.unit} ({100 * c.relative:.2g}% of its peak), above the "
                                    f"tolerance {100 * result.coupling_tolerance:.2g}%")

@@ -569,7 +569,7 @@ class System:
 
     # ------------------------------------------------------------------ running
     def run(self, stop_time=None, inputs=None, step=None, algorithm="gauss-seidel",
-            output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
+            output_interval=0.01, csv=None, record=None, coupling_tolerance=None,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None,

@@ -65,7 +65,8 @@ def simulate_trace(package_path, set_name, values, stop_time, output_interval=0.
     """{signal: (t, y)} of one co-simulation of the 3-count step (the diagnosis's model run)."""
     from antenna_servo.servo import system as servo_system     # the stimulus is in counts
     system = servo_system.load(package_path, parameter_set=set_name, parameters=dict(values))
-    res = system.run(stop_time=stop_time, inputs=dict(STIMULUS), output_interval=output_interval)
+    res = system.run(stop_time=stop_time, inputs=dict(STIMULUS), output_interval=output_interval,
+                     error_estimate=False)
     t = np.asarray(res.time)
     keep = t >= start
     return {"pressure": (t[keep], np.asarray(res["motor.pressure"])[keep]),

@@ -70,7 +70,10 @@ def simulate(package, experiment, values, figures, digest=None):
                             inputs=dict(experiment.get("stimulus") or {}),
                             step=experiment.get("step"), algorithm=experiment["algorithm"],
                             output_interval=experiment["output_interval"],
-                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker)
+                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker,
+                            # a study's runs share one schedule: the step's error estimate
+                            # is a single run's job (antenna-servo run), not 5 % of each
+                            error_estimate=False)
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))

@@ -86,6 +86,7 @@ class RateLoopFmus:
         st = copy.deepcopy(self.template)
         for s in st.values():
             s["time"] = t_ns * 1e-9
+            s.pop("outputs", None)         # edited states: outputs from the set model state
         st["amplifier"]["model"]["z"] = list(x[0:5])
         st["valve"]["model"].update(lagged=x[5], spool=x[5])
         st["motor"]["model"].update(self.motor_sliding, x=list(x[6:8]), tick=t_ns)

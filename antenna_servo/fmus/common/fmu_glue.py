@@ -375,8 +375,12 @@ class ServoSlave(Fmi2Slave):
 
     def _get_fmu_state(self):
         """Everything that determines the block's future: parameters, start time, time,
-        inputs, the pending input refusal, the step warning, and the model's own state."""
+        inputs, the pending input refusal, the step warning, and the model's own state; and
+        the outputs as the last step left them, so that a restored state reads back bit for
+        bit (a step may compute them with other roundings than a fresh evaluation from the
+        state does).  A state without "outputs" (an edited one) has them computed."""
         return {
+            "outputs": {name: getattr(self, name) for name in self._output_attributes},
             "version": self.STATE_VERSION,
             "block": type(self).__name__,
             "params": dict(self.params),
@@ -411,6 +415,9 @@ class ServoSlave(Fmi2Slave):
             self.model = self.build_model()
             self.set_model_state(state["model"])
             self.update_outputs()
+        for name, value in state.get("outputs", {}).items():
+            if name in self._output_attributes:
+                setattr(self, name, value)
         self.time = state["time"]
 
     # ------------------------------------------------------ model description
