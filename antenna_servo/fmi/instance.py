@@ -84,6 +84,7 @@ class Instance:
         self.name = name
         self.messages = []           # (status name, message) as logged by the FMU
         self._cb = _callbacks()
+        self._calling("loading its binary")
         try:
             self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(info.folder),
                                  modelIdentifier=info.model_identifier, instanceName=name)
@@ -92,6 +93,7 @@ class Instance:
         self._freed = False
         self.fatal = False           # after fmi2Fatal the FMU must not be called again
         _LIVE[name] = self
+        self._calling("fmi2Instantiate")
         try:
             self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
         except Exception:
@@ -112,8 +114,13 @@ class Instance:
         reason = (specific or bad or [None])[-1]
         return f"{prefix}: {reason}" if reason else prefix
 
+    def _calling(self, what):
+        """Called before each life-cycle call (`what`: 'fmi2Terminate'); a supervised child's
+        instances note it where the supervisor can read it if the call never returns."""
+
     def call(self, what, fn, *args):
         """Call an fmpy FMU2Slave method; FmuError with the FMU's logged reason on failure."""
+        self._calling(what)
         try:
             return fn(*args)
         except Exception as exc:
@@ -162,6 +169,7 @@ class Instance:
     def terminated(self):
         """Whether the FMU has ended the simulation (fmi2GetBooleanStatus fmi2Terminated), and
         its last successful time (s, or None): asked after a doStep returned discard."""
+        self._calling("fmi2GetBooleanStatus")
         try:
             ended = bool(self.fmu.getBooleanStatus(3))      # fmi2Terminated
         except Exception:
@@ -184,6 +192,7 @@ class Instance:
     def close(self):
         """Terminate and free the instance; safe to call twice."""
         if not self._freed and not self.fatal:
+            self._calling("fmi2Terminate")
             try:
                 self.fmu.terminate()
             except Exception:
@@ -201,6 +210,7 @@ class Instance:
             # FMI 2.0: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
             # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
             return
+        self._calling("fmi2FreeInstance")
         try:
             # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
             # dlclose) can leave Python objects pointing into unmapped code of a Python-based

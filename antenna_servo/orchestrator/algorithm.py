@@ -150,6 +150,14 @@ class Engine:
         self.observers = list(observers)
         self.codes = [code for code in (o.attach(self) for o in self.observers) if code is not None]
         self._compile()
+        for o in self.observers:
+            getattr(o, "compiled", lambda engine: None)(self)
+
+    @property
+    def call_sites(self):
+        """({file name: lines} of the generated functions, component names by index): what
+        guard.call_in_line reads to name the FMU call a line of the schedule makes."""
+        return self._ns["SOURCES"], self._ns["NAMES"]
 
     # ------------------------------------------------------------------ code generation
     def _transfer_code(self, dst, ind, foh="0.5"):

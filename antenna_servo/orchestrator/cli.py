@@ -24,7 +24,8 @@ EPILOG = """exit codes: 0 ok, 1 unexpected, 2 usage, 3 file missing, 4 corrupt/i
 8 step refused, 9 algebraic loop, 10 FMU error, 11 non-finite value, 12 bad stimulus,
 13 unsupported SSP feature, 14 output file cannot be written or is in use, 15 beyond a limit
 (memory, schedule length, run length), 16 wall-clock timeout, 17 unsafe archive cache folder,
-130 interrupted (Ctrl-C, SIGTERM, SIGHUP)"""
+18 an FMU crashed its process (segfault, abort), 19 an FMU ended its process (exit()),
+20 the FMUs' process beyond --fmu-memory, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP)"""
 
 STIMULUS_HELP = """NAME=KIND:ARGS, repeatable (stimuli on one input add up). KIND: step:VALUE[@T0],
 ramp:RATE[@T0][~T1], sine:AMP,FREQ_HZ[,PHASE_DEG][@T0], chirp:AMP,F0_HZ,F1_HZ,DURATION[@T0]
@@ -165,6 +166,12 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
                    help="memory the rows kept for the summary and plot may take (default 1024 "
                         "MiB); a longer run keeps the last rows that fit if it writes --csv, "
                         "else it is refused before it starts")
+    p.add_argument("--in-process", action="store_true",
+                   help="run the FMUs in this process, not under a supervisor in a child "
+                        "process (then a crash or exit() in an FMU ends the command itself)")
+    p.add_argument("--fmu-memory", type=float, metavar="MIB",
+                   help="memory the FMUs' child process may take (default 4096 MiB, or half "
+                        "the machine's memory if less); beyond it the run stops, exit 20")
     p.add_argument("--error-control", action="append", default=[], metavar="COMP.INPUT=TOL",
                    help="error-controlled step: the master picks the continuous blocks' step so "
                         "that the held input's estimated error on this connection stays within "
@@ -361,6 +368,9 @@ def cmd_run(args, out):
                              real_time=args.real_time, progress=progress, timing=args.profile,
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
                              on_hang=on_hang, hold=_hold(args),
+                             isolate=not args.in_process,
+                             fmu_memory=None if args.fmu_memory is None
+                             else args.fmu_memory * (1 << 20),
                              error_control=dict(_key_value(e, "--error-control")
                                                 for e in args.error_control) or None)
         result = execute(system, options)

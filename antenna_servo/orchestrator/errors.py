@@ -49,6 +49,21 @@ class RunTimeoutError(OrchestratorError):
     exit_code = 16
 
 
+class FmuCrashError(OrchestratorError):
+    """An FMU call crashed the process the FMUs run in (a segmentation fault, an abort)."""
+    exit_code = 18
+
+
+class FmuExitError(OrchestratorError):
+    """An FMU call ended the process the FMUs run in (exit(), even exit(0))."""
+    exit_code = 19
+
+
+class FmuMemoryError(OrchestratorError):
+    """The process the FMUs run in took more memory than allowed (--fmu-memory)."""
+    exit_code = 20
+
+
 class InterruptedRun(OrchestratorError):
     """The run was interrupted (Ctrl-C, SIGTERM); what was recorded is kept."""
     exit_code = 130

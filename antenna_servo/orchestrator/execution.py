@@ -42,7 +42,7 @@ TICKS_PER_S = 10_000
 _RANGES = {"output_interval": (0.0, True, steps.MAX_SECONDS), "keep": (0.0, False, steps.MAX_SECONDS),
            "check_step": (0.0, False, steps.MAX_SECONDS), "real_time": (1e-6, True, 1e6),
            "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, steps.MAX_SECONDS),
-           "max_memory": (0.0, False, math.inf)}
+           "max_memory": (0.0, False, math.inf), "fmu_memory": (0.0, False, math.inf)}
 
 
 @dataclass(frozen=True)
@@ -81,6 +81,11 @@ class RunOptions:
         to the output interval, within the sample grid; None: fixed steps.
     observe_steps: with error_control, f(event, tick, {component: Instance}) called with
         'saved' before each step and 'restored' after a rejected step was undone.
+    isolate: run the FMUs in a child process under a supervisor (supervisor.py), so that a
+        crash, exit(), hang or runaway memory in an FMU call ends the run with a named error
+        and the rows so far; None: isolated unless observe_steps is given (its callback needs
+        the instances in this process).  False: in this process.
+    fmu_memory: bytes the FMUs' child process may take (default supervisor.FMU_MEMORY).
 
     Made, it is checked: an unknown algorithm is UnknownReferenceError, a numeric option
     that is not a number or out of range OptionError (naming its command-line flag).
@@ -107,6 +112,8 @@ class RunOptions:
     hold: object = None
     error_control: object = None
     observe_steps: object = None
+    isolate: object = None
+    fmu_memory: object = None
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
@@ -250,9 +257,26 @@ def _new_result(system, o, plan, columns, units, start, stop, notes):
     return result
 
 
+def isolated(o):
+    """Whether the run's FMUs execute in a supervised child process (RunOptions.isolate)."""
+    return o.observe_steps is None if o.isolate is None else bool(o.isolate)
+
+
 def execute(system, o):
     """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
-    mid-way raises with the partial Result attached (error.result)."""
+    mid-way raises with the partial Result attached (error.result).  The FMUs execute in a
+    supervised child process unless the options say otherwise (isolated)."""
+    if isolated(o):
+        from .supervisor import supervise
+        return supervise(system, o)
+    return execute_here(system, o)
+
+
+def execute_here(system, o, instantiate=Instance, sinks=None, watchers=()):
+    """The run in this process.  instantiate(info, name) makes each component's instance;
+    sinks(options, columns, units, capacity, start, stop) -> the observers of the recorded
+    rows (default: kept rows, CSV, progress bar); watchers: more observers of the Engine.
+    The supervisor's child gives its own three (supervisor.py)."""
     if o.algorithm == "gauss-seidel" and system.algebraic_loop:
         raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
                                  + system.algebraic_loop
@@ -281,10 +305,10 @@ def execute(system, o):
     capacity = _row_capacity(o, n_rows, every * float(plan.base), len(columns), notes)
     _bound_length(o, plan, n_ticks)
     units = {c: system.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
-    sinks = _sinks(o, columns, units, capacity, start, stop)
+    sinks = (sinks or _sinks)(o, columns, units, capacity, start, stop)
     recording = Recording(columns, every, sinks)
     classes = coupling_classes(system, links)
-    observers = [recording, CouplingMonitor(classes)]
+    observers = [recording, CouplingMonitor(classes), *watchers]
     if o.timing:
         observers.append(Timing())
     if o.real_time:
@@ -298,7 +322,7 @@ def execute(system, o):
         guard.__enter__()
         for n in system.components:
             guard.check(start)
-            instances[n] = Instance(system.infos[n], n)
+            instances[n] = instantiate(system.infos[n], n)
             instances[n].setup(start, stop, parameters[n])
         extra_out = [(c, v) for c, v, _, _, _ in system.system_outputs.values()]
         engine = Engine(instances, EngineConfig(system.order, plan, links, system.feedthrough,

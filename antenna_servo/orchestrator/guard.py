@@ -25,6 +25,13 @@ _CALLS = {"DS": "fmi2DoStep", "GR": "fmi2GetReal", "SR": "fmi2SetReal"}
 _CALL_IN_LINE = re.compile(r"\b(DS|GR|SR)(\d+)\(")
 
 
+def call_in_line(line, names):
+    """'valve in fmi2DoStep' for a line of the Engine's generated schedule that makes an FMU
+    call (names: the Engine's component names, by index), else None."""
+    m = _CALL_IN_LINE.search(line)
+    return f"{names[int(m.group(2))]} in {_CALLS[m.group(1)]}" if m else None
+
+
 def hung_call(thread_id):
     """'valve in fmi2DoStep': the FMU call thread `thread_id` is inside, read from its stack (the
     Engine's generated schedule, or an fmi.instance.Instance method), else None."""
@@ -33,9 +40,9 @@ def hung_call(thread_id):
         sources = frame.f_globals.get("SOURCES")
         lines = sources.get(frame.f_code.co_filename) if isinstance(sources, dict) else None
         if lines and 0 < frame.f_lineno <= len(lines):
-            m = _CALL_IN_LINE.search(lines[frame.f_lineno - 1])
-            if m:
-                return f"{frame.f_globals['NAMES'][int(m.group(2))]} in {_CALLS[m.group(1)]}"
+            where = call_in_line(lines[frame.f_lineno - 1], frame.f_globals["NAMES"])
+            if where:
+                return where
         owner = frame.f_locals.get("self") if frame.f_code.co_filename.endswith("instance.py") else None
         if owner is not None and hasattr(owner, "info") and hasattr(owner, "name"):
             what = frame.f_locals.get("what")

@@ -10,6 +10,7 @@ Engine.  The protocol (every method optional; `Observer` gives no-ops):
   compiles its schedule.  The returned `Code` holds the fragments the Engine places in its
   generated loop (see Code): the decision of what runs is the observer's, the Engine only
   puts the lines where the fragment's kind says.
+* `compiled(engine)`: once, after the Engine compiled its schedule (engine.call_sites).
 * `reset(engine)`: the inputs in the buffers are the ones used over the next step (after
   initialization, after a step check, after a restored state).
 * `resume(k)`: the schedule is about to run from tick k (engine.run).
@@ -71,6 +72,9 @@ class Observer:
 
     def attach(self, engine):
         return None
+
+    def compiled(self, engine):
+        pass
 
     def reset(self, engine):
         pass

@@ -544,7 +544,8 @@ class System:
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
-            on_hang=None, hold=None, error_control=None, observe_steps=None):
+            on_hang=None, hold=None, error_control=None, observe_steps=None, isolate=None,
+            fmu_memory=None):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
         of these keywords (their meaning and units: RunOptions)."""
         return execute(self, RunOptions(
@@ -553,7 +554,8 @@ class System:
             coupling_tolerance=coupling_tolerance, check_step=check_step, real_time=real_time,
             uniform=uniform, progress=progress, start_time=start_time, input_file=input_file,
             timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
-            hold=hold, error_control=error_control, observe_steps=observe_steps))
+            hold=hold, error_control=error_control, observe_steps=observe_steps,
+            isolate=isolate, fmu_memory=fmu_memory))
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 

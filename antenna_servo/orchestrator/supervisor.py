@@ -1,0 +1,420 @@
+"""A supervised run: the FMUs execute in a child process, the run's outputs stay here.
+
+`execution.execute` hands an isolated run (RunOptions.isolate) to `supervise`, which forks a
+child that runs the in-process execution (`execution.execute_here`) with three stand-ins given
+through its seams: instances that note each life-cycle FMI call on a shared page
+(`MarkedInstance`), a row sink that sends the rows here in chunks over a pipe (`RowSender`),
+and a watcher that sends where the generated schedule makes each FMU call (`CallSites`).
+This process owns the kept rows, the CSV and the progress bar (the usual sinks, fed from the
+pipe), the stop requests and a watchdog.  When the child ends without sending its result (a
+fatal signal such as SIGSEGV or SIGABRT, exit() inside an FMU, killed for its memory or
+because it did not stop), the run fails with one line naming the component and the FMI call,
+and the rows received so far (and their CSV) are kept:
+
+* where: the child's faulthandler writes its Python stacks to a shared file on a fatal
+  signal, on SIGUSR1 (sent before the child is killed) and from a C atexit handler (which
+  exit() inside an FMU runs); the schedule's frame names the call (guard.call_in_line), else
+  the shared page names the life-cycle call (fmi2Terminate, fmi2FreeInstance, ...);
+* Ctrl-C, SIGTERM, SIGHUP and the wall-clock limit: the child is asked to stop (SIGTERM: its
+  RunGuard stops at the next chunk of ticks, freeing the FMUs) and killed STOP_GRACE_S
+  later if it has not;
+* memory: the child's resident size is watched (fmu_memory, default FMU_MEMORY) and its
+  address space bounded (RLIMIT_AS) as a backstop.
+
+fork, not spawn: the child inherits the resolved System, so nothing is read twice and the
+supervision costs one fork per run.  The child has its own process group (a terminal's
+Ctrl-C reaches this process only) and dies with its parent (PR_SET_PDEATHSIG).
+"""
+import ctypes
+import dataclasses
+import faulthandler
+import mmap
+import os
+import pickle
+import re
+import resource
+import signal
+import tempfile
+import threading
+import time
+import traceback
+from multiprocessing import Pipe
+
+from ..fmi.instance import Instance
+from . import execution
+from .errors import (FmuCrashError, FmuExitError, FmuMemoryError, InterruptedRun,
+                     OrchestratorError, RunTimeoutError)
+from .guard import STOP_SIGNALS, call_in_line
+from .observers import Observer
+
+#: s a stopped child has to end by itself before it is killed (stops stay within 2 s)
+STOP_GRACE_S = 1.5
+#: s between two looks of the watchdog (memory, stop requests, the child's state)
+POLL_S = 0.02
+#: bytes the FMUs' process may take by default: 4 GiB, or half the machine's memory if less
+FMU_MEMORY = min(4 << 30, os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2)
+#: rows per chunk sent, and the longest a row waits in the child (s): what a crash can lose
+ROWS_PER_CHUNK, CHUNK_S = 64, 0.1
+MARK_SIZE = 256
+_PAGE = os.sysconf("SC_PAGE_SIZE")
+_FRAME = re.compile(r'File "(.*)", line (\d+) in ')
+
+
+class MarkedInstance(Instance):
+    """An Instance that writes 'component NUL call' on the shared page before each
+    life-cycle call, so that the supervisor can name a call that never returns."""
+    page = None
+
+    def _calling(self, what):
+        mark(self.page, f"{self.name}\0{what}")
+
+
+def mark(page, text):
+    page.seek(0)
+    page.write(text.encode("utf-8", "replace")[:MARK_SIZE - 1].ljust(MARK_SIZE, b"\0"))
+
+
+def read_mark(page):
+    """(component, call) on the page, or None."""
+    parts = bytes(page[:]).rstrip(b"\0").decode("utf-8", "replace").split("\0")
+    return tuple(parts) if len(parts) == 2 and parts[0] else None
+
+
+class RowSender(Observer):
+    """The child's row sink: rows sent in chunks of ROWS_PER_CHUNK, or after CHUNK_S s."""
+
+    def __init__(self, send):
+        self.send, self.rows, self.last = send, [], time.monotonic()
+
+    def row(self, k, t, values):
+        self.rows.append((k, t, values))
+        if len(self.rows) >= ROWS_PER_CHUNK or time.monotonic() - self.last > CHUNK_S:
+            self.flush()
+
+    def flush(self):
+        if self.rows:
+            self.send(("rows", self.rows))
+            self.rows = []
+        self.last = time.monotonic()
+
+    def end(self, result):
+        self.flush()
+
+
+class CallSites(Observer):
+    """Sends the Engine's generated source (which line makes which FMU call) once it is
+    compiled, and again when the step controller adds its functions; clears the page (the
+    schedule's calls are named from the stack, not the page)."""
+
+    def __init__(self, send, page):
+        self.send, self.page, self.count = send, page, 0
+
+    def compiled(self, engine):
+        self.engine = engine
+        self._send()
+        mark(self.page, "")
+
+    def _send(self):
+        sources, names = self.engine.call_sites
+        self.count = len(sources)
+        self.send(("sites", dict(sources), list(names)))
+
+    def resume(self, k):
+        if len(self.engine.call_sites[0]) != self.count:
+            self._send()
+
+
+def _child(system, o, conn, page, trace, parent):
+    """The child's whole life: run, send the outcome, leave with os._exit (no atexit)."""
+    def send(msg):
+        conn.send_bytes(pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
+
+    try:
+        os.setpgid(0, 0)
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)                # PR_SET_PDEATHSIG
+        if os.getppid() != parent:
+            os._exit(1)
+        faulthandler.enable(file=trace, all_threads=True)
+        faulthandler.register(signal.SIGUSR1, file=trace, all_threads=True)
+        # exit() inside an FMU runs the C atexit handlers: this one writes the stack
+        global _AT_EXIT
+        _AT_EXIT = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(
+            lambda arg: faulthandler.dump_traceback(trace, True))
+        libc.__cxa_atexit(_AT_EXIT, None, None)    # what atexit() is in glibc
+        limit = o.fmu_memory or FMU_MEMORY
+        with open("/proc/self/statm") as f:
+            size = int(f.read().split()[0]) * _PAGE
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        want = size + 2 * int(limit)
+        if hard == resource.RLIM_INFINITY or want < hard:
+            resource.setrlimit(resource.RLIMIT_AS, (want, hard))
+        MarkedInstance.page = page
+        sender = RowSender(send)
+
+        def sinks(options, columns, units, capacity, start, stop):
+            send(("begin", columns, units, capacity, start, stop))
+            return [sender]
+
+        child_options = dataclasses.replace(o, progress=False, on_hang=None, isolate=False)
+        try:
+            result = execution.execute_here(system, child_options, MarkedInstance, sinks,
+                                            [CallSites(send, page)])
+            send(("done", result))
+        except OrchestratorError as exc:
+            send(("error", type(exc), exc.args[0] if exc.args else "", exc.result))
+        except BaseException as exc:
+            send(("bug", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+    except BaseException as exc:            # the set-up itself failed: say so, not "exit"
+        try:
+            send(("bug", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+        except BaseException:
+            pass
+    finally:
+        os._exit(0)
+
+
+_AT_EXIT = None
+
+
+def _rss(pid):
+    try:
+        with open(f"/proc/{pid}/statm") as f:
+            return int(f.read().split()[1]) * _PAGE
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def _where(system, trace_text, sites, page):
+    """'valve (valve.fmu) in fmi2DoStep': the call the child was in, from its stack or the
+    page; 'an FMU call' when neither tells."""
+    sources, names = sites if sites else ({}, [])
+    found = None
+    for m in _FRAME.finditer(trace_text):
+        lines = sources.get(m.group(1))
+        n = int(m.group(2))
+        if lines and 0 < n <= len(lines):
+            found = call_in_line(lines[n - 1], names)
+            if found:
+                found = tuple(found.split(" in ", 1))
+                break
+    found = found or read_mark(page)
+    if not found:
+        return "an FMU call"
+    comp, call = found
+    info = system.infos.get(comp)
+    return f"{comp} ({info.path.name}) in {call}" if info is not None else f"{comp} in {call}"
+
+
+class _Stop:
+    """Stop requests that arrive by signal while the child runs."""
+
+    def __init__(self):
+        self.requested = self.at_once = False
+        self.old = {}
+
+    def _signal(self, signum, frame):
+        if self.requested and signum == signal.SIGINT:
+            self.at_once = True          # a second Ctrl-C: no grace
+        self.requested = True
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_SIGNALS:
+                try:
+                    self.old[sig] = signal.signal(sig, self._signal)
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
+        return False
+
+
+def _signal_text(signum):
+    try:
+        name = signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+    return f"{name}, {signal.strsignal(signum)}" if signal.strsignal(signum) else name
+
+
+def supervise(system, o):
+    """Run `system` with RunOptions `o`, its FMUs in a forked child process; returns the
+    Result, or raises as the in-process run would (the partial Result attached), and with
+    FmuCrashError, FmuExitError, FmuMemoryError, RunTimeoutError or InterruptedRun naming the
+    component and the FMI call when the child does not end by itself."""
+    limit = int(o.fmu_memory or FMU_MEMORY)
+    page = mmap.mmap(-1, MARK_SIZE)
+    trace = tempfile.TemporaryFile()
+    reader, writer = Pipe(duplex=False)
+    parent = os.getpid()
+    pid = os.fork()
+    if pid == 0:
+        reader.close()
+        _child(system, o, writer, page, trace, parent)
+    writer.close()
+    run = _Supervision(system, o, pid, reader, limit)
+    try:
+        with _Stop() as stop:
+            run.watch(stop)
+        return run.outcome(trace, page)
+    finally:
+        if run.status is None:                 # an error here: the child must not outlive it
+            run.kill()
+        reader.close()
+        trace.close()
+        page.close()
+
+
+class _Supervision:
+    """The parent's side of one supervised run: the messages, the sinks, the watchdog."""
+
+    def __init__(self, system, o, pid, reader, limit):
+        self.system, self.o, self.pid, self.reader, self.limit = system, o, pid, reader, limit
+        self.sinks, self.begin, self.sites, self.final = None, None, None, None
+        self.status = None                      # os.waitpid status once the child has ended
+        self.reason = None                      # why we stopped it: interrupted, timeout, memory
+        self.rss = 0
+        self.error = None                       # an error of ours (writing the CSV)
+        self.last_t = None
+
+    def _handle(self, msg):
+        kind = msg[0]
+        if kind == "rows":
+            for k, t, values in msg[1]:
+                for sink in self.sinks:
+                    sink.row(k, t, values)
+                self.last_t = t
+        elif kind == "begin":
+            self.begin = msg[1:]
+            columns, units, capacity, start, stop = self.begin
+            self.sinks = execution._sinks(self.o, columns, units, capacity, start, stop)
+        elif kind == "sites":
+            self.sites = (msg[1], msg[2])
+        else:
+            self.final = msg
+
+    def _receive(self, timeout):
+        """Handle the messages waiting (up to `timeout` s for the first); False once the pipe
+        is closed."""
+        try:
+            wait = timeout
+            while self.reader.poll(wait):
+                self._handle(pickle.loads(self.reader.recv_bytes()))
+                wait = 0
+        except (EOFError, OSError):
+            return False
+        return True
+
+    def kill(self):
+        if self.status is None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+                self.status = os.waitpid(self.pid, 0)[1]
+            except (ProcessLookupError, ChildProcessError):
+                self.status = 0
+
+    def _stop_now(self, reason):
+        """Dump the child's stacks (where is it?), then kill it."""
+        self.reason = self.reason or reason
+        try:
+            os.kill(self.pid, signal.SIGUSR1)
+        except ProcessLookupError:
+            pass
+        time.sleep(0.1)                        # faulthandler writes from the signal handler
+        self.kill()
+
+    def watch(self, stop):
+        o = self.o
+        t0 = time.monotonic()
+        deadline = None if o.timeout is None else t0 + float(o.timeout) + STOP_GRACE_S
+        stop_by = None
+        is_open = True
+        while self.status is None:
+            if is_open:
+                try:
+                    is_open = self._receive(POLL_S)
+                except OrchestratorError as exc:   # our CSV cannot be written: stop the run
+                    self.error = exc
+                    self.kill()
+                    break
+            else:
+                time.sleep(POLL_S)
+            done, status = os.waitpid(self.pid, os.WNOHANG)
+            if done:
+                self.status = status
+                if is_open:
+                    self._receive(0)
+                break
+            if self.final is not None:
+                continue                          # its result is here; it is leaving
+            now = time.monotonic()
+            self.rss = max(self.rss, _rss(self.pid))
+            if self.rss > self.limit:
+                self._stop_now("memory")
+                break
+            if stop.requested and stop_by is None:
+                self.reason = self.reason or "interrupted"
+                os.kill(self.pid, signal.SIGTERM)   # its RunGuard stops at the next chunk
+                stop_by = now + STOP_GRACE_S
+            if stop.at_once or (stop_by is not None and now >= stop_by):
+                self._stop_now("interrupted")
+                break
+            if deadline is not None and now >= deadline:
+                self._stop_now("timeout")
+                break
+
+    def _result(self, result=None):
+        """The run's Result with the rows received: the child's, or one made here."""
+        if result is None and self.begin is not None:
+            columns, units, capacity, start, stop = self.begin
+            plan = self.system.plan(self.o.step, self.o.uniform, self.o.hold)
+            result = execution._new_result(self.system, self.o, plan, columns, units, start,
+                                           stop, [])
+        if result is not None:
+            for sink in self.sinks or ():
+                sink.end(result)               # the kept rows; the CSV renamed into place
+        return result
+
+    def outcome(self, trace, page):
+        if self.error is not None:
+            self.error.result = self._result()
+            raise self.error
+        if self.final is not None:          # the child ended by itself (also when asked to)
+            kind = self.final[0]
+            if kind == "done":
+                return self._result(self.final[1])
+            if kind == "error":
+                cls, message, result = self.final[1:]
+                exc = cls(message)
+                exc.result = self._result(result)
+                raise exc
+            self._result()
+            raise RuntimeError(f"{self.final[1]} (in the FMUs' process)\n{self.final[2]}")
+        trace.seek(0)
+        where = _where(self.system, trace.read().decode("utf-8", "replace"), self.sites, page)
+        after = "" if self.last_t is None else f" after t={self.last_t:.6g} s"
+        status = self.status or 0
+        if self.reason == "memory":
+            exc = FmuMemoryError(f"{where}: the FMUs' process took {self.rss / (1 << 20):.0f} "
+                                 f"MiB, above the limit of {self.limit / (1 << 20):.0f} MiB "
+                                 f"(--fmu-memory); stopped{after}")
+        elif self.reason == "timeout":
+            exc = RunTimeoutError(f"wall-clock limit of {self.o.timeout:g} s reached and {where} "
+                                  f"had not returned {STOP_GRACE_S:g} s later; the FMUs' "
+                                  f"process was stopped{after}")
+        elif self.reason == "interrupted":
+            exc = InterruptedRun(f"interrupted{after}; {where} had not returned, the FMUs' "
+                                 "process was stopped")
+        elif os.WIFSIGNALED(status):
+            sig = os.WTERMSIG(status)
+            exc = FmuCrashError(f"{where} crashed the FMUs' process ({_signal_text(sig)})"
+                                f"{after}")
+        else:
+            code = os.WEXITSTATUS(status) if os.WIFEXITED(status) else status
+            exc = FmuExitError(f"{where} ended the FMUs' process (exit status {code}){after}")
+        exc.result = self._result()
+        raise exc
