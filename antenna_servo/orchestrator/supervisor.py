@@ -26,6 +26,7 @@ supervision costs one fork per run.  The child has its own process group (a term
 Ctrl-C reaches this process only) and dies with its parent (PR_SET_PDEATHSIG).
 """
 import ctypes
+from array import array
 import dataclasses
 import faulthandler
 import mmap
@@ -53,8 +54,6 @@ STOP_GRACE_S = 1.5
 POLL_S = 0.02
 #: bytes the FMUs' process may take by default: 4 GiB, or half the machine's memory if less
 FMU_MEMORY = min(4 << 30, os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2)
-#: rows per chunk sent, and the longest a row waits in the child (s): what a crash can lose
-ROWS_PER_CHUNK, CHUNK_S = 64, 0.1
 MARK_SIZE = 256
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 _FRAME = re.compile(r'File "(.*)", line (\d+) in ')
@@ -81,24 +80,14 @@ def read_mark(page):
 
 
 class RowSender(Observer):
-    """The child's row sink: rows sent in chunks of ROWS_PER_CHUNK, or after CHUNK_S s."""
+    """The child's row sink: each row sent as it is recorded, as doubles (k, t, values), so a
+    crash loses none (the in-process CSV is flushed after every row too)."""
 
-    def __init__(self, send):
-        self.send, self.rows, self.last = send, [], time.monotonic()
+    def __init__(self, conn):
+        self.conn = conn
 
     def row(self, k, t, values):
-        self.rows.append((k, t, values))
-        if len(self.rows) >= ROWS_PER_CHUNK or time.monotonic() - self.last > CHUNK_S:
-            self.flush()
-
-    def flush(self):
-        if self.rows:
-            self.send(("rows", self.rows))
-            self.rows = []
-        self.last = time.monotonic()
-
-    def end(self, result):
-        self.flush()
+        self.conn.send_bytes(b"R" + array("d", (k, t, *values)).tobytes())
 
 
 class CallSites(Observer):
@@ -126,8 +115,8 @@ class CallSites(Observer):
 
 def _child(system, o, conn, page, trace, parent):
     """The child's whole life: run, send the outcome, leave with os._exit (no atexit)."""
-    def send(msg):
-        conn.send_bytes(pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
+    def send(msg):               # b"P" + a pickle; a row is b"R" + doubles (RowSender)
+        conn.send_bytes(b"P" + pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
 
     try:
         os.setpgid(0, 0)
@@ -150,7 +139,7 @@ def _child(system, o, conn, page, trace, parent):
         if hard == resource.RLIM_INFINITY or want < hard:
             resource.setrlimit(resource.RLIMIT_AS, (want, hard))
         MarkedInstance.page = page
-        sender = RowSender(send)
+        sender = RowSender(conn)
 
         def sinks(options, columns, units, capacity, start, stop):
             send(("begin", columns, units, capacity, start, stop))
@@ -281,14 +270,17 @@ class _Supervision:
         self.error = None                       # an error of ours (writing the CSV)
         self.last_t = None
 
-    def _handle(self, msg):
+    def _handle(self, data):
+        if data[:1] == b"R":                  # a row: k, t, values (doubles)
+            row = array("d", data[1:]).tolist()
+            k, t = int(row[0]), row[1]
+            for sink in self.sinks:
+                sink.row(k, t, row[2:])
+            self.last_t = t
+            return
+        msg = pickle.loads(data[1:])
         kind = msg[0]
-        if kind == "rows":
-            for k, t, values in msg[1]:
-                for sink in self.sinks:
-                    sink.row(k, t, values)
-                self.last_t = t
-        elif kind == "begin":
+        if kind == "begin":
             self.begin = msg[1:]
             columns, units, capacity, start, stop = self.begin
             self.sinks = execution._sinks(self.o, columns, units, capacity, start, stop)
@@ -303,7 +295,7 @@ class _Supervision:
         try:
             wait = timeout
             while self.reader.poll(wait):
-                self._handle(pickle.loads(self.reader.recv_bytes()))
+                self._handle(self.reader.recv_bytes())
                 wait = 0
         except (EOFError, OSError):
             return False
