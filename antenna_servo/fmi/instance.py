@@ -44,8 +44,8 @@ class Raw:
             f.restype = ctypes.c_int
 
 
-# Messages are routed by instance name: fmpy's native logger proxy (needed to format the
-# variadic message) keeps one logger for the whole process, so every instance's messages
+# Messages are routed by instance name: one logger for the whole process (fmpy's native
+# proxy, where log_format cannot read the variadic arguments, keeps only one anyway), so every instance's messages
 # arrive through the most recently registered one.  One callback structure for the process,
 # never freed, is therefore given to every instance: a per-instance structure that is freed
 # while the proxy still points at it is a use-after-free that corrupts the heap.
@@ -59,12 +59,19 @@ def _callbacks():
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.logging import addLoggerProxy
+        from .log_format import logger_callback
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(_route)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        _CALLBACKS.append(cb)
+        # the message is formatted in Python (log_format.py): vsnprintf would honour a '%n'
+        ours = logger_callback(_route)
+        if ours is not None:
+            cb.logger = ctypes.cast(ours, fmi2CallbackLoggerTYPE)
+            _CALLBACKS.append(ours)          # kept alive with the structure
+        else:
+            cb.logger = fmi2CallbackLoggerTYPE(_route)
+            addLoggerProxy(ctypes.byref(cb))
+        _CALLBACKS.insert(0, cb)
     return _CALLBACKS[0]
 
 

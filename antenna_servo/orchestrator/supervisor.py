@@ -49,7 +49,7 @@ from .guard import STOP_SIGNALS, call_in_line
 from .observers import Observer
 
 #: s a stopped child has to end by itself before it is killed (stops stay within 2 s)
-STOP_GRACE_S = 1.5
+STOP_GRACE_S = 1.0
 #: s between two looks of the watchdog (memory, stop requests, the child's state)
 POLL_S = 0.02
 #: bytes the FMUs' process may take by default: 4 GiB, or half the machine's memory if less

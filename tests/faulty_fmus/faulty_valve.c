@@ -62,7 +62,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 #elif defined(FAULT_LOG)
         if (!v->logged++)
             v->cb->logger(v->cb->componentEnvironment, v->name, fmi2Warning, "logStatusWarning",
-                          "faulty valve %n%n%s%n \x1b[2J\x1b]0;title\x07 at the fault time");
+                          "faulty valve %n%n%d%n \x1b[2J\x1b]0;title\x07 at the fault time");
 #endif
     }
     double a = v->r[TAU] > 0 ? exp(-h / v->r[TAU]) : 0.0;
