@@ -15,7 +15,8 @@ from faulty_fmus.build import FAULTS, build
 from fmus_for_tests.fixtures import ROOT, package, ssp_file  # noqa: F401
 
 PY = sys.executable
-RUN = ["run", "--stop-time", "1", "--input", "position_command=step:3counts@0", "--quiet"]
+RUN = ["run", "--stop-time", "1", "--input", "position_command=step:3counts@0", "--isolate",
+       "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +74,7 @@ def test_a_faulty_fmu_ends_the_run_with_its_documented_outcome(ssp_file, faulty,
 
 def test_an_fmu_log_message_with_percent_n_and_escapes_is_harmless(ssp_file, faulty, tmp_path):
     out = tmp_path / "log.csv"
-    rc, err = cli(*RUN[:1], ssp_file, *RUN[1:-1], "--swap", f"valve={faulty['log']}", "--csv", out)
+    rc, err = cli(*RUN[:1], ssp_file, *RUN[1:5], "--swap", f"valve={faulty['log']}", "--csv", out)  # in-process
     lines = err.strip().splitlines()
     assert rc == 0 and rows(out)[-1] == 1.0, err
     assert "\x1b" not in err and "\x07" not in err, err
@@ -105,7 +106,7 @@ def test_a_signal_stops_a_run_whose_fmu_hangs_within_two_seconds(ssp_file, fault
 def test_supervised_and_in_process_runs_write_the_same_rows(ssp_file, tmp_path):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert cli(*RUN[:1], ssp_file, *RUN[1:], "--csv", a)[0] == 0
-    assert cli(*RUN[:1], ssp_file, *RUN[1:], "--csv", b, "--in-process")[0] == 0
+    assert cli(*RUN[:1], ssp_file, *RUN[1:5], "--quiet", "--csv", b)[0] == 0     # in-process
     assert a.read_text() == b.read_text() and len(rows(a)) == 101
 
 

@@ -2,9 +2,10 @@
 import argparse
 import sys
 
-from antenna_servo.bench import accuracy, case_cost, diagnosis, engines, fmu_step_cost, sweep
+from antenna_servo.bench import (accuracy, case_cost, diagnosis, engines, fmu_step_cost, isolation,
+                                 sweep)
 
-PARTS = ("steps", "case", "engines", "studies", "accuracy", "diagnosis")
+PARTS = ("steps", "case", "isolation", "engines", "studies", "accuracy", "diagnosis")
 
 
 def main(argv=None, prog="python -m antenna_servo.bench"):
@@ -17,6 +18,7 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
                         "case = the AZ case's instructions per ms, native and stock binary, "
+                        "isolation = the AZ case in-process against supervised, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
                         "accuracy = holds and error-controlled step against the reference, "
                         "diagnosis = one six-parameter diagnosis on 2 workers")
@@ -24,6 +26,8 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
              ("case", "The AZ case in instructions: native layer against the stock binary",
               lambda: case_cost.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
+             ("isolation", "The AZ case with its FMUs in-process and supervised in a child process",
+              lambda: isolation.main(["--ssp", args.ssp])),
              ("engines", "Orchestrator against libcosim, ecos and fmpy",
               lambda: engines.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("studies", "Studies on Dask", lambda: sweep.main(["--ssp", args.ssp])),

@@ -166,12 +166,16 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
                    help="memory the rows kept for the summary and plot may take (default 1024 "
                         "MiB); a longer run keeps the last rows that fit if it writes --csv, "
                         "else it is refused before it starts")
-    p.add_argument("--in-process", action="store_true",
-                   help="run the FMUs in this process, not under a supervisor in a child "
-                        "process (then a crash or exit() in an FMU ends the command itself)")
+    p.add_argument("--isolate", action="store_true",
+                   help="run the FMUs in a supervised child process: a crash, exit(), hang or "
+                        "runaway memory in an FMU call ends the run with one line naming the "
+                        "component and the call, the rows so far kept (exit 18, 19, 20, 16, "
+                        "130); Ctrl-C, SIGTERM and --timeout stop it within 2 s whatever the "
+                        "FMUs do")
     p.add_argument("--fmu-memory", type=float, metavar="MIB",
-                   help="memory the FMUs' child process may take (default 4096 MiB, or half "
-                        "the machine's memory if less); beyond it the run stops, exit 20")
+                   help="with --isolate: memory the FMUs' child process may take (default 4096 "
+                        "MiB, or half the machine's memory if less); beyond it the run stops, "
+                        "exit 20")
     p.add_argument("--error-control", action="append", default=[], metavar="COMP.INPUT=TOL",
                    help="error-controlled step: the master picks the continuous blocks' step so "
                         "that the held input's estimated error on this connection stays within "
@@ -368,7 +372,7 @@ def cmd_run(args, out):
                              real_time=args.real_time, progress=progress, timing=args.profile,
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
                              on_hang=on_hang, hold=_hold(args),
-                             isolate=not args.in_process,
+                             isolate=args.isolate,
                              fmu_memory=None if args.fmu_memory is None
                              else args.fmu_memory * (1 << 20),
                              error_control=dict(_key_value(e, "--error-control")

@@ -83,8 +83,8 @@ class RunOptions:
         'saved' before each step and 'restored' after a rejected step was undone.
     isolate: run the FMUs in a child process under a supervisor (supervisor.py), so that a
         crash, exit(), hang or runaway memory in an FMU call ends the run with a named error
-        and the rows so far; None: isolated unless observe_steps is given (its callback needs
-        the instances in this process).  False: in this process.
+        and the rows so far (it costs some wall time: `make bench`, part isolation); not with
+        observe_steps (its callback needs the instances in this process).
     fmu_memory: bytes the FMUs' child process may take (default supervisor.FMU_MEMORY).
 
     Made, it is checked: an unknown algorithm is UnknownReferenceError, a numeric option
@@ -112,7 +112,7 @@ class RunOptions:
     hold: object = None
     error_control: object = None
     observe_steps: object = None
-    isolate: object = None
+    isolate: bool = False
     fmu_memory: object = None
 
     def __post_init__(self):
@@ -259,13 +259,16 @@ def _new_result(system, o, plan, columns, units, start, stop, notes):
 
 def isolated(o):
     """Whether the run's FMUs execute in a supervised child process (RunOptions.isolate)."""
-    return o.observe_steps is None if o.isolate is None else bool(o.isolate)
+    if o.isolate and o.observe_steps is not None:
+        raise UnsupportedError("isolate: not with observe_steps (its callback needs the FMU "
+                               "instances in this process)")
+    return bool(o.isolate)
 
 
 def execute(system, o):
     """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
-    mid-way raises with the partial Result attached (error.result).  The FMUs execute in a
-    supervised child process unless the options say otherwise (isolated)."""
+    mid-way raises with the partial Result attached (error.result).  With `isolate` the FMUs
+    execute in a supervised child process (supervisor.py)."""
     if isolated(o):
         from .supervisor import supervise
         return supervise(system, o)

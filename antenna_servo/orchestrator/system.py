@@ -544,7 +544,7 @@ class System:
             output_interval=0.01, csv=None, record=None, coupling_tolerance=0.2,
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
-            on_hang=None, hold=None, error_control=None, observe_steps=None, isolate=None,
+            on_hang=None, hold=None, error_control=None, observe_steps=None, isolate=False,
             fmu_memory=None):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
         of these keywords (their meaning and units: RunOptions)."""

@@ -70,7 +70,8 @@ def simulate(package, experiment, values, figures, digest=None):
                             inputs=dict(experiment.get("stimulus") or {}),
                             step=experiment.get("step"), algorithm=experiment["algorithm"],
                             output_interval=experiment["output_interval"],
-                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker)
+                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker,
+                            isolate=True)   # a crashing FMU fails its run, not the worker
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
