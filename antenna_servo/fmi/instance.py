@@ -44,8 +44,8 @@ class Raw:
             f.restype = ctypes.c_int
 
 
-# Messages are routed by instance name: fmpy's native logger proxy (needed to format the
-# variadic message) keeps one logger for the whole process, so every instance's messages
+# Messages are routed by instance name: one logger for the whole process (fmpy's native
+# proxy, where log_format cannot read the variadic arguments, keeps only one anyway), so every instance's messages
 # arrive through the most recently registered one.  One callback structure for the process,
 # never freed, is therefore given to every instance: a per-instance structure that is freed
 # while the proxy still points at it is a use-after-free that corrupts the heap.
@@ -59,12 +59,19 @@ def _callbacks():
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.logging import addLoggerProxy
+        from .log_format import logger_callback
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(_route)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(cb))
-        _CALLBACKS.append(cb)
+        # the message is formatted in Python (log_format.py): vsnprintf would honour a '%n'
+        ours = logger_callback(_route)
+        if ours is not None:
+            cb.logger = ctypes.cast(ours, fmi2CallbackLoggerTYPE)
+            _CALLBACKS.append(ours)          # kept alive with the structure
+        else:
+            cb.logger = fmi2CallbackLoggerTYPE(_route)
+            addLoggerProxy(ctypes.byref(cb))
+        _CALLBACKS.insert(0, cb)
     return _CALLBACKS[0]
 
 
@@ -84,6 +91,7 @@ class Instance:
         self.name = name
         self.messages = []           # (status name, message) as logged by the FMU
         self._cb = _callbacks()
+        self._calling("loading its binary")
         try:
             self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(info.folder),
                                  modelIdentifier=info.model_identifier, instanceName=name)
@@ -92,6 +100,7 @@ class Instance:
         self._freed = False
         self.fatal = False           # after fmi2Fatal the FMU must not be called again
         _LIVE[name] = self
+        self._calling("fmi2Instantiate")
         try:
             self.fmu.instantiate(callbacks=self._cb, loggingOn=logging_on)
         except Exception:
@@ -112,8 +121,13 @@ class Instance:
         reason = (specific or bad or [None])[-1]
         return f"{prefix}: {reason}" if reason else prefix
 
+    def _calling(self, what):
+        """Called before each life-cycle call (`what`: 'fmi2Terminate'); a supervised child's
+        instances note it where the supervisor can read it if the call never returns."""
+
     def call(self, what, fn, *args):
         """Call an fmpy FMU2Slave method; FmuError with the FMU's logged reason on failure."""
+        self._calling(what)
         try:
             return fn(*args)
         except Exception as exc:
@@ -162,6 +176,7 @@ class Instance:
     def terminated(self):
         """Whether the FMU has ended the simulation (fmi2GetBooleanStatus fmi2Terminated), and
         its last successful time (s, or None): asked after a doStep returned discard."""
+        self._calling("fmi2GetBooleanStatus")
         try:
             ended = bool(self.fmu.getBooleanStatus(3))      # fmi2Terminated
         except Exception:
@@ -184,6 +199,7 @@ class Instance:
     def close(self):
         """Terminate and free the instance; safe to call twice."""
         if not self._freed and not self.fatal:
+            self._calling("fmi2Terminate")
             try:
                 self.fmu.terminate()
             except Exception:
@@ -201,6 +217,7 @@ class Instance:
             # FMI 2.0: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
             # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
             return
+        self._calling("fmi2FreeInstance")
         try:
             # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
             # dlclose) can leave Python objects pointing into unmapped code of a Python-based

@@ -47,7 +47,7 @@ _RANGES = {"output_interval": (0.0, True, steps.MAX_SECONDS), "keep": (0.0, Fals
            "check_step": (0.0, False, steps.MAX_SECONDS), "real_time": (1e-6, True, 1e6),
            "coupling_tolerance": (0.0, True, math.inf), "timeout": (0.0, False, steps.MAX_SECONDS),
            "error_tolerance": (0.0, False, math.inf),
-           "max_memory": (0.0, False, math.inf)}
+           "max_memory": (0.0, False, math.inf), "fmu_memory": (0.0, False, math.inf)}
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,11 @@ class RunOptions:
         to the output interval, within the sample grid; None: fixed steps.
     observe_steps: with error_control, f(event, tick, {component: Instance}) called with
         'saved' before each step and 'restored' after a rejected step was undone.
+    isolate: run the FMUs in a child process under a supervisor (supervisor.py), so that a
+        crash, exit(), hang or runaway memory in an FMU call ends the run with a named error
+        and the rows so far (it costs some wall time: `make bench`, part isolation); not with
+        observe_steps (its callback needs the instances in this process).
+    fmu_memory: bytes the FMUs' child process may take (default supervisor.FMU_MEMORY).
 
     Made, it is checked: an unknown algorithm is UnknownReferenceError, a numeric option
     that is not a number or out of range OptionError (naming its command-line flag).
@@ -121,6 +126,8 @@ class RunOptions:
     hold: object = None
     error_control: object = None
     observe_steps: object = None
+    isolate: bool = False
+    fmu_memory: object = None
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
@@ -265,9 +272,29 @@ def _new_result(system, o, plan, columns, units, start, stop, notes):
     return result
 
 
+def isolated(o):
+    """Whether the run's FMUs execute in a supervised child process (RunOptions.isolate)."""
+    if o.isolate and o.observe_steps is not None:
+        raise UnsupportedError("isolate: not with observe_steps (its callback needs the FMU "
+                               "instances in this process)")
+    return bool(o.isolate)
+
+
 def execute(system, o):
     """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
-    mid-way raises with the partial Result attached (error.result)."""
+    mid-way raises with the partial Result attached (error.result).  With `isolate` the FMUs
+    execute in a supervised child process (supervisor.py)."""
+    if isolated(o):
+        from .supervisor import supervise
+        return supervise(system, o)
+    return execute_here(system, o)
+
+
+def execute_here(system, o, instantiate=Instance, sinks=None, watchers=()):
+    """The run in this process.  instantiate(info, name) makes each component's instance;
+    sinks(options, columns, units, capacity, start, stop) -> the observers of the recorded
+    rows (default: kept rows, CSV, progress bar); watchers: more observers of the Engine.
+    The supervisor's child gives its own three (supervisor.py)."""
     if o.algorithm == "gauss-seidel" and system.algebraic_loop:
         raise AlgebraicLoopError("algebraic loop (direct feedthrough all the way round): "
                                  + system.algebraic_loop
@@ -298,12 +325,12 @@ def execute(system, o):
     capacity = _row_capacity(o, n_rows, every * float(plan.base), len(columns), notes)
     _bound_length(o, plan, n_ticks)
     units = {c: system.infos[c.split(".")[0]].variables[c.split(".", 1)[1]].unit for c in columns}
-    sinks = _sinks(o, columns, units, capacity, start, stop)
+    sinks = (sinks or _sinks)(o, columns, units, capacity, start, stop)
     recording = Recording(columns, every, sinks)
     classes = coupling_classes(system, links)
     probe, probe_note = _error_probe(system, o, plan, links, classes, every, n_ticks, columns)
     monitor = CouplingMonitor(classes, warn=o.coupling_tolerance is not None or probe is None)
-    observers = [recording, monitor]
+    observers = [recording, monitor, *watchers]
     if probe is not None:
         observers.append(probe.recording)
     if o.timing:
@@ -320,7 +347,7 @@ def execute(system, o):
         guard.__enter__()
         for n in system.components:
             guard.check(start)
-            instances[n] = Instance(system.infos[n], n)
+            instances[n] = instantiate(system.infos[n], n)
             instances[n].setup(start, stop, parameters[n])
         extra_out = [(c, v) for c, v, _, _, _ in system.system_outputs.values()]
         engine = Engine(instances, EngineConfig(system.order, plan, links, system.feedthrough,

@@ -573,7 +573,8 @@ class System:
             check_step=None, real_time=None, uniform=False, progress=False, start_time=None,
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None,
-            error_estimate=True, error_tolerance=DEFAULT_TOLERANCE):
+            error_estimate=True, error_tolerance=DEFAULT_TOLERANCE, isolate=False,
+            fmu_memory=None):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
         of these keywords (their meaning and units: RunOptions)."""
         return execute(self, RunOptions(
@@ -583,7 +584,8 @@ class System:
             uniform=uniform, progress=progress, start_time=start_time, input_file=input_file,
             timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
             hold=hold, error_control=error_control, observe_steps=observe_steps,
-            error_estimate=error_estimate, error_tolerance=error_tolerance))
+            error_estimate=error_estimate, error_tolerance=error_tolerance,
+            isolate=isolate, fmu_memory=fmu_memory))
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 

@@ -73,7 +73,8 @@ def simulate(package, experiment, values, figures, digest=None):
                             timeout=experiment.get("timeout"), on_hang=_leave_hung_worker,
                             # a study's runs share one schedule: the step's error estimate
                             # is a single run's job (antenna-servo run), not 5 % of each
-                            error_estimate=False)
+                            error_estimate=False,
+                            isolate=True)   # a crashing FMU fails its run, not the worker
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
