@@ -12,7 +12,13 @@ fmus/native/ with gcc, in binaries/linux64/ with python.cfg beside it (the Pytho
 was built against: see fmus/native/python_runtime.c); `stock` keeps the binary pythonfmu ships,
 for comparison.
 
-Usage: python -m antenna_servo.fmus.build [--out build/fmus] [--binary native|stock] [block ...]
+--portable (native binary only) makes FMUs that carry their Python runtime in
+binaries/linux64/python/ (libpython, the stdlib modules and packages the block loads: see
+fmus/native/runtime_bundle.py) with a python.cfg that points there, so they run on a machine
+that has no Python.  Without it the FMUs are lean: python.cfg names the build's venv
+(for development on this machine).
+
+Usage: python -m antenna_servo.fmus.build [--out build/fmus] [--binary native|stock] [--portable] [block ...]
 """
 import argparse
 import re
@@ -25,6 +31,8 @@ from pythonfmu.builder import FmuBuilder
 
 from antenna_servo.fmus.blocks import BLOCKS, VARIANTS
 from antenna_servo.fmus.native.compile import CompileError, compile_library, runtime_file
+from antenna_servo.fmus.native.elf import ElfError
+from antenna_servo.fmus.native.runtime_bundle import BundleError, bundle
 
 ROOT = Path(__file__).resolve().parent
 COMMON = ("fmu_glue", "lti")
@@ -59,9 +67,10 @@ def stage(prefix, script, modules, stage_dir):
     return stage_dir / script.name, extras
 
 
-def normalize_zip(path, native=None):
+def normalize_zip(path, native=None, extra=None):
     """Rewrite an archive with sorted entries and a fixed timestamp; with `native` (library
-    path, runtime file text) its binaries are replaced by our own native layer."""
+    path, runtime file text) its binaries are replaced by our own native layer; `extra`
+    {name under binaries/linux64/: bytes} is added beside it."""
     with zipfile.ZipFile(path) as zin:
         entries = [(info.filename, zin.read(info)) for info in zin.infolist()
                    if not info.filename.endswith("/")]
@@ -71,6 +80,7 @@ def normalize_zip(path, native=None):
         entries = [(n, d) for n, d in entries if not n.startswith("binaries/")]
         entries += [(stock[0], Path(library).read_bytes()),
                     ("binaries/linux64/python.cfg", runtime.encode())]
+        entries += [(f"binaries/linux64/{n}", d) for n, d in (extra or {}).items()]
     entries.sort()
     tmp = path.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
@@ -93,9 +103,21 @@ def native_binary():
     return _NATIVE["lib"]
 
 
-def build_fmu(script, modules, out_file, prefix=None, binary="native"):
+def portable(out_file):
+    """Make the built (lean) FMU at out_file carry the Python runtime its block loads."""
+    library, _ = native_binary()
+    with tempfile.TemporaryDirectory(prefix="fmu_trace_") as tmp:
+        folder = Path(tmp) / out_file.stem
+        with zipfile.ZipFile(out_file) as z:
+            z.extractall(folder)
+        files, runtime = bundle([folder], library)
+    normalize_zip(out_file, (library, runtime), files)
+
+
+def build_fmu(script, modules, out_file, prefix=None, binary="native", carry_runtime=False):
     """Build one FMU from a script and its modules (paths), vendoring the shared glue;
-    `binary` is "native" (our layer) or "stock" (pythonfmu's)."""
+    `binary` is "native" (our layer) or "stock" (pythonfmu's); `carry_runtime` makes it
+    portable (native only)."""
     script, modules = Path(script), [Path(m) for m in modules]
     prefix = prefix or script.stem
     out_file = Path(out_file)
@@ -107,6 +129,8 @@ def build_fmu(script, modules, out_file, prefix=None, binary="native"):
                              canSerializeFMUstate="true")
         sys.path[:] = [p for p in sys.path if not p.startswith(tmp)]
     normalize_zip(out_file, native_binary() if binary == "native" else None)
+    if carry_runtime:
+        portable(out_file)
     return out_file
 
 
@@ -115,17 +139,24 @@ def main(argv=None, prog=None):
     parser.add_argument("--out", default="build/fmus", help="output folder")
     parser.add_argument("--binary", choices=("native", "stock"), default="native",
                         help="FMI layer: our native library (default) or pythonfmu's stock binary")
+    parser.add_argument("--portable", action="store_true",
+                        help="carry the Python runtime in each FMU (runs where no Python is)")
     parser.add_argument("blocks", nargs="*", choices=[[], *BLOCKS, *VARIANTS],
                         help="blocks or variants to build (all)")
     args = parser.parse_args(argv)
+    if args.portable and args.binary != "native":
+        parser.error("--portable needs --binary native")
     for name in args.blocks or [*BLOCKS, *VARIANTS]:
         block = BLOCKS.get(name) or VARIANTS[name]
         out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
         try:
             path = build_fmu(ROOT / block.script, [ROOT / m for m in block.modules], out,
-                             binary=args.binary)
+                             binary=args.binary, carry_runtime=args.portable)
         except CompileError as exc:
             print(f"fmus.build: the native layer did not compile: {exc}", file=sys.stderr)
+            return 2
+        except (BundleError, ElfError) as exc:
+            print(f"fmus.build: {name}: the runtime could not be collected: {exc}", file=sys.stderr)
             return 2
         print(f"built {path}")
     return 0

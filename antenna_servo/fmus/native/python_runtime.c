@@ -11,12 +11,19 @@
  *     configured with its `home`, `prefix`, `executable` and `path` lines as the module search
  *     path, started, and the GIL released.  PYTHONMALLOC=malloc|malloc_debug selects Python's
  *     allocator (for memory checkers); no other environment variable is read.
+ *     A portable FMU's runtime file names its own runtime with paths relative to the file's
+ *     folder, `preload` libraries (loaded first, RTLD_GLOBAL: what its extension modules need
+ *     beyond glibc), and what the carried binaries need of the machine: `glibc` (the lowest
+ *     version) and `cpu` (x86-64 level), both checked before anything is loaded, as is every
+ *     named file's readability: a missing or unreadable part is named in one line.
  * The interpreter is never finalized: other FMUs, the host or its threads may still use it.
  *
  * Starting is serialized twice: within this library by a mutex, and between the libraries of
  * one process (every FMU carries its own copy of this file, each with its own mutex) by an
- * exclusive flock on the recorded libpython file, held from the probe for a running
- * interpreter until the new one is started.  Two FMUs instantiated at once by two threads of
+ * exclusive flock on the process's executable (/proc/self/exe; the recorded libpython file if
+ * that cannot be opened: portable FMUs each carry their own copy of libpython, so only a file
+ * they all share serializes them), held from the probe for a running interpreter until the
+ * new one is started.  Two FMUs instantiated at once by two threads of
  * a host without Python therefore start one interpreter, and the second one joins it.  (The
  * lock is the kernel's, so it also makes other processes starting the same runtime wait for
  * that moment; it is released with the file, also if the process dies.)
@@ -26,6 +33,7 @@
 
 #include <dlfcn.h>
 #include <errno.h>
+#include <gnu/libc-version.h>
 #include <fcntl.h>
 #include <sys/file.h>
 #include <unistd.h>
@@ -45,6 +53,10 @@ typedef struct {
     char executable[4096];
     char *paths[MAX_PATHS + 1];
     int npaths;
+    char *preload[MAX_PATHS];
+    int npreload;
+    char glibc[32];                     /* lowest glibc the carried binaries need, or "" */
+    char cpu[32];                       /* x86-64 level they need, or "" */
 } RuntimeFile;
 
 static RuntimeFile cfg;
@@ -72,6 +84,22 @@ static void library_dir(char *out, size_t size)
     }
 }
 
+/* `value` as a path: relative ones are relative to the runtime file's folder. */
+static void resolve_path(char *out, size_t size, const char *value)
+{
+    if (value[0] == '/' || !value[0]) { snprintf(out, size, "%s", value); return; }
+    const char *slash = strrchr(cfg.file, '/');
+    if (!slash) { snprintf(out, size, "%s", value); return; }
+    snprintf(out, size, "%.*s/%s", (int)(slash - cfg.file), cfg.file, value);
+}
+
+static char *path_dup(const char *value)
+{
+    char full[4200];
+    resolve_path(full, sizeof full, value);
+    return strdup(full);
+}
+
 static int read_runtime_file(char *why, size_t size)
 {
     const char *env = getenv("FMU_PYTHON_CONFIG");
@@ -83,8 +111,10 @@ static int read_runtime_file(char *why, size_t size)
         snprintf(cfg.file, sizeof cfg.file, "%s/python.cfg", dir);
     }
     for (int i = 0; i < cfg.npaths; i++) free(cfg.paths[i]);     /* a retry reads it again */
-    cfg.npaths = 0;
+    for (int i = 0; i < cfg.npreload; i++) free(cfg.preload[i]);
+    cfg.npaths = cfg.npreload = 0;
     cfg.library[0] = cfg.home[0] = cfg.prefix[0] = cfg.executable[0] = 0;
+    cfg.glibc[0] = cfg.cpu[0] = 0;
     FILE *f = fopen(cfg.file, "r");
     if (!f) {
         snprintf(why, size, "cannot read the runtime file %s%s", cfg.file,
@@ -99,11 +129,14 @@ static int read_runtime_file(char *why, size_t size)
         if (!eq) continue;
         *eq = 0;
         const char *key = line, *value = eq + 1;
-        if (!strcmp(key, "library")) snprintf(cfg.library, sizeof cfg.library, "%s", value);
-        else if (!strcmp(key, "home")) snprintf(cfg.home, sizeof cfg.home, "%s", value);
-        else if (!strcmp(key, "prefix")) snprintf(cfg.prefix, sizeof cfg.prefix, "%s", value);
-        else if (!strcmp(key, "executable")) snprintf(cfg.executable, sizeof cfg.executable, "%s", value);
-        else if (!strcmp(key, "path") && cfg.npaths < MAX_PATHS) cfg.paths[cfg.npaths++] = strdup(value);
+        if (!strcmp(key, "library")) resolve_path(cfg.library, sizeof cfg.library, value);
+        else if (!strcmp(key, "home")) resolve_path(cfg.home, sizeof cfg.home, value);
+        else if (!strcmp(key, "prefix")) resolve_path(cfg.prefix, sizeof cfg.prefix, value);
+        else if (!strcmp(key, "executable")) resolve_path(cfg.executable, sizeof cfg.executable, value);
+        else if (!strcmp(key, "path") && cfg.npaths < MAX_PATHS) cfg.paths[cfg.npaths++] = path_dup(value);
+        else if (!strcmp(key, "preload") && cfg.npreload < MAX_PATHS) cfg.preload[cfg.npreload++] = path_dup(value);
+        else if (!strcmp(key, "glibc")) snprintf(cfg.glibc, sizeof cfg.glibc, "%s", value);
+        else if (!strcmp(key, "cpu")) snprintf(cfg.cpu, sizeof cfg.cpu, "%s", value);
     }
     fclose(f);
     if (!cfg.library[0]) {
@@ -199,6 +232,55 @@ static int start_own(char *why, size_t size)
     return 0;
 }
 
+/* "2.35" -> 2035 */
+static int version_number(const char *v)
+{
+    int major = 0, minor = 0;
+    sscanf(v, "%d.%d", &major, &minor);
+    return major * 1000 + minor;
+}
+
+/* What the carried binaries need of this machine: glibc and CPU level. */
+static int machine_fits(char *why, size_t size)
+{
+    const char *have = gnu_get_libc_version();
+    if (cfg.glibc[0] && version_number(have) < version_number(cfg.glibc)) {
+        snprintf(why, size, "this FMU's Python runtime needs glibc %s or newer; this machine has "
+                 "glibc %s (%s)", cfg.glibc, have, cfg.file);
+        return -1;
+    }
+    if (cfg.cpu[0]) {
+        __builtin_cpu_init();
+        int ok = 1;
+        if (!strcmp(cfg.cpu, "x86-64-v2")) ok = __builtin_cpu_supports("x86-64-v2");
+        else if (!strcmp(cfg.cpu, "x86-64-v3")) ok = __builtin_cpu_supports("x86-64-v3");
+        else if (!strcmp(cfg.cpu, "x86-64-v4")) ok = __builtin_cpu_supports("x86-64-v4");
+        if (!ok) {
+            snprintf(why, size, "this FMU's Python runtime needs an %s CPU; this one is older "
+                     "(%s)", cfg.cpu, cfg.file);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* Every file and folder the runtime file names must be readable. */
+static int files_readable(char *why, size_t size)
+{
+    const char *missing = NULL;
+    if (access(cfg.library, R_OK)) missing = cfg.library;
+    for (int i = 0; !missing && i < cfg.npreload; i++)
+        if (access(cfg.preload[i], R_OK)) missing = cfg.preload[i];
+    for (int i = 0; !missing && i < cfg.npaths; i++)
+        if (access(cfg.paths[i], R_OK)) missing = cfg.paths[i];
+    if (missing) {
+        snprintf(why, size, "no Python runtime: %s, named in %s, cannot be read (%s)", missing,
+                 cfg.file, strerror(errno));
+        return -1;
+    }
+    return 0;
+}
+
 static int start_locked(char *why, size_t size)
 {
     char file_error[1024];
@@ -219,6 +301,16 @@ static int start_locked(char *why, size_t size)
         snprintf(why, size, "%s", more);
         return -1;
     }
+    if (machine_fits(why, size) || files_readable(why, size))
+        return -1;
+    for (int i = 0; i < cfg.npreload; i++) {
+        if (!dlopen(cfg.preload[i], RTLD_NOW | RTLD_GLOBAL)) {
+            const char *e = dlerror();
+            snprintf(why, size, "the Python runtime of %s cannot load %s (%s)", cfg.file,
+                     cfg.preload[i], e ? e : "?");
+            return -1;
+        }
+    }
     void *lib = dlopen(cfg.library, RTLD_NOW | RTLD_GLOBAL);
     if (!lib) {
         const char *e = dlerror();
@@ -237,12 +329,15 @@ static int start_locked(char *why, size_t size)
 }
 
 /* The lock between the libraries of a process (see the top): an open file with flock held,
- * or -1 when the runtime file names no readable library (then nothing is started anyway). */
+ * or -1 when neither the executable nor the recorded library can be opened. */
 static int lock_runtime(void)
 {
     char ignored[1024];
-    if (read_runtime_file(ignored, sizeof ignored)) return -1;
-    int fd = open(cfg.library, O_RDONLY | O_CLOEXEC);
+    int fd = open("/proc/self/exe", O_RDONLY | O_CLOEXEC);
+    if (fd < 0) {
+        if (read_runtime_file(ignored, sizeof ignored)) return -1;
+        fd = open(cfg.library, O_RDONLY | O_CLOEXEC);
+    }
     if (fd < 0) return -1;
     while (flock(fd, LOCK_EX) != 0) {
         if (errno != EINTR) { close(fd); return -1; }
