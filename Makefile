@@ -18,6 +18,9 @@ FMUS := build/fmus/.built
 BUILT := $(shell cat $(FMUS) 2>/dev/null)
 MISSING := $(filter-out $(wildcard $(BUILT)),$(BUILT))
 SSP := build/antenna_servo.ssp
+# the FMUs and the package to hand to others: each FMU carries its Python runtime (--portable)
+PORTABLE := build/portable/fmus/.built
+PORTABLE_SSP := build/portable/antenna_servo.ssp
 
 .PHONY: all venv fmus ssp run test bench validate fuzz clean
 
@@ -39,7 +42,11 @@ $(FMUS): $(FMU_SOURCES) $(STAMP) $(if $(MISSING),FORCE)
 
 FORCE:
 
-test: fmus $(SSP)
+$(PORTABLE): $(FMU_SOURCES) $(STAMP)
+	$(PY) -m antenna_servo.fmus.build --portable --out build/portable/fmus
+	ls build/portable/fmus/*.fmu build/portable/fmus/variants/*.fmu > $@
+
+test: fmus $(SSP) $(PORTABLE_SSP)
 	.ci/tools.sh
 	$(PY) -m pytest -q
 
@@ -50,10 +57,15 @@ clean:
 SSP_SOURCES := $(wildcard $(PKG)/ssp/*.py $(PKG)/ssp/*.xml $(PKG)/ssp/*.ssv $(PKG)/ssp/*.ssd \
                           $(PKG)/fmi/*.py) $(PKG)/fmus/blocks.py $(PKG)/fmus/controller/controller_gains.json
 
-ssp: $(SSP)
+ssp: $(SSP) $(PORTABLE_SSP)
 
+# build/antenna_servo.ssp: the lean FMUs of build/fmus/ (this machine's venv; what the tests and
+# `make run` use); build/portable/antenna_servo.ssp: the portable FMUs (to hand to others)
 $(SSP): $(FMUS) $(SSP_SOURCES)
 	$(PY) -m antenna_servo.ssp.build --fmus build/fmus --out $(SSP)
+
+$(PORTABLE_SSP): $(PORTABLE) $(SSP_SOURCES)
+	$(PY) -m antenna_servo.ssp.build --fmus build/portable/fmus --out $@
 
 # ---- the paper's limit-cycle case (orchestrator/) ---------------------------
 run: $(SSP)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # System tools the tests use beyond Python: gcc (the FMUs' native layer, the C test host),
-# valgrind, Java 17 and Maven (the FMI4j host). As root with apt-get, the
+# valgrind, Java 17 and Maven (the FMI4j host), bubblewrap (the sandbox without Python in
+# which the portable FMUs run). As root with apt-get, the
 # missing ones are installed (Debian packages); otherwise they are named, and the tests that
 # need them fail.
 set -euo pipefail
@@ -9,6 +10,7 @@ command -v gcc >/dev/null 2>&1 || need+=(gcc libc6-dev)
 command -v valgrind >/dev/null 2>&1 || need+=(valgrind)
 command -v javac >/dev/null 2>&1 || need+=(openjdk-17-jdk-headless)
 command -v mvn >/dev/null 2>&1 || need+=(maven)
+command -v bwrap >/dev/null 2>&1 || need+=(bubblewrap)
 [ ${#need[@]} -eq 0 ] && exit 0
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     apt-get update -qq >/dev/null

@@ -8,12 +8,13 @@
                                      zlib is needed to read it)
     python/lib/lib-dynload/          the stdlib extension modules the blocks load
     python/lib/<lib>.so.N            system libraries those need beyond glibc (preloaded)
-    python/site-packages/            the third-party packages the blocks load (the traced
-                                     subpackages, tests left out) and their .libs folders
+    python/site-packages/            the third-party packages the blocks load (whole, tests left
+                                     out; scipy: its traced subpackages) and their .libs folders
 
 Which modules are loaded is traced (runtime_trace.py) by running the extracted FMUs' Python side
-in an isolated build interpreter.  Every .py is carried with its compiled form (unchecked hash:
-valid wherever and whenever the archive is extracted).  Paths in the runtime file are relative
+in an isolated build interpreter.  Modules are carried compiled only (unchecked-hash .pyc in
+the source's place: valid wherever and whenever the archive is extracted, nothing to compile
+at start-up).  Paths in the runtime file are relative
 to its folder; `glibc` and `cpu` state what the carried binaries need (checked before loading).
 """
 import importlib.util
@@ -34,7 +35,9 @@ ROOT = "python"
 LEFT_OUT = {"_hashlib": ("_md5", "_sha1", "_sha256", "_sha512", "_sha3", "_blake2")}
 #: never needed at run time in an FMU (build tooling installed in the venv)
 SKIP_TOP = {"_distutils_hack", "setuptools", "pip", "pkg_resources", "_pytest", "pytest"}
-SKIP_PARTS = {"tests", "__pycache__"}
+SKIP_PARTS = {"tests", "__pycache__", "include"}
+#: packages carried by subpackage (scipy is 110 MB; the blocks use scipy.linalg)
+BY_SUBPACKAGE = {"scipy"}
 
 
 class BundleError(RuntimeError):
@@ -82,8 +85,10 @@ def _package_files(top, stdlib):
 
 
 def _site_files(modules, site):
-    """Files of site-packages to carry: per traced top-level package its top-level files and the
-    traced subpackages whole (tests and caches left out), and its <name>.libs folder."""
+    """Files of site-packages to carry: every traced top-level package whole (tests, caches and
+    build-time files left out) with its <name>.libs folder; of a package in BY_SUBPACKAGE only
+    its top-level files and the traced subpackages.  Whole packages keep FMUs that share one
+    interpreter working: a package is imported once, from the first FMU that loads it."""
     chosen = {}
     for name, file in modules.items():
         path = Path(file)
@@ -94,9 +99,12 @@ def _site_files(modules, site):
             chosen[path] = None
             continue
         top = site / rel[0]
-        chosen.update({p: None for p in top.iterdir() if p.is_file()})
-        if len(rel) > 2:
-            chosen[top / rel[1]] = None
+        if rel[0] not in BY_SUBPACKAGE:
+            chosen[top] = None
+        else:
+            chosen.update({p: None for p in top.iterdir() if p.is_file()})
+            if len(rel) > 2:
+                chosen[top / rel[1]] = None
         libs = site / f"{rel[0]}.libs"
         if libs.is_dir():
             chosen[libs] = None
@@ -163,12 +171,10 @@ def bundle(fmu_dirs, native_library):
             name = f"{ROOT}/site-packages/{rel}"
             if ".so" in path.name:      # as installed: strip breaks patchelf's layout
                 add_elf(name, path, strip=False)
+            elif path.suffix == ".py":   # compiled only, in the source's place
+                files[name[:-3] + ".pyc"] = _pyc(path, rel)
             else:
                 files[name] = path.read_bytes()
-                if path.suffix == ".py":
-                    cache = path.parent.relative_to(site) / "__pycache__" / \
-                        f"{path.stem}.{sys.implementation.cache_tag}.pyc"
-                    files[f"{ROOT}/site-packages/{cache.as_posix()}"] = _pyc(path, rel)
         glibc = max(elf.glibc_needed(p) for p in elves)
     cfg = ["# Python runtime carried in this FMU (paths relative to this file).",
            f"library={ROOT}/lib/{lib.name}",
