@@ -121,4 +121,8 @@ def test_the_runtime_file_states_the_floor():
         cfg = zipfile.ZipFile(path).read("binaries/linux64/python.cfg").decode()
         keys = dict(line.split("=", 1) for line in cfg.splitlines() if "=" in line)
         assert not keys["library"].startswith("/"), f"{b}: the runtime is not the carried one"
-        assert keys["glibc"].startswith("2.") and keys["cpu"].startswith("x86-64"), b
+        assert keys["glibc"].startswith("2."), b
+        carries_numpy = any(n.startswith("binaries/linux64/python/site-packages/numpy/")
+                            for n in zipfile.ZipFile(path).namelist())
+        assert ("cpu" in keys) == carries_numpy, b
+        assert keys.get("cpu", "x86-64").startswith("x86-64"), b

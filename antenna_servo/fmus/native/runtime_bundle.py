@@ -184,8 +184,9 @@ def bundle(fmu_dirs, native_library):
     cfg += [f"path={ROOT}/lib/python{ver.replace('.', '')}.zip"]
     cfg += [f"path={ROOT}/{folder}" for folder in ("lib/lib-dynload", "site-packages")
             if any(n.startswith(f"{ROOT}/{folder}/") for n in files)]
-    cfg += [f"glibc={glibc[0]}.{glibc[1]}",
-            f"cpu={cpu_level()}"]
+    cfg += [f"glibc={glibc[0]}.{glibc[1]}"]
+    if any(n.startswith(f"{ROOT}/site-packages/numpy/") for n in files):
+        cfg += [f"cpu={cpu_level()}"]
     return files, "\n".join(cfg) + "\n"
 
 
