@@ -126,3 +126,11 @@ def test_the_runtime_file_states_the_floor():
                             for n in zipfile.ZipFile(path).namelist())
         assert ("cpu" in keys) == carries_numpy, b
         assert keys.get("cpu", "x86-64").startswith("x86-64"), b
+
+
+@pytest.mark.parametrize("block", ["structure", "controller"])
+def test_a_portable_fmu_in_a_host_running_the_same_python_uses_it(portable, reference, block):
+    """fmpy in the venv (Python 3.11, numpy imported): the FMU joins this interpreter; its
+    results are the lean FMU's, bit for bit."""
+    ours = fmpy_replay(PORTABLE[block], *portable[block][3:], sine_inputs(portable[block][3], STEPS))
+    assert np.array_equal(ours, reference[block])
