@@ -13,6 +13,7 @@ EXIT_BAD_INPUT = 2         # a bad study file, package, scheduler or output fold
 EXIT_INTERRUPTED = 130
 EXIT_UNEXPECTED = 3        # a bug: reported in one line (--debug shows the traceback)
 EXIT_OUTPUT = 14           # an output file that is not a regular file, or cannot be written (as the master's)
+# 75: the scheduler was lost, or runs could not be run; resumable (studies.losses.ClusterLost)
 
 
 def parser(prog="python -m antenna_servo.studies"):
@@ -83,6 +84,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
             signal.signal(sig, signal.default_int_handler)
         except (ValueError, OSError):                # not the main thread
             pass
+    from .losses import ClusterLost
     from .spec import StudyError, load_study
     from .store import StoreError
     from .study import check_against_system, run_study
@@ -110,6 +112,9 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         print("interrupted: the finished runs are stored; run the same command again to resume",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    except ClusterLost as exc:
+        say("error", exc)
+        return exc.exit_code
     except (StudyError, StoreError) as exc:
         if args.debug:
             raise

@@ -1,23 +1,27 @@
 """Running a study on Dask: a local cluster of worker processes, or an existing cluster.
 
-Each run is one task executed in a worker process (studies.worker.simulate);
-the .ssp package travels with the tasks (its bytes are scattered once to every
-worker), so a worker needs the Python environment (orchestrator, studies and
-their dependencies) but no file of the submitting machine.  Rows are stored as
-runs finish; runs whose key is already in the store are skipped (resume).
+Each run is one task executed in a worker process (studies.worker.run_task);
+the .ssp package travels with the tasks (its bytes are the result of one task,
+which Dask computes again when the workers holding it die), so a worker needs
+the Python environment (orchestrator, studies and their dependencies) but no
+file of the submitting machine.  Rows are stored as runs finish; runs whose key
+is already in the store are skipped (resume); what a lost worker or scheduler
+does to the runs is studies.losses'.
 """
 import hashlib
 import math
 import os
 import time
+import uuid
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from antenna_servo.orchestrator.progress import ProgressBar
 
-from . import quiet
+from . import losses, quiet
 from .spec import StudyError
-from .worker import one_line, simulate
+from .worker import one_line, run_task
 
 
 @dataclass
@@ -140,8 +144,19 @@ def _row(study, run, outcome):
     return row
 
 
+def _package_bytes(data):
+    """The package task: its result is the .ssp bytes, computed again if every worker holding
+    it dies (scattered data would be lost with them, and every run waiting for it cancelled)."""
+    return data
+
+
+def _connected(client):
+    return client.status == "running"
+
+
 def execute(study, package, store, pending, client, progress, report, task_prefix):
-    """Submit `pending` runs to `client`, store each row as it finishes."""
+    """Submit `pending` runs to `client`, store each row as it finishes (studies.losses: what
+    is stored, what is submitted again, when the study stops)."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
     data = Path(package).read_bytes()
@@ -166,26 +181,52 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
         raise StudyError(f"the Dask workers cannot import {missing[0]}: start them in the "
                          "project's environment (see docs/studies.md)")
     report.workers = sum(client.nthreads().values())   # one run at a time per thread
-    [shared] = client.scatter([data], broadcast=True, hash=False)
+    address = client.scheduler.address
+    events = losses.RunEvents(client)
+    shared = client.submit(_package_bytes, data, key=f"package-{digest[:16]}-{uuid.uuid4().hex[:8]}",
+                           pure=False)
     experiment = dict(study.experiment(), timeout=study.timeout)   # the limit is not in run keys
+    submits = Counter()
+
+    def submit(run):
+        n = submits[run.key]
+        submits[run.key] += 1
+        key = f"{task_prefix}-{run.key}" if n == 0 else f"{task_prefix}-{n}-{run.key}"
+        fut = client.submit(run_task, shared, experiment, run.values, study.figures, digest,
+                            key=key, pure=False, retries=0)
+        by_future[fut] = run
+        return fut
+
     t0 = time.perf_counter()
     by_future = {}
-    for run in pending:
-        fut = client.submit(simulate, shared, experiment, run.values, study.figures, digest,
-                            key=f"{task_prefix}-{run.key}", pure=False, retries=0)
-        by_future[fut] = run
+    lost = {}                       # run key -> why it is not stored (ClusterLost at the end)
     try:
-        for fut in as_completed(list(by_future)):
+        queue = as_completed([submit(run) for run in pending])
+        for fut in queue:
             run = by_future.pop(fut)
+            outcome = None
             try:
                 outcome = fut.result()
             except KilledWorker as exc:
-                outcome = {"status": "failed", "message": "the worker process died during this "
-                           f"run (KilledWorker after {exc.args[0] if exc.args else ''}); "
-                           "an FMU crash, out of memory, or an FMU call stuck past the run's timeout", "wall_time": math.nan,
-                           "worker": str(getattr(exc, "last_worker", "") or "")}
+                outcome = losses.killed_outcome(run.key, exc, events, study.timeout)
+                why = "assigned to workers that another run crashed"
             except Exception as exc:
-                outcome = {"status": "failed", "message": one_line(exc), "wall_time": math.nan}
+                if not losses.cancelled(exc):          # raised inside the run: its own
+                    outcome = {"status": "failed", "message": one_line(exc),
+                               "wall_time": math.nan}
+                why = losses.reason(exc)
+            fut.release()
+            if outcome is None:                        # the cluster's loss, not the run's
+                if not _connected(client):
+                    raise losses.ClusterLost(
+                        f"lost the connection to the Dask scheduler {address} "
+                        f"({why}): {len(store.rows)} of {report.total} runs are "
+                        "stored; run the same command again to resume")
+                if submits[run.key] < losses.MAX_SUBMITS:
+                    queue.add(submit(run))
+                else:
+                    lost[run.key] = why
+                continue
             row = _row(study, run, outcome)
             store.add(row)
             report.executed.append(run.key)
@@ -194,9 +235,15 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
             if not math.isnan(row["wall_time"]):
                 report.busy += row["wall_time"]
             progress.step(failed=row["status"] != "ok")
-            fut.release()
+        if lost:
+            raise losses.ClusterLost(
+                f"{len(lost)} run(s) were submitted {losses.MAX_SUBMITS} times and never ran to "
+                f"an end (the last time: {next(iter(lost.values()))}); the others are stored; "
+                "run the same command again to resume")
     finally:
         report.elapsed = time.perf_counter() - t0
-        for fut in by_future:
-            fut.cancel()
-        shared.release()
+        if _connected(client):
+            for fut in by_future:
+                fut.cancel()
+            shared.release()
+            events.close()

@@ -1,7 +1,8 @@
 """The per-run task: simulate one run of a study in the worker process that executes it.
 
-A task receives the system package itself (the .ssp file's bytes, scattered once
-to every worker) rather than a path, so it runs on any machine of a cluster.
+A task receives the system package itself (the .ssp file's bytes, the result of one
+task of the study that Dask computes again if every worker holding it dies) rather than a
+path, so it runs on any machine of a cluster.
 Each worker unpacks the package once into the archive cache (fmi/archive.py),
 in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
 killed worker leaves nothing behind in the temporary directory; every run instantiates
@@ -36,6 +37,39 @@ def _leave_hung_worker(guard):
     os._exit(70)
 
 
+def _in_task():
+    """(worker, task key) of the Dask task this thread runs, or None outside one."""
+    try:
+        from distributed import get_worker
+        from distributed.worker import thread_state
+        return get_worker(), str(thread_state.key)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+def _tell(task, event, **fields):
+    """Send one of the run's events (studies.losses.RUN_EVENTS) to the scheduler."""
+    from .losses import RUN_EVENTS
+    worker, key = task
+    worker.log_event(RUN_EVENTS, dict(fields, key=key, event=event))
+
+
+def run_task(package, experiment, values, figures, digest=None):
+    """A study's task: say that the run starts executing (so the study tells a run that
+    crashes its worker from one only queued there), simulate it, and if it hangs, say so
+    before ending the worker process."""
+    task = _in_task()
+    if task is None:
+        return simulate(package, experiment, values, figures, digest)
+    _tell(task, "started")
+
+    def leave(guard):
+        _tell(task, "hung", call=guard.hung_call() or "", timeout=guard.timeout)
+        time.sleep(0.5)          # the worker's batched stream sends every few ms
+        _leave_hung_worker(guard)
+    return simulate(package, experiment, values, figures, digest, on_hang=leave)
+
+
 def one_line(exc):
     """A one-line description of an exception: its type and first message line."""
     text = str(exc).strip().splitlines()
@@ -43,7 +77,7 @@ def one_line(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def simulate(package, experiment, values, figures, digest=None):
+def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_hung_worker):
     """Run one simulation; returns a dict with status, message, figures, wall_time.
 
     package: the .ssp bytes; experiment: Study.experiment(); values: the run's
@@ -70,7 +104,7 @@ def simulate(package, experiment, values, figures, digest=None):
                             inputs=dict(experiment.get("stimulus") or {}),
                             step=experiment.get("step"), algorithm=experiment["algorithm"],
                             output_interval=experiment["output_interval"],
-                            timeout=experiment.get("timeout"), on_hang=_leave_hung_worker)
+                            timeout=experiment.get("timeout"), on_hang=on_hang)
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))

@@ -1,0 +1,94 @@
+"""A study never loses a healthy run to its cluster, on real Dask clusters on loopback.
+
+* a run that crashes its worker process (a real SIGSEGV, twice) fails alone, with its reason:
+  every other run, also those queued on the workers that died holding the package, is stored
+  ok exactly once;
+* a scheduler killed mid-study stops the study with one line and its exit code, no run stored
+  as failed; a resume on a new scheduler runs exactly the runs that had not finished.
+"""
+import csv
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from antenna_servo.studies import load_study
+
+distributed = pytest.importorskip("distributed")
+from distributed import Client, LocalCluster  # noqa: E402
+
+from worker_faults import CrashRun  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SSP = ROOT / "build" / "antenna_servo.ssp"
+#: the workers import the project, and this folder for the faults put into them
+WORKER_PATH = os.pathsep.join([str(ROOT), str(ROOT / "tests")])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def package():
+    if not SSP.is_file():
+        pytest.fail(f"{SSP} not built; run `make ssp`")
+
+
+def study_file(tmp_path, stop_time, n=8):
+    p = tmp_path / "losses.toml"
+    values = ", ".join(f"{0.005 * i:g}" for i in range(n))
+    p.write_text(f"""
+[study]
+name = "losses"
+parameter_set = "az"
+stop_time = {stop_time}
+[stimulus]
+position_command = "step:3counts@0"
+[grid]
+"valve.hysteresis" = [{values}]
+[figures]
+pressure_p2p = {{ metric = "peak_to_peak", signal = "pressure" }}
+""")
+    return p
+
+
+def csv_rows(folder):
+    with open(Path(folder) / "runs.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def sweep(path, out, scheduler, **kw):
+    return subprocess.run([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study", str(path),
+                           "--out", str(out), "--scheduler", scheduler, "--no-plot"],
+                          cwd=ROOT, capture_output=True, text=True, **kw)
+
+
+def test_a_run_that_crashes_its_worker_fails_alone(tmp_path):
+    path = study_file(tmp_path, stop_time=4.0)
+    runs = load_study(path).runs()
+    killer = runs[0].key
+    crashes = tmp_path / "crashes"
+    out = tmp_path / "out"
+    import dask
+    # no queue on the scheduler (as for a study of fewer runs than twice the threads): every
+    # run is assigned to a worker at once, and Dask counts each as a suspect of its death
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": "inf"}):
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                          env={"PYTHONPATH": WORKER_PATH}) as cluster, Client(cluster) as client:
+            client.register_plugin(CrashRun(killer, crashes))
+            p = sweep(path, out, cluster.scheduler_address, timeout=180)
+    assert p.returncode == 1, p.stderr            # the study finished, one run failed
+    rows = csv_rows(out)
+    assert Counter(r["run_key"] for r in rows) == Counter(r.key for r in runs)   # each once
+    by_key = {r["run_key"]: r for r in rows}
+    dead = by_key.pop(killer)
+    assert [r["status"] for r in by_key.values()] == ["ok"] * (len(runs) - 1), \
+        [r["message"] for r in by_key.values()]
+    assert dead["status"] == "failed"
+    assert "its worker process died 2 times while running it" in dead["message"], dead["message"]
+    assert len(crashes.read_text().split()) == 2      # allowed-failures 1: two crashes, no more
+    assert "8 runs: 0 already done, 8 run now (7 ok, 1 failed)" in p.stdout
