@@ -92,3 +92,84 @@ def test_a_run_that_crashes_its_worker_fails_alone(tmp_path):
     assert "its worker process died 2 times while running it" in dead["message"], dead["message"]
     assert len(crashes.read_text().split()) == 2      # allowed-failures 1: two crashes, no more
     assert "8 runs: 0 already done, 8 run now (7 ok, 1 failed)" in p.stdout
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class DaskProcesses:
+    """`dask scheduler` and `dask worker` (2 processes of one thread) on loopback, each in its
+    own process group, ended by their ids."""
+
+    def __init__(self, tmp_path, name):
+        self.address = f"tcp://127.0.0.1:{free_port()}"
+        env = dict(os.environ, PYTHONPATH=WORKER_PATH)
+        dask = str(Path(sys.executable).parent / "dask")
+        log = open(tmp_path / f"{name}.log", "w")
+        start = dict(cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port",
+                                           self.address.rsplit(":", 1)[1], "--no-dashboard"], **start)
+        self.workers = subprocess.Popen([dask, "worker", self.address, "--nthreads", "1",
+                                         "--nworkers", "2", "--no-dashboard"], **start)
+
+    def kill_scheduler(self):
+        os.killpg(self.scheduler.pid, signal.SIGKILL)
+        self.scheduler.wait(timeout=30)
+
+    def close(self):
+        for p in (self.workers, self.scheduler):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=30)
+
+
+def test_a_killed_scheduler_stops_the_study_and_a_resume_runs_the_rest(tmp_path):
+    path = study_file(tmp_path, stop_time=2.0)
+    runs = load_study(path).runs()
+    out = tmp_path / "out"
+    first = DaskProcesses(tmp_path, "first")
+    try:
+        study = subprocess.Popen([sys.executable, "-m", "antenna_servo.studies", str(SSP), "--study",
+                                  str(path), "--out", str(out), "--scheduler", first.address,
+                                  "--no-plot"], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not ((out / "runs.csv").exists() and len(csv_rows(out)) >= 2):
+            assert study.poll() is None, study.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        first.kill_scheduler()            # mid-study: runs executing, runs waiting
+        killed = time.monotonic()
+        stdout, stderr = study.communicate(timeout=60)
+        noticed = time.monotonic() - killed
+    finally:
+        first.close()
+    print(f"the study stopped {noticed:.2f} s after its scheduler was killed")
+    assert study.returncode == 75, stderr
+    before = csv_rows(out)
+    assert stderr == (f"error: lost the connection to the Dask scheduler {first.address}: "
+                      f"{len(before)} of 8 runs are stored; run the "
+                      "same command again to resume\n")
+    assert 2 <= len(before) < 8
+    assert [r["status"] for r in before] == ["ok"] * len(before), [r["message"] for r in before]
+    assert len({r["run_key"] for r in before}) == len(before)
+    before_text = (out / "runs.csv").read_text()
+
+    second = DaskProcesses(tmp_path, "second")    # a new scheduler; no --retry-failed
+    try:
+        p = sweep(path, out, second.address, timeout=120)
+    finally:
+        second.close()
+    assert p.returncode == 0, p.stderr
+    n = len(before)
+    assert f"8 runs: {n} already done, {8 - n} run now ({8 - n} ok, 0 failed)" in p.stdout
+    text = (out / "runs.csv").read_text()
+    assert text.startswith(before_text)                 # the stored rows untouched
+    after = csv_rows(out)
+    resumed = {r["run_key"] for r in after[n:]}
+    # the resume ran exactly the runs that had not finished, each once
+    assert resumed == {r.key for r in runs} - {r["run_key"] for r in before}
+    assert len(after) == 8 and [r["status"] for r in after] == ["ok"] * 8

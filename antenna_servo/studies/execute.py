@@ -96,6 +96,7 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     """
     import dask
     from distributed import Client, LocalCluster
+    quiet.errors_only()
     if scheduler:
         try:
             client = Client(scheduler, timeout="10s")
@@ -110,7 +111,6 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     # not into the temporary directory: Dask purges stale worker folders there itself.
     from antenna_servo.fmi.archive import cache_root
     scratch = cache_root().parent / "dask-scratch"
-    quiet.errors_only()
     with dask.config.set({"distributed.scheduler.allowed-failures": allowed_failures,
                           "distributed.worker.daemon": False,
                           "distributed.worker.preload": [quiet.WORKER_PRELOAD],
@@ -124,8 +124,14 @@ def start_client(scheduler=None, workers=None, allowed_failures=1):
     return client, cluster
 
 
+def _connected(client):
+    return client.status == "running"
+
+
 def close_client(client, cluster):
     """Close a client and the local cluster it owns (None for a remote one), silently."""
+    if client is not None and not _connected(client):
+        quiet.silence()
     with quiet.silent():
         if client is not None:
             client.close()
@@ -148,10 +154,6 @@ def _package_bytes(data):
     """The package task: its result is the .ssp bytes, computed again if every worker holding
     it dies (scattered data would be lost with them, and every run waiting for it cancelled)."""
     return data
-
-
-def _connected(client):
-    return client.status == "running"
 
 
 def execute(study, package, store, pending, client, progress, report, task_prefix):
@@ -211,7 +213,7 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
                 outcome = losses.killed_outcome(run.key, exc, events, study.timeout)
                 why = "assigned to workers that another run crashed"
             except Exception as exc:
-                if not losses.cancelled(exc):          # raised inside the run: its own
+                if _connected(client) and not losses.not_the_runs(exc):   # the run's own
                     outcome = {"status": "failed", "message": one_line(exc),
                                "wall_time": math.nan}
                 why = losses.reason(exc)
@@ -219,8 +221,8 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
             if outcome is None:                        # the cluster's loss, not the run's
                 if not _connected(client):
                     raise losses.ClusterLost(
-                        f"lost the connection to the Dask scheduler {address} "
-                        f"({why}): {len(store.rows)} of {report.total} runs are "
+                        f"lost the connection to the Dask scheduler {address}: "
+                        f"{len(store.rows)} of {report.total} runs are "
                         "stored; run the same command again to resume")
                 if submits[run.key] < losses.MAX_SUBMITS:
                     queue.add(submit(run))

@@ -11,7 +11,8 @@ A run's task ends in one of four ways:
   allows is the cause, and is stored failed, "its worker process died N times while running
   it"; any other run is submitted again, as are runs cancelled while the scheduler is up (the
   data they needed was lost);
-* cancelled because the scheduler is gone (the client lost its connection): the study stops
+* cancelled, or its result lost with a connection, while the scheduler is gone (the client
+  lost its connection): the study stops
   with ClusterLost, resumable (exit 75), storing nothing for the runs that did not finish;
 * submitted MAX_SUBMITS times without an outcome: left unstored, and the study ends with
   ClusterLost.
@@ -36,15 +37,17 @@ class ClusterLost(Exception):
     exit_code = EXIT_CLUSTER_LOST
 
 
-def cancelled(exc):
-    """True if `exc`, raised by a future's result, is a cancellation (not the run's doing)."""
+def not_the_runs(exc):
+    """True if `exc`, raised by a run's future, is the cluster's: a cancellation or a
+    connection that closed.  (worker.simulate returns every error of a run as its outcome, so
+    what a future raises otherwise is a run's own only when it escapes that: SystemExit.)"""
     import asyncio
     import concurrent.futures
-    return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError))
+    return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError, OSError))
 
 
 def reason(exc):
-    """Why a future was cancelled, as Dask tells it ('scheduler-connection-lost', ...)."""
+    """Why the cluster lost a run, as Dask tells it ('already forgotten', ...)."""
     return getattr(exc, "reason", None) or type(exc).__name__
 
 

@@ -54,6 +54,16 @@ def errors_only():
         scheduler.addFilter(_routine)
 
 
+def silence():
+    """Nothing more from Dask's log in this process: after the scheduler was lost, the client's
+    attempts to reconnect end in logged tracebacks whenever the client is closed.  Dask's
+    configuration gives some of its loggers their own level ('distributed.client'), which a
+    record of theirs meets before it reaches the handler above: each is silenced."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == LOGGER]
+    for name in [LOGGER, *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
 @contextlib.contextmanager
 def silent():
     """Nothing from Dask's log while closing a cluster (lost scattered data, closing workers)."""
