@@ -4,7 +4,8 @@
   every other run, also those queued on the workers that died holding the package, is stored
   ok exactly once;
 * a scheduler killed mid-study stops the study with one line and its exit code, no run stored
-  as failed; a resume on a new scheduler runs exactly the runs that had not finished.
+  as failed; a resume on a new scheduler runs exactly the runs that had not finished;
+* a run that hangs inside an FMU call fails with the run timeout's message, alone.
 """
 import csv
 import os
@@ -23,6 +24,8 @@ from antenna_servo.studies import load_study
 distributed = pytest.importorskip("distributed")
 from distributed import Client, LocalCluster  # noqa: E402
 
+from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu  # noqa: E402, F401
+from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package, zip_package  # noqa: E402
 from worker_faults import CrashRun  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -173,3 +176,46 @@ def test_a_killed_scheduler_stops_the_study_and_a_resume_runs_the_rest(tmp_path)
     # the resume ran exactly the runs that had not finished, each once
     assert resumed == {r.key for r in runs} - {r["run_key"] for r in before}
     assert len(after) == 8 and [r["status"] for r in after] == ["ok"] * 8
+
+
+def test_a_run_that_hangs_fails_with_the_timeouts_message(tmp_path, nan_source_fmu):
+    """A source FMU that never returns from fmi2DoStep past t = 0.5 s in mode 3 (a sleep of an
+    hour), driving the valve; the run's wall-clock limit is 1 s."""
+    pkg = write_package(tmp_path / "p", FMU_DIR)
+    (pkg / "resources" / "nan_source.fmu").write_bytes(nan_source_fmu.read_bytes())
+    (pkg / "SystemStructure.ssd").write_text(ssd_text(
+        blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
+                                                "valve": CONNECTORS["valve"]},
+        connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
+        sources={"source": "resources/nan_source.fmu"}, binding=None,
+        transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
+        inline_parameters={"source.mode": 2.0, "source.fail_time": 0.5}))
+    ssp = zip_package(pkg, tmp_path / "hang.ssp")
+    path = tmp_path / "hang.toml"
+    path.write_text("""
+[study]
+name = "hang"
+stop_time = 1.0
+timeout = 1.0
+[grid.case]
+"source.mode" = [2.0, 3.0, 2.0]
+"source.level" = [0.1, 0.2, 0.3]
+[figures]
+flow = { metric = "max", signal = "valve.flow" }
+""")
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-m", "antenna_servo.studies", str(ssp), "--study", str(path),
+                        "--out", str(out), "--workers", "2", "--allowed-failures", "0", "--no-plot"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    print(f"the hung run's study took {time.monotonic() - t0:.1f} s")
+    assert p.returncode == 1, p.stderr
+    assert p.stderr == ""                          # the study's summary only (stdout)
+    rows = {float(r["source.level"]): r for r in csv_rows(out)}
+    assert sorted(rows) == [0.1, 0.2, 0.3]
+    hung = rows.pop(0.2)
+    assert (hung["status"], hung["message"]) == (
+        "failed", "the run hung in source in fmi2DoStep 10 s past its wall-clock limit of 1 s "
+                  "(study.timeout); its worker process was ended 1 time")
+    assert hung["worker"].split(":")[0] == socket.gethostname()      # host:pid, as for any run
+    assert [r["status"] for r in rows.values()] == ["ok", "ok"]

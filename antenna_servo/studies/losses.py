@@ -58,6 +58,7 @@ class RunEvents:
     def __init__(self, client):
         self.client = client
         self.starts = Counter()
+        self.worker = {}             # run key -> host:pid of the worker it last started on
         self.hung = {}
         client.subscribe_topic(RUN_EVENTS, self._on)
 
@@ -66,6 +67,7 @@ class RunEvents:
         run = str(msg.get("key", "")).rsplit("-", 1)[-1]
         if msg.get("event") == "started":
             self.starts[run] += 1
+            self.worker[run] = msg.get("process", "")     # (Dask sets "worker" itself)
         elif msg.get("event") == "hung":
             self.hung[run] = msg
 
@@ -82,7 +84,7 @@ def killed_outcome(run_key, exc, events, timeout):
     deaths = events.starts[run_key]
     if deaths <= exc.allowed_failures:
         return None
-    worker = getattr(exc.last_worker, "address", "") or ""
+    worker = events.worker.get(run_key) or getattr(exc.last_worker, "address", "") or ""
     times = f"{deaths} time{'s' if deaths != 1 else ''}"
     hung = events.hung.get(run_key)
     if hung is not None:

@@ -40,10 +40,15 @@ def dask_setup(worker):
     logging.getLogger(LOGGER).setLevel(logging.ERROR)
 
 
+#: what the scheduler logs as errors when a study goes as it should: a run that crashed its
+#: workers (the study records it, with its reason), data lost with a worker that died
+ROUTINE = ("marked as failed because", "lose scattered data")
+
+
 def _routine(record):
-    """False for the errors a study makes routinely: a worker that died (in an FMU crash, or
-    stopped with the study) takes the package bytes scattered to it; the study records the run."""
-    return "lose scattered data" not in record.getMessage()
+    """False for the errors a study makes routinely (ROUTINE)."""
+    message = record.getMessage()
+    return not any(text in message for text in ROUTINE)
 
 
 def errors_only():

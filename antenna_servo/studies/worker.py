@@ -61,7 +61,7 @@ def run_task(package, experiment, values, figures, digest=None):
     task = _in_task()
     if task is None:
         return simulate(package, experiment, values, figures, digest)
-    _tell(task, "started")
+    _tell(task, "started", process=f"{socket.gethostname()}:{os.getpid()}")
 
     def leave(guard):
         _tell(task, "hung", call=guard.hung_call() or "", timeout=guard.timeout)
