@@ -172,14 +172,15 @@ class Diagnoser:
                         for n in self.names], 0.02, 0.1)
 
     # --- runs
-    def _scatter(self):
+    def _package(self):
         if self._shared is None:
-            [self._shared] = self.client.scatter([self.data], broadcast=True, hash=False)
+            from .execute import share_package
+            self._shared = share_package(self.client, self.data, self.digest)
         return self._shared
 
     def traces(self, cases):
         """Traces of runs [(values, stop [s], start [s], output interval [s])] on the cluster."""
-        shared = self._scatter()
+        shared = self._package()
         futures = [self.client.submit(trace_task, shared, self.digest, self.set_name, dict(v),
                                       stop, start, dt, pure=False)
                    for v, stop, start, dt in cases]
@@ -187,7 +188,7 @@ class Diagnoser:
 
     def signatures(self, points, signals, stop, stage, log):
         """Signatures of the runs at unit points (cached), computed in parallel."""
-        shared = self._scatter()
+        shared = self._package()
         keys = [(tuple(round(x, 12) for x in self.values(u).values()), tuple(sorted(signals)),
                  stop, self.start) for u in points]
         todo = {}

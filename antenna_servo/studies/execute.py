@@ -151,9 +151,15 @@ def _row(study, run, outcome):
 
 
 def _package_bytes(data):
-    """The package task: its result is the .ssp bytes, computed again if every worker holding
-    it dies (scattered data would be lost with them, and every run waiting for it cancelled)."""
     return data
+
+
+def share_package(client, data, digest):
+    """The package's bytes on the cluster, as the future the runs' tasks take: the result of a
+    task that Dask computes again if every worker holding it dies (scattered data would be
+    lost with them, and every task waiting for it cancelled)."""
+    return client.submit(_package_bytes, data, key=f"package-{digest[:16]}-{uuid.uuid4().hex[:8]}",
+                         pure=False)
 
 
 def execute(study, package, store, pending, client, progress, report, task_prefix):
@@ -185,8 +191,7 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
     report.workers = sum(client.nthreads().values())   # one run at a time per thread
     address = client.scheduler.address
     events = losses.RunEvents(client)
-    shared = client.submit(_package_bytes, data, key=f"package-{digest[:16]}-{uuid.uuid4().hex[:8]}",
-                           pure=False)
+    shared = share_package(client, data, digest)
     experiment = dict(study.experiment(), timeout=study.timeout)   # the limit is not in run keys
     submits = Counter()
 

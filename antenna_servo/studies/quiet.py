@@ -1,7 +1,7 @@
 """A local study prints only what the user needs: no Dask log lines, no worker tracebacks.
 
 Dask logs at WARNING level what is routine for a study on a loaded machine (an event loop busy
-in an FMU call, a worker closed while it runs, scattered data dropped at shutdown), and Ctrl-C
+in an FMU call, a worker closed while it runs, data dropped at shutdown), and Ctrl-C
 reaches every worker process of the terminal's process group, each of which prints its own
 KeyboardInterrupt traceback.  So the submitting process and every worker keep Dask's log to
 errors, the workers leave Ctrl-C to the submitting process (which cancels the runs and closes
@@ -40,9 +40,9 @@ def dask_setup(worker):
     logging.getLogger(LOGGER).setLevel(logging.ERROR)
 
 
-#: what the scheduler logs as errors when a study goes as it should: a run that crashed its
-#: workers (the study records it, with its reason), data lost with a worker that died
-ROUTINE = ("marked as failed because", "lose scattered data")
+#: what the scheduler logs as an error when a study goes as it should: a run that crashed its
+#: workers (the study records it, with its reason, studies/losses.py)
+ROUTINE = ("marked as failed because",)
 
 
 def _routine(record):
@@ -71,7 +71,7 @@ def silence():
 
 @contextlib.contextmanager
 def silent():
-    """Nothing from Dask's log while closing a cluster (lost scattered data, closing workers)."""
+    """Nothing from Dask's log while closing a cluster (lost data, closing workers)."""
     log = logging.getLogger(LOGGER)
     level = log.level
     log.setLevel(logging.CRITICAL + 1)
