@@ -151,6 +151,7 @@ def test_a_killed_scheduler_stops_the_study_and_a_resume_runs_the_rest(tmp_path)
     finally:
         first.close()
     print(f"the study stopped {noticed:.2f} s after its scheduler was killed")
+    assert noticed < 5          # at once: not after the client's 10 s of reconnecting
     assert study.returncode == 75, stderr
     before = csv_rows(out)
     assert stderr == (f"error: lost the connection to the Dask scheduler {first.address}: "
