@@ -1,7 +1,7 @@
 """A local study prints only what the user needs: no Dask log lines, no worker tracebacks.
 
 Dask logs at WARNING level what is routine for a study on a loaded machine (an event loop busy
-in an FMU call, a worker closed while it runs, scattered data dropped at shutdown), and Ctrl-C
+in an FMU call, a worker closed while it runs, data dropped at shutdown), and Ctrl-C
 reaches every worker process of the terminal's process group, each of which prints its own
 KeyboardInterrupt traceback.  So the submitting process and every worker keep Dask's log to
 errors, the workers leave Ctrl-C to the submitting process (which cancels the runs and closes
@@ -40,10 +40,15 @@ def dask_setup(worker):
     logging.getLogger(LOGGER).setLevel(logging.ERROR)
 
 
+#: what the scheduler logs as an error when a study goes as it should: a run that crashed its
+#: workers (the study records it, with its reason, studies/losses.py)
+ROUTINE = ("marked as failed because",)
+
+
 def _routine(record):
-    """False for the errors a study makes routinely: a worker that died (in an FMU crash, or
-    stopped with the study) takes the package bytes scattered to it; the study records the run."""
-    return "lose scattered data" not in record.getMessage()
+    """False for the errors a study makes routinely (ROUTINE)."""
+    message = record.getMessage()
+    return not any(text in message for text in ROUTINE)
 
 
 def errors_only():
@@ -54,9 +59,19 @@ def errors_only():
         scheduler.addFilter(_routine)
 
 
+def silence():
+    """Nothing more from Dask's log in this process: after the scheduler was lost, the client's
+    attempts to reconnect end in logged tracebacks whenever the client is closed.  Dask's
+    configuration gives some of its loggers their own level ('distributed.client'), which a
+    record of theirs meets before it reaches the handler above: each is silenced."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == LOGGER]
+    for name in [LOGGER, *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
 @contextlib.contextmanager
 def silent():
-    """Nothing from Dask's log while closing a cluster (lost scattered data, closing workers)."""
+    """Nothing from Dask's log while closing a cluster (lost data, closing workers)."""
     log = logging.getLogger(LOGGER)
     level = log.level
     log.setLevel(logging.CRITICAL + 1)
