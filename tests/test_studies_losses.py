@@ -215,8 +215,9 @@ flow = { metric = "max", signal = "valve.flow" }
     rows = {float(r["source.level"]): r for r in csv_rows(out)}
     assert sorted(rows) == [0.1, 0.2, 0.3]
     hung = rows.pop(0.2)
-    assert (hung["status"], hung["message"]) == (
-        "failed", "the run hung in source in fmi2DoStep 10 s past its wall-clock limit of 1 s "
-                  "(study.timeout); its worker process was ended 1 time")
+    # study runs are supervised: the run's own process is stopped, its worker carries on
+    assert hung["status"] == "failed"
+    assert "wall-clock limit of 1 s reached" in hung["message"]
+    assert "source (nan_source.fmu) in fmi2DoStep had not returned" in hung["message"]
     assert hung["worker"].split(":")[0] == socket.gethostname()      # host:pid, as for any run
     assert [r["status"] for r in rows.values()] == ["ok", "ok"]

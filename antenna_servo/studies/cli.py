@@ -2,9 +2,9 @@
 `--example NAME` runs one of the example studies installed with the package)."""
 import argparse
 import re
-import signal
 import sys
 from pathlib import Path
+from . import interrupt
 
 EXAMPLES = Path(__file__).resolve().parent / "examples"
 
@@ -79,11 +79,7 @@ def main(argv=None, prog="python -m antenna_servo.studies"):
         return 0
     if args.ssp is None:
         p.error("the system package (.ssp) is required")
-    for sig in (signal.SIGTERM, signal.SIGHUP):     # stop as Ctrl-C does: 130, resumable
-        try:
-            signal.signal(sig, signal.default_int_handler)
-        except (ValueError, OSError):                # not the main thread
-            pass
+    interrupt.install()      # Ctrl-C, SIGTERM and SIGHUP stop a study: 130, resumable
     from .losses import ClusterLost
     from .spec import StudyError, load_study
     from .store import StoreError

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from antenna_servo.orchestrator.progress import ProgressBar
 
-from . import losses, quiet
+from . import interrupt, losses, quiet
 from .spec import StudyError
 from .worker import one_line, run_task
 
@@ -209,7 +209,7 @@ def execute(study, package, store, pending, client, progress, report, task_prefi
     lost = {}                       # run key -> why it is not stored (ClusterLost at the end)
     try:
         queue = as_completed([submit(run) for run in pending])
-        for fut in queue:
+        for fut in interrupt.finished(queue):
             run = by_future.pop(fut)
             outcome = None
             try:
