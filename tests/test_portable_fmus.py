@@ -134,3 +134,15 @@ def test_a_portable_fmu_in_a_host_running_the_same_python_uses_it(portable, refe
     results are the lean FMU's, bit for bit."""
     ours = fmpy_replay(PORTABLE[block], *portable[block][3:], sine_inputs(portable[block][3], STEPS))
     assert np.array_equal(ours, reference[block])
+
+
+def test_no_fmu_carries_scipy_and_each_is_within_20_mb():
+    """The blocks' matrix exponential is the project's own (fmus/common/lti.py), so the carried
+    runtime is numpy's at most: every portable FMU within the issue's 20 MB, zipped."""
+    import zipfile
+    fmus = list(PORTABLE.values())
+    assert len(fmus) == 7 and all(f.is_file() for f in fmus)
+    for fmu in fmus:
+        assert fmu.stat().st_size <= 20e6, (fmu.name, fmu.stat().st_size)
+        with zipfile.ZipFile(fmu) as z:
+            assert not any("/site-packages/scipy" in n for n in z.namelist()), fmu.name
