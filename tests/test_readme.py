@@ -4,7 +4,8 @@ says to run them.  Nothing is prepared there: the README's own first block build
 the package into that folder's build/, and every later block uses what the earlier ones made.
 
 A block preceded by `<!-- readme-test: in the checkout -->` runs in the checkout instead (the
-make targets); one preceded by `<!-- readme-test: needs TOOL -->` is skipped, naming the block
+make targets; `..., but not make test (...)` leaves out its `make test` line, the suite this
+test is part of); one preceded by `<!-- readme-test: needs TOOL -->` is skipped, naming the block
 and the tool, only when TOOL is not on PATH.  Each block must exit 0, print what EXPECT says it
 prints, and leave nothing on stderr that a user should not see (tracebacks, engine debug logs,
 Dask's own log).  A block without an entry in EXPECT, or an entry no block matches, fails: the
@@ -149,7 +150,9 @@ def test_readme_block_runs_as_typed(lang, mark, body, checks, folder):
         tool = mark.split(None, 1)[1]
         if shutil.which(tool) is None:
             pytest.skip(f"README block '{body.splitlines()[0]}' needs {tool}, not installed")
-    cwd = ROOT if mark == "in the checkout" else folder
+    cwd = ROOT if mark.startswith("in the checkout") else folder
+    if "but not make test" in mark:
+        body = "\n".join(line for line in body.splitlines() if not line.startswith("make test"))
     if lang == "python":
         script = folder / "readme_snippet.py"
         script.write_text(body, encoding="utf-8")
