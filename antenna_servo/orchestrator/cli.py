@@ -307,9 +307,12 @@ def _summary(system, result, args, out, report):
     checked = [c for c in result.coupling if c.checked]
     if checked:
         worst = max(checked, key=lambda c: c.relative)
+        judged = (f"tolerance {100 * result.coupling_tolerance:.2g}%"
+                  if args.coupling_tolerance is not None or result.error_estimate is None
+                  else "a per-step figure: the estimate below judges the run")
         print(f"  largest coupling defect (continuous-to-continuous): {worst.label} "
               f"{worst.max_defect:.3g} {worst.unit} ({100 * worst.relative:.2g}% of its peak; "
-              f"tolerance {100 * result.coupling_tolerance:.2g}%)", file=out)
+              f"{judged})", file=out)
     if result.step_stats is not None:
         print(f"  {result.step_stats.describe()}", file=out)
     est = result.error_estimate
