@@ -1,9 +1,11 @@
-"""Accuracy per cost of the orchestrator's holds and error-controlled step (issue: higher-order
-coupling), against the monolithic reference, on the paper's AZ limit cycle (3-count step).
+"""Accuracy per cost of the orchestrator's default, its holds and its error-controlled step,
+on the paper's limit cycle (3-count step), against two judges: the monolithic reference
+(reference_model.py, 0.1 ms; the AZ set) and a converged run of the same FMUs (zoh at
+CONVERGED_STEP, every block at that step; any parameter set).
 
 For each configuration the project's master (orchestrator API, the built package) runs the
-case; the reference model (reference_model.py, 0.1 ms) runs the same case once.  Both are
-recorded every 10 ms.  Reported per configuration:
+case; each judge runs it once.  All are recorded every 10 ms.  Reported per configuration and
+judge:
 
   pressure amplitude error [psi]  |A - A_ref|, A = half the peak-to-peak pressure after 20 s
   period error [s]                period - period_ref (mean spacing of upward zero crossings
