@@ -55,7 +55,7 @@ def eigen_section(out):
               f"for every eigenvalue: {bool(np.all(np.abs(ref - lam) <= 1e-3))}); the worst "
               f"is {float(np.max(linearize_fmus.tolerance_ratios(ref, lam))):.3f} of its "
               "tolerance (the Richardson tableau amplifies round-off: this figure moves "
-              "between 0.01 and 0.05 with the CPU's SIMD kernels).", "",
+              "between 0.01 and 0.06 with the CPU's SIMD kernels).", "",
               "The same continuous system assembled from each block's exact one-step map "
               "(linearize_fmus.RateLoopFmus.continuous_system, the zeros' route below): largest "
               f"eigenvalue difference {_block_eigen_difference(ref):.1e} x max(1, |lambda|).", ""]

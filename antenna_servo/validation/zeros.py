@@ -16,7 +16,7 @@ square of the gear ratio"; then they agreed with his earlier linear model.  Here
   coordinates).  The coupled co-simulation's map with Richardson extrapolation, which the
   eigenvalue check uses, is not fit for zeros: its amplified round-off moved the encoder-rate
   zeros by up to 3.3e-2 1/s depending on the CPU's SIMD kernels; this route agrees with the
-  analytic zeros to about 1e-10 1/s.
+  analytic zeros to about 1e-10 relative.
 
 Zeros are the finite generalized eigenvalues of the Rosenbrock pencil
 ([[A, B], [C, 0]], [[I, 0], [0, 0]]) (scipy's QZ), for the input V_RC [V] and the outputs motor
@@ -38,7 +38,8 @@ BAND = 1000.0                        # rad/s: zeros compared below this (the loo
 # (1 ms and 0.25 ms agree to 1e-10 1/s in the zeros).
 H = 1e-3
 # The agreement asked of the FMU zeros: |difference| <= ZERO_TOL * max(1, |z|).  Measured:
-# 1.6e-10 1/s at most; the bound leaves four decades for other CPUs and compilers.
+# 6e-11 at most (numpy without AVX2, OpenBLAS Sandybridge and Nehalem alike); the bound leaves
+# four decades for other CPUs and compilers.
 ZERO_TOL = 1e-6
 STRUCT0 = 8                          # FMU state X: amplifier 5, valve 1, motor 2, structure 17
 
