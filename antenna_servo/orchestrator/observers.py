@@ -16,6 +16,8 @@ Engine.  The protocol (every method optional; `Observer` gives no-ops):
 * `resume(k)`: the schedule is about to run from tick k (engine.run).
 * `row(k, t, values)`: a recorded row at tick k, time t (s), values in column order in each
   variable's FMU unit (called by the Recording for its sinks).
+* `row_block(k, t, values)`: a block of recorded rows (arrays: ticks, times, one row of values
+  each), as a supervised run's rows arrive (default: `row` for each).
 * `save() -> state`, `load(state)`: an undone step (adaptive.py) restores the observer.
 * `end(result)`: the run is over (also one that failed): contribute to the Result.
 
@@ -84,6 +86,10 @@ class Observer:
 
     def row(self, k, t, values):
         pass
+
+    def row_block(self, k, t, values):
+        for i in range(len(t)):
+            self.row(int(k[i]), float(t[i]), values[i].tolist())
 
     def save(self):
         return None
@@ -193,6 +199,12 @@ class CsvRecorder(Observer):
     def row(self, k, t, values):
         self.write(t, values)
 
+    def row_block(self, k, t, values):
+        if len(t):
+            self._out.write("".join(",".join(map(repr, line)) + "\n"
+                                    for line in np.column_stack((t, values)).tolist()))
+            self.rows += len(t)
+
     def close(self):
         self._out.close()
 
@@ -226,6 +238,21 @@ class RowBuffer(Observer):
     def row(self, k, t, values):
         self.append(t, values)
 
+    def row_block(self, k, t, values):
+        done = 0
+        while done < len(t):              # block by block, as append places them
+            i = self.count if self.capacity is None else self.count % self.capacity
+            b, j = divmod(i, self.BLOCK)
+            if b == len(self.blocks):
+                self.append(t[done], values[done])
+                done += 1
+                continue
+            n = min(len(t) - done, len(self.times[b]) - j)
+            self.blocks[b][j:j + n] = values[done:done + n]
+            self.times[b][j:j + n] = t[done:done + n]
+            self.count += n
+            done += n
+
     def arrays(self):
         """(time, data) of the kept rows, oldest first."""
         if not self.blocks:
@@ -249,6 +276,10 @@ class Progress(Observer):
 
     def row(self, k, t, values):
         self.bar.update(t)
+
+    def row_block(self, k, t, values):
+        if len(t):
+            self.bar.update(float(t[-1]))
 
     def end(self, result):
         self.bar.close()

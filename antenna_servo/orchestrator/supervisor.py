@@ -3,10 +3,10 @@
 `execution.execute` hands an isolated run (RunOptions.isolate) to `supervise`, which forks a
 child that runs the in-process execution (`execution.execute_here`) with three stand-ins given
 through its seams: instances that note each life-cycle FMI call on a shared page
-(`MarkedInstance`), a row sink that sends the rows here in chunks over a pipe (`RowSender`),
-and a watcher that sends where the generated schedule makes each FMU call (`CallSites`).
+(`MarkedInstance`), a row sink that writes the rows into a shared ring (row_ring.py:
+no syscall per row; read here in blocks every POLL_S), and a watcher that sends where the generated schedule makes each FMU call (`CallSites`).
 This process owns the kept rows, the CSV and the progress bar (the usual sinks, fed from the
-pipe), the stop requests and a watchdog.  When the child ends without sending its result (a
+ring), the stop requests and a watchdog.  When the child ends without sending its result (a
 fatal signal such as SIGSEGV or SIGABRT, exit() inside an FMU, killed for its memory or
 because it did not stop), the run fails with one line naming the component and the FMI call,
 and the rows received so far (and their CSV) are kept:
@@ -26,7 +26,6 @@ supervision costs one fork per run.  The child has its own process group (a term
 Ctrl-C reaches this process only) and dies with its parent (PR_SET_PDEATHSIG).
 """
 import ctypes
-from array import array
 import dataclasses
 import faulthandler
 import mmap
@@ -47,6 +46,7 @@ from .errors import (FmuCrashError, FmuExitError, FmuMemoryError, InterruptedRun
                      OrchestratorError, RunTimeoutError)
 from .guard import STOP_SIGNALS, call_in_line
 from .observers import Observer
+from .row_ring import RingReader, RingWriter, new_ring
 
 #: s a stopped child has to end by itself before it is killed (stops stay within 2 s)
 STOP_GRACE_S = 1.0
@@ -79,17 +79,6 @@ def read_mark(page):
     return tuple(parts) if len(parts) == 2 and parts[0] else None
 
 
-class RowSender(Observer):
-    """The child's row sink: each row sent as it is recorded, as doubles (k, t, values), so a
-    crash loses none (the in-process CSV is flushed after every row too)."""
-
-    def __init__(self, conn):
-        self.conn = conn
-
-    def row(self, k, t, values):
-        self.conn.send_bytes(b"R" + array("d", (k, t, *values)).tobytes())
-
-
 class CallSites(Observer):
     """Sends the Engine's generated source (which line makes which FMU call) once it is
     compiled, and again when the step controller adds its functions; clears the page (the
@@ -113,9 +102,9 @@ class CallSites(Observer):
             self._send()
 
 
-def _child(system, o, conn, page, trace, parent):
+def _child(system, o, conn, page, ring, trace, parent):
     """The child's whole life: run, send the outcome, leave with os._exit (no atexit)."""
-    def send(msg):               # b"P" + a pickle; a row is b"R" + doubles (RowSender)
+    def send(msg):               # b"P" + a pickle; b"W": read the ring now (RingWriter)
         conn.send_bytes(b"P" + pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
 
     try:
@@ -139,9 +128,10 @@ def _child(system, o, conn, page, trace, parent):
         if hard == resource.RLIM_INFINITY or want < hard:
             resource.setrlimit(resource.RLIMIT_AS, (want, hard))
         MarkedInstance.page = page
-        sender = RowSender(conn)
+        sender = RingWriter(ring, lambda: conn.send_bytes(b"W"))
 
         def sinks(options, columns, units, capacity, start, stop):
+            sender.begin(len(columns))
             send(("begin", columns, units, capacity, start, stop))
             return [sender]
 
@@ -237,15 +227,16 @@ def supervise(system, o):
     component and the FMI call when the child does not end by itself."""
     limit = int(o.fmu_memory or FMU_MEMORY)
     page = mmap.mmap(-1, MARK_SIZE)
+    ring = new_ring()
     trace = tempfile.TemporaryFile()
     reader, writer = Pipe(duplex=False)
     parent = os.getpid()
     pid = os.fork()
     if pid == 0:
         reader.close()
-        _child(system, o, writer, page, trace, parent)
+        _child(system, o, writer, page, ring, trace, parent)
     writer.close()
-    run = _Supervision(system, o, pid, reader, limit)
+    run = _Supervision(system, o, pid, reader, limit, RingReader(ring))
     try:
         with _Stop() as stop:
             run.watch(stop)
@@ -256,13 +247,16 @@ def supervise(system, o):
         reader.close()
         trace.close()
         page.close()
+        run.ring.close()
+        ring.close()
 
 
 class _Supervision:
     """The parent's side of one supervised run: the messages, the sinks, the watchdog."""
 
-    def __init__(self, system, o, pid, reader, limit):
+    def __init__(self, system, o, pid, reader, limit, ring):
         self.system, self.o, self.pid, self.reader, self.limit = system, o, pid, reader, limit
+        self.ring = ring
         self.sinks, self.begin, self.sites, self.final = None, None, None, None
         self.status = None                      # os.waitpid status once the child has ended
         self.reason = None                      # why we stopped it: interrupted, timeout, memory
@@ -270,13 +264,16 @@ class _Supervision:
         self.error = None                       # an error of ours (writing the CSV)
         self.last_t = None
 
-    def _handle(self, data):
-        if data[:1] == b"R":                  # a row: k, t, values (doubles)
-            row = array("d", data[1:]).tolist()
-            k, t = int(row[0]), row[1]
+    def _rows(self):
+        """Hand the rows written to the ring since the last look to the sinks."""
+        block = self.ring.read() if self.sinks is not None else None
+        if block is not None:
             for sink in self.sinks:
-                sink.row(k, t, row[2:])
-            self.last_t = t
+                sink.row_block(*block)
+            self.last_t = float(block[1][-1])
+
+    def _handle(self, data):
+        if data[:1] == b"W":                  # the ring is half full: read it now
             return
         msg = pickle.loads(data[1:])
         kind = msg[0]
@@ -284,21 +281,24 @@ class _Supervision:
             self.begin = msg[1:]
             columns, units, capacity, start, stop = self.begin
             self.sinks = execution._sinks(self.o, columns, units, capacity, start, stop)
+            self.ring.begin(len(columns))
         elif kind == "sites":
             self.sites = (msg[1], msg[2])
         else:
             self.final = msg
 
     def _receive(self, timeout):
-        """Handle the messages waiting (up to `timeout` s for the first); False once the pipe
-        is closed."""
+        """Handle the messages waiting (up to `timeout` s for the first), then the rows in the
+        ring; False once the pipe is closed."""
         try:
             wait = timeout
             while self.reader.poll(wait):
                 self._handle(self.reader.recv_bytes())
                 wait = 0
         except (EOFError, OSError):
+            self._rows()
             return False
+        self._rows()
         return True
 
     def kill(self):
@@ -318,6 +318,7 @@ class _Supervision:
             pass
         time.sleep(0.1)                        # faulthandler writes from the signal handler
         self.kill()
+        self._rows()
 
     def watch(self, stop):
         o = self.o
@@ -335,11 +336,13 @@ class _Supervision:
                     break
             else:
                 time.sleep(POLL_S)
+                self._rows()
             done, status = os.waitpid(self.pid, os.WNOHANG)
             if done:
                 self.status = status
                 if is_open:
                     self._receive(0)
+                self._rows()                      # every row it wrote before it ended
                 break
             if self.final is not None:
                 continue                          # its result is here; it is leaving
