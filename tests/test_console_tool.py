@@ -21,8 +21,7 @@ from pathlib import Path
 import pytest
 
 from antenna_servo.fmus.blocks import NAMES
-from fmus_for_tests.fixtures import FMU_DIR, ROOT, nan_source_fmu  # noqa: F401
-from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
+from fmus_for_tests.fixtures import FMU_DIR, ROOT, nan_source_fmu, source_package  # noqa: F401
 
 BLOCKS = NAMES
 RUN = ["--parameter-set", "az", "--stop-time", "2", "--input", "position_command=step:3counts@0"]
@@ -158,23 +157,10 @@ def test_installed_tool_dispatches_help_and_usage_errors(installed):
     assert code == 3 and err.strip() == "error: missing.ssp: file not found"
 
 
-def _source_package(tmp_path, fmu, mode):
-    pkg = write_package(tmp_path / "p", FMU_DIR)
-    (pkg / "resources" / "nan_source.fmu").write_bytes(fmu.read_bytes())
-    text = ssd_text(blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
-                                                            "valve": CONNECTORS["valve"]},
-                    connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
-                    sources={"source": "resources/nan_source.fmu"}, binding=None,
-                    transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
-                    inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5})
-    (pkg / "SystemStructure.ssd").write_text(text)
-    return pkg
-
-
 @pytest.mark.parametrize("level,warning,info", [("error", False, False), ("warning", True, False),
                                                 ("info", True, True)])
 def test_log_level_shows_the_fmus_own_messages(tmp_path, nan_source_fmu, level, warning, info):
-    pkg = _source_package(tmp_path, nan_source_fmu, mode=2)
+    pkg = source_package(tmp_path / "p", nan_source_fmu, mode=2)
     p = subprocess.run([sys.executable, "-m", "antenna_servo", "--log-level", level, "run", pkg,
                         "--stop-time", "1"], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr

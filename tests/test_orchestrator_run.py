@@ -7,8 +7,7 @@ import pytest
 from antenna_servo import orchestrator
 from antenna_servo.servo import system as servo_system
 from antenna_servo.orchestrator import errors
-from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu, package, ssp_file, system  # noqa: F401
-from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
+from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu, package, source_package, ssp_file, system  # noqa: F401
 
 STEP = {"position_command": "step:3counts@0"}
 COUNT = 2 * math.pi / 2**20
@@ -169,22 +168,9 @@ def test_bad_parameter_fails_initialization_with_the_fmus_reason(ssp_file):
         sysm.run(stop_time=0.1)
 
 
-def _nan_package(tmp_path, nan_fmu, mode):
-    pkg = write_package(tmp_path / "p", FMU_DIR)
-    (pkg / "resources" / "nan_source.fmu").write_bytes(nan_fmu.read_bytes())
-    text = ssd_text(blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
-                                                            "valve": CONNECTORS["valve"]},
-                    connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
-                    sources={"source": "resources/nan_source.fmu"}, binding=None,
-                    transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
-                    inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5})
-    (pkg / "SystemStructure.ssd").write_text(text)
-    return pkg
-
-
 @pytest.mark.parametrize("mode,error,code", [(0, errors.NonFiniteError, 11), (1, errors.FmuError, 10)])
 def test_fmu_going_bad_mid_run_keeps_the_results(tmp_path, nan_source_fmu, mode, error, code):
-    pkg = _nan_package(tmp_path, nan_source_fmu, mode)
+    pkg = source_package(tmp_path / "p", nan_source_fmu, mode)
     sysm = servo_system.load(pkg)
     out = tmp_path / "partial.csv"
     with pytest.raises(error) as info:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus_for_tests.fixtures import ROOT, nan_source_fmu, package, ssp_file  # noqa: F401
+from fmus_for_tests.fixtures import ROOT, nan_source_fmu, package, source_package, ssp_file  # noqa: F401
 
 PY = sys.executable
 
@@ -187,22 +187,8 @@ def test_study_cells_never_become_formulas(tmp_path, package):
 
 
 # ---------------------------------------------------------------------- a misbehaving FMU
-def _source_package(tmp_path, fmu, mode):
-    from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package
-    pkg = write_package(tmp_path / "p", ROOT / "build" / "fmus")
-    (pkg / "resources" / "nan_source.fmu").write_bytes(fmu.read_bytes())
-    text = ssd_text(blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
-                                                            "valve": CONNECTORS["valve"]},
-                    connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
-                    sources={"source": "resources/nan_source.fmu"}, binding=None,
-                    transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
-                    inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5})
-    (pkg / "SystemStructure.ssd").write_text(text)
-    return pkg
-
-
 def test_an_fmu_message_with_escapes_is_printed_escaped(tmp_path, nan_source_fmu):
-    pkg = _source_package(tmp_path, nan_source_fmu, mode=4)
+    pkg = source_package(tmp_path / "p", nan_source_fmu, mode=4)
     code, _, err = cli("run", pkg, "--stop-time", "1")
     lines = err.strip().splitlines()
     assert code == 0 and "\x1b" not in err and "\x07" not in err, err
@@ -211,7 +197,7 @@ def test_an_fmu_message_with_escapes_is_printed_escaped(tmp_path, nan_source_fmu
 
 
 def test_a_hung_fmu_is_named_when_the_timeout_gives_up(tmp_path, nan_source_fmu):
-    pkg = _source_package(tmp_path, nan_source_fmu, mode=3)
+    pkg = source_package(tmp_path / "p", nan_source_fmu, mode=3)
     out = tmp_path / "h.csv"
     code, _, err = cli("run", pkg, "--stop-time", "1", "--timeout", "1", "--csv", out, "--quiet",
                        timeout=120)

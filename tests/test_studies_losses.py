@@ -24,8 +24,8 @@ from antenna_servo.studies import load_study
 distributed = pytest.importorskip("distributed")
 from distributed import Client, LocalCluster  # noqa: E402
 
-from fmus_for_tests.fixtures import FMU_DIR, nan_source_fmu  # noqa: E402, F401
-from fmus_for_tests.ssp_text import CONNECTORS, ssd_text, write_package, zip_package  # noqa: E402
+from fmus_for_tests.fixtures import nan_source_fmu, source_package  # noqa: E402, F401
+from fmus_for_tests.ssp_text import zip_package  # noqa: E402
 from worker_faults import CrashRun  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,15 +182,7 @@ def test_a_killed_scheduler_stops_the_study_and_a_resume_runs_the_rest(tmp_path)
 def test_a_run_that_hangs_fails_with_the_timeouts_message(tmp_path, nan_source_fmu):
     """A source FMU that never returns from fmi2DoStep past t = 0.5 s in mode 3 (a sleep of an
     hour), driving the valve; the run's wall-clock limit is 1 s."""
-    pkg = write_package(tmp_path / "p", FMU_DIR)
-    (pkg / "resources" / "nan_source.fmu").write_bytes(nan_source_fmu.read_bytes())
-    (pkg / "SystemStructure.ssd").write_text(ssd_text(
-        blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
-                                                "valve": CONNECTORS["valve"]},
-        connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
-        sources={"source": "resources/nan_source.fmu"}, binding=None,
-        transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
-        inline_parameters={"source.mode": 2.0, "source.fail_time": 0.5}))
+    pkg = source_package(tmp_path / "p", nan_source_fmu, mode=2)
     ssp = zip_package(pkg, tmp_path / "hang.ssp")
     path = tmp_path / "hang.toml"
     path.write_text("""

@@ -59,6 +59,22 @@ def nan_source_fmu(tmp_path_factory):
                           "nan_source")
 
 
+def source_package(folder, fmu, mode):
+    """An unpacked package in `folder`: the nan_source test FMU `fmu` (its `mode`, going bad at
+    t = 0.5 s) driving the built valve's current."""
+    from .ssp_text import CONNECTORS, ssd_text
+    pkg = write_package(Path(folder), FMU_DIR)
+    (pkg / "resources" / "nan_source.fmu").write_bytes(Path(fmu).read_bytes())
+    (pkg / "SystemStructure.ssd").write_text(ssd_text(
+        blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
+                                                "valve": CONNECTORS["valve"]},
+        connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
+        sources={"source": "resources/nan_source.fmu"}, binding=None,
+        transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
+        inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5}))
+    return pkg
+
+
 def valve_variant(folder, name, rename_output=None, flow_gain=None, unit=None):
     """Build a copy of the valve FMU under module names of its own (`name`, `name`_flow),
     optionally with an output renamed, another default flow gain, or another input unit."""
