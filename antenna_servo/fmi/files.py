@@ -22,6 +22,15 @@ def not_regular(path):
     return "not a regular file (a device, FIFO or socket)"
 
 
+def unfit_input(path, max_bytes):
+    """None if `path` is a regular file of at most `max_bytes`, else why not (one phrase):
+    what a reader checks before it reads a file the user named."""
+    why = not_regular(path)
+    if why is None and os.stat(path).st_size > max_bytes:
+        why = f"larger than {max_bytes >> 20} MiB"
+    return why
+
+
 def require_file(path, what=""):
     """Raise FileMissingError (exit 3) unless `path` is a regular file; `what` ends the
     message ('--swap valve')."""

@@ -21,6 +21,25 @@ HANG_GRACE_S = 10.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
+def take_signals(handler, signals=STOP_SIGNALS):
+    """Install `handler` for `signals` (from the main thread only; elsewhere nothing) and
+    return {signal: previous handler} for give_back_signals."""
+    old = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in signals:
+            try:
+                old[sig] = signal.signal(sig, handler)
+            except (ValueError, OSError):
+                pass
+    return old
+
+
+def give_back_signals(old):
+    for sig, handler in old.items():
+        signal.signal(sig, handler)
+    old.clear()
+
+
 _CALLS = {"DS": "fmi2DoStep", "GR": "fmi2GetReal", "SR": "fmi2SetReal"}
 _CALL_IN_LINE = re.compile(r"\b(DS|GR|SR)(\d+)\(")
 
@@ -82,12 +101,7 @@ class RunGuard:
             self.on_hang(self)
 
     def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for sig in STOP_SIGNALS:
-                try:
-                    self._old[sig] = signal.signal(sig, self._signal)
-                except (ValueError, OSError):
-                    pass
+        self._old = take_signals(self._signal)
         if self.timeout is not None:
             self._timer = threading.Thread(target=self._watch, name="run-timeout", daemon=True)
             self._timer.start()
@@ -95,9 +109,7 @@ class RunGuard:
 
     def __exit__(self, *exc):
         self.done.set()
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
+        give_back_signals(self._old)
         return False
 
     def check(self, t):

@@ -35,7 +35,6 @@ import re
 import resource
 import signal
 import tempfile
-import threading
 import time
 import traceback
 from multiprocessing import Pipe
@@ -44,7 +43,7 @@ from ..fmi.instance import Instance
 from . import execution
 from .errors import (FmuCrashError, FmuExitError, FmuMemoryError, InterruptedRun,
                      OrchestratorError, RunTimeoutError)
-from .guard import STOP_SIGNALS, call_in_line
+from .guard import call_in_line, give_back_signals, take_signals
 from .observers import Observer
 from .row_ring import RingReader, RingWriter, new_ring
 
@@ -198,17 +197,11 @@ class _Stop:
         self.requested = True
 
     def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for sig in STOP_SIGNALS:
-                try:
-                    self.old[sig] = signal.signal(sig, self._signal)
-                except (ValueError, OSError):
-                    pass
+        self.old = take_signals(self._signal)
         return self
 
     def __exit__(self, *exc):
-        for sig, old in self.old.items():
-            signal.signal(sig, old)
+        give_back_signals(self.old)
         return False
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fmi.files import not_regular
+from ..fmi.files import not_regular, unfit_input
 from ..fmi.tables import MAX_CSV_BYTES
 from ..fmi.text import say
 from . import signature as sig
@@ -60,11 +60,9 @@ def read_trace(path):
     """{signal: (t [s], values in the model's unit)} from a CSV with 'name [unit]' headers."""
     from antenna_servo.fmi.units import KNOWN
     path = Path(path)
-    why = not_regular(path)
+    why = unfit_input(path, MAX_CSV_BYTES)
     if why is not None:
         raise TraceError(f"{path}: {why}")
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise TraceError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MiB")
     try:
         with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
@@ -214,8 +212,9 @@ def main(argv=None, prog="python -m antenna_servo.studies.diagnose"):
     ap.add_argument("--out", default="results/diagnosis", help="output folder")
     args = ap.parse_args(argv)
     for p in (args.ssp, args.trace):
-        if not_regular(p):
-            say("error", f"{p}: {not_regular(p)}")
+        why = not_regular(p)
+        if why is not None:
+            say("error", f"{p}: {why}")
             return EXIT_MISSING
     names = [n.strip() for n in args.parameters.split(",") if n.strip()]
     unknown = [n for n in names if n not in PARAMETERS]

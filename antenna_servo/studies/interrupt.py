@@ -6,9 +6,10 @@ beside the scheduler), or half-way through an import.  So while the study waits 
 (`polling`), the handler only sets a flag, which the wait looks at every POLL_S; before and
 after, it raises as Python's own handler does."""
 import contextlib
-import signal
 import threading
 import time
+
+from ..orchestrator.guard import take_signals
 
 POLL_S = 0.05
 
@@ -25,11 +26,7 @@ def _handler(signum, frame):
 def install():
     """Take Ctrl-C, SIGTERM and SIGHUP in this process (main thread only)."""
     _requested.clear()
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        try:
-            signal.signal(sig, _handler)
-        except (ValueError, OSError):                # not the main thread
-            pass
+    take_signals(_handler)
 
 
 def check():

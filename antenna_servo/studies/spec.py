@@ -24,7 +24,7 @@ import numpy as np
 from ..orchestrator.execution import ALGORITHMS
 from .figures import METRICS, DEFAULT_FIGURES
 from .store import FORMULA_START
-from ..fmi.files import not_regular
+from ..fmi.files import unfit_input
 
 SUFFIXES = {".toml": "toml", ".json": "json", ".yaml": "yaml", ".yml": "yaml"}
 TOP_KEYS = {"study", "stimulus", "parameters", "grid", "monte_carlo", "figures", "plot"}
@@ -176,11 +176,9 @@ def _read_raw(path):
     if kind is None:
         raise StudyError(f"{path}: unknown study file type '{path.suffix}' "
                          f"(use {', '.join(sorted(SUFFIXES))})")
-    why = not_regular(path)
+    why = unfit_input(path, MAX_STUDY_BYTES)
     if why is not None:
         raise StudyError(f"{path}: {why}")
-    if path.stat().st_size > MAX_STUDY_BYTES:
-        raise StudyError(f"{path}: larger than {MAX_STUDY_BYTES >> 20} MiB")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
