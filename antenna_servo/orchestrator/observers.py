@@ -150,7 +150,10 @@ class Recording(Observer):
                     point=self.point_code(f"k % {every} == 0"), final=self.point_code())
 
     def sample(self, k, t):
-        """Read the row at tick k, time t (s) and give it to the sinks."""
+        """Read the row at tick k, time t (s) and give it to the sinks (none: nothing to do,
+        e.g. the error estimate's recording after its window)."""
+        if not self.sinks:
+            return
         e = self.engine
         for c in self.reads:
             raw = e.instances[c].raw
