@@ -1,11 +1,18 @@
-"""Build the six block FMUs into build/fmus/<block>.fmu.
+"""Build the six block FMUs into build/fmus/<block>.fmu (FMI 2.0) or, with --fmi 3, build/fmus3/.
 
 Each FMU carries its script, its physics module and private copies of the
-shared glue (fmu_glue.py, lti.py) renamed <block>_glue.py and <block>_lti.py:
-pythonfmu imports every FMU's modules into the host's one interpreter by
+shared glue (servo_block.py, the edition's glue, lti.py) renamed <block>_block.py,
+<block>_glue.py and <block>_lti.py: the FMUs' modules share the host's one interpreter by
 module name, so a shared name would let one FMU (or a hardware variant) run
-another's copy.  The archive is written with sorted entries and fixed
+another's copy.  The FMI 3.0 edition's script and private copies are named <block>3.py,
+<block>3_glue.py, ..., so both editions of a block can run in one process (their physics
+modules share a name: the same source).  The archive is written with sorted entries and fixed
 timestamps so that building twice gives the same bytes.
+
+Editions (--fmi): 2 (default) is written by pythonfmu's builder from the block (fmu_glue.py
+adds units, dependencies and the step annotation); 3 is packaged here (fmi3_package.py): the
+same block script and physics over fmi3_glue.py, our own modelDescription
+(fmi3_description.py), the FMI 3.0 native layer in binaries/x86_64-linux/.
 
 Binary (--binary): `native` (default) puts our own FMI 2.0 layer, compiled here from
 fmus/native/ with gcc, in binaries/linux64/ with python.cfg beside it (the Python runtime it
@@ -18,7 +25,7 @@ fmus/native/runtime_bundle.py) with a python.cfg that points there, so they run 
 that has no Python.  Without it the FMUs are lean: python.cfg names the build's venv
 (for development on this machine).
 
-Usage: python -m antenna_servo.fmus.build [--out build/fmus] [--binary native|stock] [--portable] [block ...]
+Usage: python -m antenna_servo.fmus.build [--out build/fmus] [--fmi 2|3] [--binary native|stock] [--portable] [block ...]
 """
 import argparse
 import re
@@ -29,13 +36,17 @@ from pathlib import Path
 
 from pythonfmu.builder import FmuBuilder
 
+from antenna_servo.fmus import fmi3_package
+from antenna_servo.fmus.archive import read_entries, write_zip
 from antenna_servo.fmus.blocks import BLOCKS, VARIANTS
 from antenna_servo.fmus.native.compile import CompileError, compile_library, runtime_file
 from antenna_servo.fmus.native.elf import ElfError
 from antenna_servo.fmus.native.runtime_bundle import BundleError, bundle
 
 ROOT = Path(__file__).resolve().parent
-COMMON = ("fmu_glue", "lti")
+COMMON = ("servo_block", "fmu_glue", "lti")
+#: the source of the private <block>_glue.py, per FMI edition
+GLUE = {"2": "fmu_glue", "3": "fmi3_glue"}
 
 
 
@@ -51,29 +62,31 @@ def private_name(prefix, common):
     return f"{prefix}_{common.split('_')[-1]}.py"
 
 
-def stage(prefix, script, modules, stage_dir):
-    """Copy the FMU's sources into stage_dir with vendored imports; return (script, extras)."""
+def stage(prefix, script, modules, stage_dir, fmi="2"):
+    """Copy the FMU's sources into stage_dir with vendored imports (the glue of FMI edition
+    `fmi`); return (script, extras)."""
     stage_dir.mkdir(parents=True, exist_ok=True)
     extras = []
     for path in [script, *modules]:
-        target = stage_dir / path.name
+        # the FMI 3.0 script is the module <prefix>, so that the two editions of one block
+        # can run in one process (the FMI 2.0 one is named as pythonfmu names it)
+        target = stage_dir / (f"{prefix}.py" if path == script and fmi == "3" else path.name)
         target.write_text(vendor(path.read_text(), prefix))
         if path != script:
             extras.append(target)
     for common in COMMON:
         target = stage_dir / private_name(prefix, common)
-        target.write_text(vendor((ROOT / "common" / f"{common}.py").read_text(), prefix))
+        source = GLUE[fmi] if common == "fmu_glue" else common
+        target.write_text(vendor((ROOT / "common" / f"{source}.py").read_text(), prefix))
         extras.append(target)
-    return stage_dir / script.name, extras
+    return stage_dir / (f"{prefix}.py" if fmi == "3" else script.name), extras
 
 
 def normalize_zip(path, native=None, extra=None):
     """Rewrite an archive with sorted entries and a fixed timestamp; with `native` (library
     path, runtime file text) its binaries are replaced by our own native layer; `extra`
     {name under binaries/linux64/: bytes} is added beside it."""
-    with zipfile.ZipFile(path) as zin:
-        entries = [(info.filename, zin.read(info)) for info in zin.infolist()
-                   if not info.filename.endswith("/")]
+    entries = read_entries(path)
     if native is not None:
         library, runtime = native
         stock = [n for n, _ in entries if n.startswith("binaries/linux64/") and n.endswith(".so")]
@@ -81,62 +94,68 @@ def normalize_zip(path, native=None, extra=None):
         entries += [(stock[0], Path(library).read_bytes()),
                     ("binaries/linux64/python.cfg", runtime.encode())]
         entries += [(f"binaries/linux64/{n}", d) for n, d in (extra or {}).items()]
-    entries.sort()
-    tmp = path.with_suffix(".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for name, data in entries:
-            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zout.writestr(info, data)
-    tmp.replace(path)
+    write_zip(path, entries)
 
 
 _NATIVE = {}
 
 
-def native_binary():
-    """(library, runtime file text) of our native layer, compiled once per process."""
-    if not _NATIVE:
-        out = Path(tempfile.mkdtemp(prefix="fmi2_native_"))
-        _NATIVE["lib"] = (compile_library(out), runtime_file())
-    return _NATIVE["lib"]
+def native_binary(fmi="2"):
+    """(library, runtime file text) of our native layer for FMI edition `fmi`, compiled once
+    per process."""
+    if fmi not in _NATIVE:
+        out = Path(tempfile.mkdtemp(prefix=f"fmi{fmi}_native_"))
+        _NATIVE[fmi] = (compile_library(out, fmi), runtime_file())
+    return _NATIVE[fmi]
 
 
-def portable(out_file):
+def portable(out_file, fmi="2"):
     """Make the built (lean) FMU at out_file carry the Python runtime its block loads."""
-    library, _ = native_binary()
+    library, _ = native_binary(fmi)
     with tempfile.TemporaryDirectory(prefix="fmu_trace_") as tmp:
         folder = Path(tmp) / out_file.stem
         with zipfile.ZipFile(out_file) as z:
             z.extractall(folder)
         files, runtime = bundle([folder], library)
-    normalize_zip(out_file, (library, runtime), files)
+    if fmi == "2":
+        normalize_zip(out_file, (library, runtime), files)
+    else:
+        fmi3_package.add_runtime(out_file, runtime, files)
 
 
-def build_fmu(script, modules, out_file, prefix=None, binary="native", carry_runtime=False):
+def build_fmu(script, modules, out_file, prefix=None, binary="native", carry_runtime=False,
+              fmi="2"):
     """Build one FMU from a script and its modules (paths), vendoring the shared glue;
-    `binary` is "native" (our layer) or "stock" (pythonfmu's); `carry_runtime` makes it
-    portable (native only)."""
+    `binary` is "native" (our layer) or "stock" (pythonfmu's, FMI 2.0 only); `carry_runtime`
+    makes it portable (native only); `fmi` is the edition, "2" or "3"."""
     script, modules = Path(script), [Path(m) for m in modules]
-    prefix = prefix or script.stem
+    prefix = (prefix or script.stem) + ("3" if fmi == "3" else "")
     out_file = Path(out_file)
     out_file.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu_{prefix}_") as tmp:
-        staged, extras = stage(prefix, script, modules, Path(tmp) / prefix)
-        FmuBuilder.build_FMU(staged, dest=out_file, project_files=extras,
-                             needsExecutionTool="false", canGetAndSetFMUstate="true",
-                             canSerializeFMUstate="true")
+        staged, extras = stage(prefix, script, modules, Path(tmp) / prefix, fmi)
+        if fmi == "3":
+            library, runtime = native_binary("3")
+            fmi3_package.package(staged, extras, out_file, library, runtime)
+        else:
+            FmuBuilder.build_FMU(staged, dest=out_file, project_files=extras,
+                                 needsExecutionTool="false", canGetAndSetFMUstate="true",
+                                 canSerializeFMUstate="true")
         sys.path[:] = [p for p in sys.path if not p.startswith(tmp)]
-    normalize_zip(out_file, native_binary() if binary == "native" else None)
+        fmi3_package.forget_modules(tmp)
+    if fmi == "2":
+        normalize_zip(out_file, native_binary() if binary == "native" else None)
     if carry_runtime:
-        portable(out_file)
+        portable(out_file, fmi)
     return out_file
 
 
 def main(argv=None, prog=None):
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="build/fmus", help="output folder")
+    parser.add_argument("--out", help="output folder (build/fmus; with --fmi 3, build/fmus3)")
+    parser.add_argument("--fmi", choices=("2", "3"), default="2",
+                        help="FMI edition: 2.0 (default; fmpy, FMI4j, libcosim, ecos) or 3.0 "
+                             "(fmpy, fmi-sim)")
     parser.add_argument("--binary", choices=("native", "stock"), default="native",
                         help="FMI layer: our native library (default) or pythonfmu's stock binary")
     parser.add_argument("--portable", action="store_true",
@@ -146,12 +165,15 @@ def main(argv=None, prog=None):
     args = parser.parse_args(argv)
     if args.portable and args.binary != "native":
         parser.error("--portable needs --binary native")
+    if args.fmi == "3" and args.binary != "native":
+        parser.error("--fmi 3 needs --binary native (pythonfmu's stock binary is FMI 2.0)")
+    args.out = args.out or ("build/fmus3" if args.fmi == "3" else "build/fmus")
     for name in args.blocks or [*BLOCKS, *VARIANTS]:
         block = BLOCKS.get(name) or VARIANTS[name]
         out = Path(args.out) / (f"{name}.fmu" if name in BLOCKS else f"variants/{name}.fmu")
         try:
             path = build_fmu(ROOT / block.script, [ROOT / m for m in block.modules], out,
-                             binary=args.binary, carry_runtime=args.portable)
+                             binary=args.binary, carry_runtime=args.portable, fmi=args.fmi)
         except CompileError as exc:
             print(f"fmus.build: the native layer did not compile: {exc}", file=sys.stderr)
             return 2

@@ -1,439 +1,46 @@
-"""FMI 2.0 co-simulation glue shared by the six servo blocks.
+"""The FMI 2.0 edition of the servo blocks: ServoBlock (servo_block.py) as a pythonfmu Fmi2Slave.
 
-Each block's FMU class derives from ServoSlave and only declares its
-variables and calls its physics module.  This module supplies what
-pythonfmu leaves out and third-party tools rely on:
+Every declaration is also registered as a pythonfmu variable under the same value reference,
+so pythonfmu's builder, its stock binary and our native layer see the same FMU; to_xml adds
+what pythonfmu's modelDescription leaves out and third-party tools rely on: units and their
+UnitDefinitions, output dependencies, the step constraint as a vendor annotation (and
+DefaultExperiment), the reproducible GUID and the FMU state capabilities.
 
-* a unit on every Real variable, and the UnitDefinitions they refer to;
-* output dependencies (which outputs feed through from which inputs);
-* the block's step constraint as a vendor annotation (and DefaultExperiment);
-* parameter checks at exitInitializationMode with a one-line logged reason;
-* a doStep guard: the start time must be the block's current time, h > 0,
-  and outputs must stay finite;
-* getFMUstate/setFMUstate over the complete state (parameters, time, inputs,
-  the model's internal state), returned as fresh JSON-friendly copies; a state
-  can be set into an instance that is not yet initialized (the model is built
-  from the state's parameters) and into another instance of the same FMU;
-* which outputs are computed on demand from the inputs (on_demand_outputs),
-  so the native layer refreshes only those after a set.
-
-The build vendors this file into every FMU under a block-specific module
-name, so two FMUs in one process never share (or shadow) its code.
+The build vendors this file into every FMU under a block-specific module name.
 """
-import hashlib
-import inspect
-import keyword
-import math
-import uuid
-from functools import partial
-from itertools import repeat
-from operator import attrgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer, Boolean
 from pythonfmu.enums import Fmi2Status
 
-# Vendor annotation tool name under which step constraints are declared.
-STEP_ANNOTATION_TOOL = "org.antenna-servo.step-constraints"
+from servo_block import STEP_ANNOTATION_TOOL, ServoBlock
 
-_IN3 = 1.6387064e-5          # m^3
-_PSI = 6894.757293168361     # Pa
-_FTLBF = 1.3558179483314004  # N m
-_DEG = math.pi / 180.0
-
-# name -> (factor to SI, {base unit: exponent})
-UNITS = {
-    "1": (1.0, {}),
-    "count": (1.0, {}),
-    "s": (1.0, {"s": 1}),
-    "1/s": (1.0, {"s": -1}),
-    "1/s2": (1.0, {"s": -2}),
-    "rad": (1.0, {"rad": 1}),
-    "deg": (_DEG, {"rad": 1}),
-    "rad/s": (1.0, {"rad": 1, "s": -1}),
-    "deg/s": (_DEG, {"rad": 1, "s": -1}),
-    "deg/s2": (_DEG, {"rad": 1, "s": -2}),
-    "rad2/s2": (1.0, {"rad": 2, "s": -2}),
-    "V": (1.0, {"kg": 1, "m": 2, "s": -3, "A": -1}),
-    "V/s": (1.0, {"kg": 1, "m": 2, "s": -4, "A": -1}),
-    "V.s/rad": (1.0, {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
-    "V.s/deg": (1.0 / _DEG, {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
-    "mA": (1e-3, {"A": 1}),
-    "mA/(V.s)": (1e-3, {"kg": -1, "m": -2, "s": 2, "A": 2}),
-    "in3/s": (_IN3, {"m": 3, "s": -1}),
-    "in3/(s.mA)": (_IN3 / 1e-3, {"m": 3, "s": -1, "A": -1}),
-    "in3/rad": (_IN3, {"m": 3, "rad": -1}),
-    "in3/psi": (_IN3 / _PSI, {"kg": -1, "m": 4, "s": 2}),
-    "in3/(s.psi)": (_IN3 / _PSI, {"kg": -1, "m": 4, "s": 1}),
-    "psi": (_PSI, {"kg": 1, "m": -1, "s": -2}),
-    "ft.lbf": (_FTLBF, {"kg": 1, "m": 2, "s": -2}),
-    "ft.lbf.s2": (_FTLBF, {"kg": 1, "m": 2}),
-    "ft.lbf/rad": (_FTLBF, {"kg": 1, "m": 2, "s": -2, "rad": -1}),
-    "ft.lbf.s/rad": (_FTLBF, {"kg": 1, "m": 2, "s": -1, "rad": -1}),
-}
-
-_BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-
-CHECKS = {
-    "positive": (lambda v: v > 0, "must be > 0"),
-    "nonnegative": (lambda v: v >= 0, "must be >= 0"),
-    "finite": (lambda v: True, "must be finite"),
-    "fraction": (lambda v: 0 <= v < 1, "must be in [0, 1)"),
-}
+_PYTHONFMU = {"real": Real, "integer": Integer, "boolean": Boolean}
 
 
-class ParameterError(ValueError):
-    """A parameter value the block cannot simulate with (already logged by fail())."""
-
-    logged = True
-
-
-class _VariableTable(dict):
-    """value reference -> getter or setter of the Real variables, filled on first use."""
-
-    def __init__(self, slave, attribute, kind):
-        super().__init__()
-        self._slave, self._attribute, self._kind = slave, attribute, kind
-
-    def __missing__(self, vr):
-        var = self._slave.vars.get(vr)
-        if not isinstance(var, self._kind) or getattr(var, self._attribute) is None:
-            raise TypeError(f"valueReference={vr} is not a settable/gettable Real")
-        self[vr] = getattr(var, self._attribute)
-        return self[vr]
-
-
-class ServoSlave(Fmi2Slave):
-    """Base of the six block FMUs (see module docstring).
-
-    Subclasses set STEP_KIND ("sampled", "continuous" or "memoryless") and
-    STEP_PARAMETER (the parameter holding the period or largest accurate
-    step), declare variables in __init__, and implement build_model() and
-    advance(t, h); a model with get_state()/set_state() needs nothing more for
-    FMU state save/restore (override get/set_model_state for extra block state).
-    """
-
-    author = "antenna-servo project"
-    version = "0.1.0"
-    STEP_KIND = "continuous"
-    STEP_PARAMETER = None
+class ServoSlave(ServoBlock, Fmi2Slave):
+    """A servo block as an FMI 2.0 co-simulation slave (see module docstring)."""
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.params = {}
-        self._param_checks = {}
-        self._units = {}
-        self._dependencies = {}
-        self._inputs = []
-        self._outputs = []
-        self._output_attributes = []    # outputs held as attributes (summed in one C-level pass)
-        self._output_getters = []       # outputs computed on demand
-        self._on_demand = []            # their names
-        self._bad_input = None          # value reference of a non-finite input, set by set_real
-        self.time = 0.0
-        self.model = None
-        self._step_limit = math.inf
-        self._real_getters = _VariableTable(self, "getter", Real)
-        self._real_setters = _VariableTable(self, "setter", Real)
+        Fmi2Slave.__init__(self, **kwargs)
+        ServoBlock.__init__(self, **kwargs)
 
-    # ----------------------------------------------------------- declarations
-    def parameter(self, name, start, unit, description, check="finite", integer=False):
-        self.params[name] = start
-        self._param_checks[name] = check
+    def _declare(self, var):
+        ServoBlock._declare(self, var)
+        kwargs = dict(causality=Fmi2Causality[var.causality], description=var.description,
+                      getter=var.getter, setter=var.setter)
+        if var.causality == "parameter" or var.kind == "boolean":   # as pythonfmu writes them
+            kwargs["variability"] = Fmi2Variability[var.variability]
+        if var.causality == "input":
+            kwargs["start"] = var.start
+        self.register_variable(_PYTHONFMU[var.kind](var.name, **kwargs), nested=False)
 
-        def getter(name=name):
-            return self.params[name]
-
-        def setter(value, name=name):
-            self.params[name] = value
-
-        cls = Integer if integer else Real
-        self.register_variable(cls(name, causality=Fmi2Causality.parameter,
-                                   variability=Fmi2Variability.fixed, description=description,
-                                   getter=getter, setter=setter), nested=False)
-        if not integer:
-            self._units[name] = unit
-
-    def max_step_parameter(self, value=1e-3):
-        """The continuous block's largest accurate communication step (its STEP_PARAMETER).
-
-        1 ms [assumed]: the zero-order hold of the coupled signals lags by w h / 2, 1.1 deg at
-        the 38 rad/s gearbox mode, the fastest the loop couples through (Jacobs' first criterion);
-        the validation's convergence study measures what it costs.
-        """
-        self.parameter("max_step", value, "s", "Largest accurate communication step [assumed: "
-                       "ZOH lag w h/2 = 1.1 deg at the 38 rad/s gearbox mode]", "positive")
-
-    def parameter_array(self, name, values, unit, description, check="finite"):
-        for i, v in enumerate(values, start=1):
-            self.parameter(f"{name}[{i}]", v, unit, f"{description} ({i})", check)
-
-    def array(self, name, count):
-        return [self.params[f"{name}[{i}]"] for i in range(1, count + 1)]
-
-    def input(self, name, start, unit, description):
-        setattr(self, name, start)
-        self._inputs.append(name)
-        self._units[name] = unit
-        self.register_variable(Real(name, causality=Fmi2Causality.input, start=start,
-                                    description=description, getter=partial(getattr, self, name),
-                                    setter=partial(setattr, self, name)), nested=False)
-
-    def output(self, name, unit, description, depends_on=(), boolean=False, getter=None):
-        if not hasattr(self, name):
-            setattr(self, name, False if boolean else 0.0)
-        if getter is None:
-            getter = partial(getattr, self, name)
-            self._output_attributes.append(name)
-        else:
-            self._output_getters.append(getter)
-            self._on_demand.append(name)
-        self._outputs.append((name, getter))
-        self._dependencies[name] = tuple(depends_on)
-        if boolean:
-            var = Boolean(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
-                          description=description, getter=getter)
-        else:
-            self._units[name] = unit
-            var = Real(name, causality=Fmi2Causality.output, description=description, getter=getter)
-        self.register_variable(var, nested=False)
-
-    # -------------------------------------------------------- life cycle
-    def fail(self, message):
-        """Log a one-line reason as an FMI error and abort the current call."""
-        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
-        raise ParameterError(message)
-
-    def exit_initialization_mode(self):
-        for name, check in self._param_checks.items():
-            value = self.params[name]
-            if isinstance(value, float) and not math.isfinite(value):
-                self.fail(f"parameter '{name}' is {value}; it must be finite")
-            ok, what = CHECKS[check]
-            if not ok(value):
-                self.fail(f"parameter '{name}' = {value!r} {what}")
-        for name in self._inputs:
-            if not math.isfinite(getattr(self, name)):
-                self.fail(f"input '{name}' is {getattr(self, name)} at initialization")
-        try:
-            self.model = self.build_model()
-        except (ValueError, ArithmeticError) as exc:
-            self.fail(str(exc))
-        self.time = self.start_time
-        self._step_limit = math.inf
-        if self.STEP_KIND == "continuous":
-            self._step_limit = self.params[self.STEP_PARAMETER] * (1 + 1e-9)
-        self.update_outputs()
-
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self.start_time = start_time
-
-    start_time = 0.0
-
-    def do_step(self, current_time, step_size):
-        if not self._advance_checked(current_time, step_size):
-            return False
-        # One sum tells whether any output is NaN or infinite (x - x is then NaN).
-        names = self._output_attributes
-        total = sum(map(getattr, repeat(self, len(names)), names))
-        for getter in self._output_getters:
-            total += getter()
-        if total - total != 0.0:
-            return self._refuse_output()
-        return True
-
-    # A step is refused (the reason is found in _refuse_step) if this holds for t0 = self.time,
-    # the start t and the size h: one test on the hot path, no builtin calls.  The one
-    # definition of the test: compiled into _advance_checked below and into native_step.
-    _STEP_REFUSED = ("self.model is None or not h > 0 or self._bad_input is not None or "
-                     "not -1e-9 <= (t - t0) / (t0 if t0 > 1.0 else -t0 if t0 < -1.0 else 1.0) "
-                     "<= 1e-9")
-    exec(f"""def _advance_checked(self, t, h):
-        \"\"\"Check the step's start and size and the inputs, then advance; False if refused.\"\"\"
-        t0 = self.time
-        if {_STEP_REFUSED}:
-            return self._refuse_step(t, h)
-        if h > self._step_limit:
-            self._warn_step(h)
-        self.advance(t, h)
-        self.time = t + h
-        self.update_outputs()
-        return True""")
-
-    def _refuse_step(self, current_time, step_size):
-        if self.model is None:
-            self.log(f"{self.instance_name}: doStep before initialization", Fmi2Status.error)
-        elif abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
-            self.log(f"{self.instance_name}: doStep start time {current_time!r} is not the "
-                     f"block's current time {self.time!r}", Fmi2Status.error)
-        elif not step_size > 0:
-            self.log(f"{self.instance_name}: doStep step size {step_size!r} must be > 0",
-                     Fmi2Status.error)
-        else:
-            return self._refuse_input(current_time)
-        return False
-
-    # ------------------------------------------------- native layer fast path
-    def native_bind(self, values):
-        """Take the native layer's value buffer (array('d') indexed by value reference, see
-        fmus/native/fmi2_adapter.py) and return this instance's step for it, native_step(t, h):
-        it reads every input from the buffer and writes every output into it, so a step is one
-        Python call and get/set never enter Python.  Same checks and result as do_step.
-
-        The step is straight-line code written for this block's variables (value references
-        as constants, attributes by name), compiled once: a loop over the variables costs
-        more than the physics of the small blocks."""
-        vr = {v.name: r for r, v in self.vars.items()}
-        names = list(self._inputs) + [n for n, _ in self._outputs]
-        bad = [n for n in names if not n.isidentifier() or keyword.iskeyword(n)]
-        if bad:
-            raise ValueError(f"variables {bad} are not attribute names")
-        lines = ["def native_step(t, h):"]
-        for name in self._inputs:
-            lines += [f"    x = values[{vr[name]}]",
-                      f"    if x - x != 0.0: self._bad_input = {vr[name]}",   # NaN or inf
-                      f"    self.{name} = x"]
-        # _advance_checked, inlined (one frame less); hooks the block leaves empty are skipped
-        lines += ["    t0 = self.time",
-                  f"    if ({self._STEP_REFUSED}):",
-                  "        return self._refuse_step(t, h)",
-                  "    if h > self._step_limit: self._warn_step(h)",
-                  "    self.advance(t, h)",
-                  "    self.time = t + h"]
-        if type(self).update_outputs is not ServoSlave.update_outputs:
-            lines.append("    self.update_outputs()")
-        lines.append("    total = 0.0")
-        for name, _ in self._outputs:
-            if name in self._on_demand:
-                continue
-            lines += [f"    x = values[{vr[name]}] = self.{name}", "    total += x"]
-        for i, name in enumerate(self._on_demand):
-            lines += [f"    x = values[{vr[name]}] = demand{i}()", "    total += x"]
-        # one sum tells whether any output is NaN or infinite (x - x is then NaN)
-        lines += ["    if total - total != 0.0: return refuse_output()", "    return True"]
-        scope = {"values": values, "self": self, "refuse_output": self._refuse_output}
-        scope.update((f"demand{i}", g) for i, g in enumerate(self._output_getters))
-        exec(compile("\n".join(lines), f"<{type(self).__name__}.native_step>", "exec"), scope)
-        self.native_step = scope["native_step"]
-        return self.native_step
-
-    def _refuse_input(self, t):
-        bad = self.vars[self._bad_input].name
-        self.log(f"{self.instance_name}: input '{bad}' is {getattr(self, bad, None)} at t={t!r}",
-                 Fmi2Status.error)
-        return False
-
-    def _refuse_output(self):
-        name, value = next((n, g()) for n, g in self._outputs if not math.isfinite(g()))
-        self.log(f"{self.instance_name}: output '{name}' became {value} at t={self.time!r}",
-                 Fmi2Status.error)
-        return False
-
-    def _warn_step(self, step_size):
-        self._step_limit = math.inf     # warn once
-        limit = self.params[self.STEP_PARAMETER]
-        self.log(f"{self.instance_name}: communication step {step_size!r} s exceeds the "
-                 f"largest accurate step {limit!r} s", Fmi2Status.warning)
-
-    # Faster than pythonfmu's generic accessors (no per-call type dispatch): they run on
-    # every step of every block.
-    def get_real(self, vrs):
-        getters = self._real_getters
-        return [getters[vr]() for vr in vrs]
-
-    def set_real(self, vrs, values):
-        setters = self._real_setters
-        for vr, value in zip(vrs, values):
-            if value - value != 0.0:       # NaN or infinite: refused at the next doStep
-                self._bad_input = vr
-            setters[vr](value)
-
-    def on_demand_outputs(self):
-        """Names of the outputs computed from the inputs when read (the others are held
-        attributes, updated by doStep and initialization only)."""
-        return list(self._on_demand)
-
-    # ------------------------------------------------------------ hooks
-    def build_model(self):
-        raise NotImplementedError
-
-    def advance(self, t, h):
-        raise NotImplementedError
-
-    def update_outputs(self):
-        """Copy the model's outputs to the output attributes (after each step)."""
-
-    def get_model_state(self):
-        """The model's complete state as fresh JSON-friendly values (default: the model's own)."""
-        return self.model.get_state()
-
-    def set_model_state(self, state):
-        self.model.set_state(state)
-
-    # ------------------------------------------------------------ FMU state
-    STATE_VERSION = 2
-
-    def _get_fmu_state(self):
-        """Everything that determines the block's future: parameters, start time, time,
-        inputs, the pending input refusal, the step warning, and the model's own state; and
-        the outputs as the last step left them, so that a restored state reads back bit for
-        bit (a step may compute them with other roundings than a fresh evaluation from the
-        state does).  A state without "outputs" (an edited one) has them computed."""
-        return {
-            "outputs": {name: getattr(self, name) for name in self._output_attributes},
-            "version": self.STATE_VERSION,
-            "block": type(self).__name__,
-            "params": dict(self.params),
-            "start_time": self.start_time,
-            "time": self.time,
-            "inputs": {name: getattr(self, name) for name in self._inputs},
-            "bad_input": self._bad_input,
-            "step_limit": None if math.isinf(self._step_limit) else self._step_limit,
-            "model": None if self.model is None else self.get_model_state(),
-        }
-
-    def _set_fmu_state(self, state):
-        """Restore a state from _get_fmu_state (of this instance or another of the same block),
-        whether or not this instance is initialized."""
-        if not isinstance(state, dict) or state.get("version") != self.STATE_VERSION or \
-                state.get("block") != type(self).__name__:
-            raise ValueError(f"not a saved state of block {type(self).__name__} "
-                             f"(state version {self.STATE_VERSION})")
-        unknown = set(state["params"]) - set(self.params)
-        if unknown:
-            raise ValueError(f"saved state has unknown parameters {sorted(unknown)}")
-        self.params.update(state["params"])
-        self.start_time = state["start_time"]
-        for name, value in state["inputs"].items():
-            setattr(self, name, value)
-        self._bad_input = state["bad_input"]
-        self._step_limit = math.inf if state["step_limit"] is None else state["step_limit"]
-        if state["model"] is None:
-            self.model = None
-        else:
-            # a fresh model from the saved parameters, then its saved internal state
-            self.model = self.build_model()
-            self.set_model_state(state["model"])
-            self.update_outputs()
-        for name, value in state.get("outputs", {}).items():
-            if name in self._output_attributes:
-                setattr(self, name, value)
-        self.time = state["time"]
-
-    # ------------------------------------------------------ model description
-    def step_constraint(self):
-        """(kind, value, parameter) of the block's declared step constraint."""
-        if self.STEP_PARAMETER is None:
-            return (self.STEP_KIND, None, None)
-        return (self.STEP_KIND, self.params[self.STEP_PARAMETER], self.STEP_PARAMETER)
+    def log(self, msg, status=Fmi2Status.ok, category=None):
+        ServoBlock.log(self, msg, status, category)
 
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
-        # Reproducible identity: the GUID follows the FMU's source and interface.
-        source = inspect.getsource(type(self))
-        names = ",".join(v.name for v in self.vars.values())
-        digest = hashlib.sha256((source + names).encode()).hexdigest()
-        root.set("guid", "{" + str(uuid.UUID(digest[:32])) + "}")
+        root.set("guid", self.identity("2.0"))
         root.attrib.pop("generationDateAndTime", None)
 
         cosim = root.find("CoSimulation")
@@ -445,27 +52,16 @@ class ServoSlave(Fmi2Slave):
         children = list(root)
         for child in children:
             root.remove(child)
-        used = sorted(set(self._units.values()))
         unit_defs = Element("UnitDefinitions")
-        for name in used:
-            factor, exps = UNITS[name]
-            unit = SubElement(unit_defs, "Unit", name=name)
-            attrs = {k: str(exps[k]) for k in _BASE_ORDER if k in exps}
-            if factor != 1.0:
-                attrs["factor"] = repr(factor)
-            SubElement(unit, "BaseUnit", attrs)
+        for name, attrs in self.unit_definitions():
+            SubElement(SubElement(unit_defs, "Unit", name=name), "BaseUnit", attrs)
 
-        kind, value, parameter = self.step_constraint()
         vendor = Element("VendorAnnotations")
         tool = SubElement(vendor, "Tool", name=STEP_ANNOTATION_TOOL)
-        attrs = {"kind": kind}
-        if kind == "sampled":
-            attrs.update(samplePeriod=repr(value), parameter=parameter)
-        elif kind == "continuous":
-            attrs.update(maxStepSize=repr(value), parameter=parameter)
-        SubElement(tool, "StepConstraint", attrs)
+        SubElement(tool, "StepConstraint", self.step_constraint_attributes())
 
         experiment = Element("DefaultExperiment", startTime="0.0", stopTime="40.0")
+        value = self.step_constraint()[1]
         if value is not None:
             experiment.set("stepSize", repr(value))
 

@@ -1,7 +1,8 @@
 """Compile the native FMI layer (fmus/native/*.c) and describe the Python runtime it was built for.
 
-`compile_library(out_dir)` builds `fmi2_python.so` with the machine's C compiler (`$CC`, default
-gcc) against this interpreter's headers; `runtime_file()` is the text of `python.cfg`, which the
+`compile_library(out_dir, fmi)` builds `fmi2_python.so` (FMI 2.0) or `fmi3_python.so` (FMI 3.0:
+the same runtime, core and state over fmi3_python.c) with the machine's C compiler (`$CC`,
+default gcc) against this interpreter's headers; `runtime_file()` is the text of `python.cfg`, which the
 build puts beside the library in every FMU: the libpython to load, its home, the prefix and
 executable of the environment (the venv), and the module search path (stdlib, lib-dynload,
 site-packages) of the interpreter that built the FMU.
@@ -14,7 +15,9 @@ import sysconfig
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ("python_runtime.c", "fmu_core.c", "fmi2_python.c")
+#: the version-neutral sources, then each FMI edition's functions
+SOURCES = ("python_runtime.c", "fmu_core.c", "fmu_calls.c")
+EDITIONS = {"2": "fmi2_python.c", "3": "fmi3_python.c"}
 CFLAGS = ("-std=c11", "-O2", "-g0", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
           "-Wno-unused-parameter", "-Wno-missing-field-initializers", "-Wno-format-truncation", "-Werror")
 # no Python symbol may be linked (every one is resolved at run time), and the library stays
@@ -72,15 +75,16 @@ def runtime_file():
     return "\n".join(lines) + "\n"
 
 
-def compile_library(out_dir):
-    """Build fmi2_python.so into out_dir; return its path."""
+def compile_library(out_dir, fmi="2"):
+    """Build fmi<fmi>_python.so (FMI edition "2" or "3") into out_dir; return its path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     adapter_header(out_dir / "adapter_source.h")
-    out = out_dir / "fmi2_python.so"
+    out = out_dir / f"fmi{fmi}_python.so"
     cc = shlex.split(os.environ.get("CC", "gcc"))
-    cmd = [*cc, *CFLAGS, "-I.", "-Ifmi2", f"-I{out_dir.resolve()}",
-           f"-I{sysconfig.get_paths()['include']}", *SOURCES, "-o", str(out.resolve()), *LDFLAGS]
+    cmd = [*cc, *CFLAGS, "-I.", f"-Ifmi{fmi}", f"-I{out_dir.resolve()}",
+           f"-I{sysconfig.get_paths()['include']}", *SOURCES, EDITIONS[fmi],
+           "-o", str(out.resolve()), *LDFLAGS]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=HERE)
     if proc.returncode != 0:
         raise CompileError(f"{' '.join(cmd)}\n{proc.stderr.strip()}")

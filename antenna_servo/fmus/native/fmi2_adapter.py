@@ -2,14 +2,18 @@
 
 The native library embeds this file and executes it in a private namespace (it is never
 imported, so no module name is shared between the FMUs of one process).  An Adapter
-instantiates the FMU's pythonfmu `Fmi2Slave` subclass the way pythonfmu's own binary does
-(resources folder on sys.path, module named in resources/slavemodule.txt, the most derived
-non-abstract Fmi2Slave subclass in it, keyword arguments instance_name, resources, visible)
-and mirrors its variables in one contiguous buffer the native side reads and writes directly:
+instantiates the FMU's block the way pythonfmu's own binary does (resources folder on
+sys.path, module named in resources/slavemodule.txt, the most derived non-abstract pythonfmu
+`Fmi2Slave` or servo `ServoBlock` subclass in it, keyword arguments instance_name, resources,
+visible) and mirrors its variables in one contiguous buffer the native side reads and writes directly:
 
 * `values`: array('d') indexed by value reference (Real, Integer and Boolean values);
 * `dirty`: array('I'), [count, vr, ...] of the variables the host set since the last call;
 * `flags`: bytes, one per value reference (type and when it may be set, see below).
+
+Nothing here depends on the FMI version: the FMI 2.0 and FMI 3.0 layers (fmi2_python.c,
+fmi3_python.c) share it.  A servo block's variables are its own version-neutral records
+(`kind`, causality and variability by name); a plain pythonfmu slave's are pythonfmu's.
 
 Every method returns an FMI status (0 ok .. 4 fatal), plus LOG_PENDING when messages wait in
 the slave's log queue (the native side then fetches them with messages()).  An exception is
@@ -32,13 +36,21 @@ REFRESH = 32        # output computed from the inputs: refreshed before a get th
 GET = 64            # has a getter
 
 
-def _fmi2slave_classes(module):
-    """Non-abstract classes of `module` derived from pythonfmu's Fmi2Slave, most derived first."""
+KINDS = {"real": REAL, "integer": INTEGER, "boolean": BOOLEAN, "string": STRING}
+
+
+def _is_base(c):
+    return (c.__name__ == "Fmi2Slave" and c.__module__.startswith("pythonfmu")) or \
+        c.__name__ == "ServoBlock"
+
+
+def _block_classes(module):
+    """Non-abstract classes of `module` derived from pythonfmu's Fmi2Slave or the servo
+    blocks' ServoBlock, most derived first."""
     found = []
     for _, obj in inspect.getmembers(module, inspect.isclass):
         mro = inspect.getmro(obj)
-        if any(c.__name__ == "Fmi2Slave" and c.__module__.startswith("pythonfmu")
-               for c in mro) and not inspect.isabstract(obj):
+        if any(_is_base(c) for c in mro[1:]) and not inspect.isabstract(obj):
             found.append((len(mro), obj))
     return [c for _, c in sorted(found, key=lambda x: -x[0])]
 
@@ -49,10 +61,32 @@ def load_class(resources):
     if resources not in sys.path:
         sys.path.insert(0, resources)
     module = importlib.import_module(module_name)
-    classes = _fmi2slave_classes(module)
+    classes = _block_classes(module)
     if not classes:
-        raise TypeError(f"module '{module_name}' defines no Fmi2Slave subclass")
+        raise TypeError(f"module '{module_name}' defines no Fmi2Slave or ServoBlock subclass")
     return classes[0]
+
+
+def _name(value):
+    """A causality or variability by name (pythonfmu's are enums, a servo block's strings)."""
+    return getattr(value, "name", value)
+
+
+def _kind(var):
+    kind = getattr(var, "kind", None)
+    if kind is not None:
+        return KINDS[kind]
+    from pythonfmu.variables import Boolean, Integer, Real, String
+    kinds = ((Real, REAL), (Integer, INTEGER), (Boolean, BOOLEAN), (String, STRING))
+    return next(k for t, k in kinds if isinstance(var, t))
+
+
+def _error_status(slave):
+    """The error status in the form the slave's log() takes (pythonfmu's enum, or a number)."""
+    if hasattr(slave, "variables"):
+        return ERROR
+    from pythonfmu.enums import Fmi2Status
+    return Fmi2Status.error
 
 
 class Adapter:
@@ -62,9 +96,6 @@ class Adapter:
         cls = load_class(resources)
         self.slave = slave = cls(instance_name=instance_name, resources=resources,
                                  visible=bool(visible))
-        from pythonfmu.enums import Fmi2Causality, Fmi2Variability
-        from pythonfmu.variables import Boolean, Integer, Real, String
-        kinds = ((Real, REAL), (Integer, INTEGER), (Boolean, BOOLEAN), (String, STRING))
         count = max(slave.vars) + 1 if slave.vars else 0
         self.values = array.array("d", bytes(8 * count))
         self.dirty = array.array("I", bytes(4 * (count + 1)))
@@ -76,20 +107,19 @@ class Adapter:
         self._output_getters = []        # (vr, getter) of the outputs
         self._refresh_getters = []       # (vr, getter) of outputs computed from the inputs
         for vr, var in slave.vars.items():
-            kind = next(k for t, k in kinds if isinstance(var, t))
+            kind = _kind(var)
+            causality, variability = _name(var.causality), _name(var.variability)
             self._kind[vr] = kind
             f = kind
-            if var.setter is not None and var.variability != Fmi2Variability.constant:
-                if var.causality in (Fmi2Causality.parameter, Fmi2Causality.input):
+            if var.setter is not None and variability != "constant":
+                if causality in ("parameter", "input"):
                     f |= SET_INIT
-                if var.causality == Fmi2Causality.input or (
-                        var.causality == Fmi2Causality.parameter
-                        and var.variability == Fmi2Variability.tunable):
+                if causality == "input" or (causality == "parameter" and variability == "tunable"):
                     f |= SET_STEP
             if var.getter is not None and kind != STRING:
                 f |= GET
                 self._getters.append((vr, var.getter))
-                if var.causality == Fmi2Causality.output:
+                if causality == "output":
                     self._output_getters.append((vr, var.getter))
                     if on_demand is None or var.name in on_demand:
                         f |= REFRESH
@@ -137,10 +167,9 @@ class Adapter:
     def _failed(self, exc):
         """Log a one-line reason for an exception (unless the slave logged it) -> fmi2Error."""
         if not getattr(exc, "logged", False):
-            from pythonfmu.enums import Fmi2Status
             reason = " ".join(str(exc).split()) or "no message"
             self.slave.log(f"{self.slave.instance_name}: {type(exc).__name__}: {reason}",
-                           Fmi2Status.error)
+                           _error_status(self.slave))
         return ERROR | LOG_PENDING
 
     def messages(self):

@@ -53,16 +53,6 @@ typedef struct {
     double time;                   /* last successful communication point */
 } Instance;
 
-#define STATE_MAGIC 0x46535450u    /* "PTSF" */
-typedef struct {
-    uint32_t magic;
-    PyObject *object;              /* the adapter's state object */
-    int machine;                   /* the instance's FMI state when it was saved */
-    double time;
-    unsigned char *bytes;          /* serialized form, made on first request */
-    size_t size;
-} State;
-
 static const char *state_name(int s)
 {
     switch (s) {
@@ -126,8 +116,6 @@ FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size
     return enter(c, MASK_SetDebugLogging, "fmi2SetDebugLogging") ? fmi2OK : fmi2Error;
 }
 
-static char *copy(const char *s) { return strdup(s ? s : ""); }
-
 /* File system path of a file: URI (file:///p, file:/p, file://localhost/p), %-decoded. */
 static char *uri_to_path(const char *uri)
 {
@@ -169,8 +157,8 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
     (void)logging_on;
     Instance *inst = calloc(1, sizeof *inst);
     if (!inst) return NULL;
-    inst->core.name = copy(name);
-    inst->core.guid = copy(guid);
+    inst->core.name = calls_copy(name);
+    inst->core.guid = calls_copy(guid);
     inst->core.log = host_log;
     inst->core.host = inst;
     inst->logger = cb ? cb->logger : NULL;
@@ -210,33 +198,13 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c)
     if (c) free_instance(c);
 }
 
-/* Call an adapter method without arguments or with a tuple built under the GIL. */
-static int call_simple(Instance *inst, const char *method)
-{
-    Gil gil;
-    gil_take(&gil);
-    int status = core_call(&inst->core, method, NULL, NULL);
-    inst->core.stale = 1;          /* the call may have changed on-demand outputs */
-    gil_give(&gil);
-    return status;
-}
-
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_defined,
                                            fmi2Real tolerance, fmi2Real start,
                                            fmi2Boolean stop_defined, fmi2Real stop)
 {
     Instance *inst = enter(c, MASK_SetupExperiment, "fmi2SetupExperiment");
     if (!inst) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(3);
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyFloat_FromDouble(start));
-    PyObject *s = stop_defined ? PY.f_PyFloat_FromDouble(stop) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 1, s);
-    PyObject *t = tolerance_defined ? PY.f_PyFloat_FromDouble(tolerance) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 2, t);
-    int status = core_call(&inst->core, "setup_experiment", args, NULL);
-    gil_give(&gil);
+    int status = calls_setup(&inst->core, start, stop_defined, stop, tolerance_defined, tolerance);
     if (status < LOG_ERROR) inst->time = start;
     return settle(inst, status, Error);
 }
@@ -245,7 +213,7 @@ FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     Instance *inst = enter(c, MASK_EnterInit, "fmi2EnterInitializationMode");
     if (!inst) return fmi2Error;
-    int status = call_simple(inst, "enter_initialization_mode");
+    int status = calls_simple(&inst->core, "enter_initialization_mode");
     if (status < LOG_ERROR) inst->state = InitializationMode;
     return settle(inst, status, Error);
 }
@@ -254,7 +222,7 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *inst = enter(c, MASK_ExitInit, "fmi2ExitInitializationMode");
     if (!inst) return fmi2Error;
-    int status = call_simple(inst, "exit_initialization_mode");
+    int status = calls_simple(&inst->core, "exit_initialization_mode");
     if (status < LOG_ERROR) inst->state = StepComplete;
     return settle(inst, status, Error);
 }
@@ -263,7 +231,7 @@ FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
 {
     Instance *inst = enter(c, MASK_Terminate, "fmi2Terminate");
     if (!inst) return fmi2Error;
-    int status = call_simple(inst, "terminate");
+    int status = calls_simple(&inst->core, "terminate");
     if (status < LOG_ERROR) inst->state = Terminated;
     return settle(inst, status, Error);
 }
@@ -283,16 +251,11 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
 }
 
 /* ---------------------------------------------------------------- values */
+static const char *TYPE_NAMES[] = {"?", "Real", "Integer", "Boolean", "String"};
+
 static int check_vr(Instance *inst, fmi2ValueReference vr, int type, const char *fn)
 {
-    static const char *types[] = {"?", "Real", "Integer", "Boolean", "String"};
-    if (vr >= inst->core.count || (inst->core.flags[vr] & VAR_TYPE) != type) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError",
-                 "%s: %s: valueReference %u is not a %s variable", inst->core.name, fn,
-                 (unsigned)vr, types[type]);
-        return -1;
-    }
-    return 0;
+    return calls_check(&inst->core, vr, type, TYPE_NAMES[type], fn);
 }
 
 static fmi2Status get_values(fmi2Component c, const fmi2ValueReference vr[], size_t n, int type,
@@ -301,15 +264,8 @@ static fmi2Status get_values(fmi2Component c, const fmi2ValueReference vr[], siz
     Instance *inst = enter(c, MASK_Get, fn);
     if (!inst) return fmi2Error;
     FmuCore *core = &inst->core;
-    if (core->stale) {
-        for (size_t i = 0; i < n; i++) {
-            if (vr[i] < core->count && (core->flags[vr[i]] & VAR_REFRESH)) {
-                int status = core_refresh(core);
-                if (status >= LOG_ERROR) return settle(inst, status, 0);
-                break;
-            }
-        }
-    }
+    int status = calls_before_get(core, vr, n);
+    if (status >= LOG_ERROR) return settle(inst, status, 0);
     for (size_t i = 0; i < n; i++) {
         if (check_vr(inst, vr[i], type, fn)) return fmi2Error;
         double v = core->values[vr[i]];
@@ -327,16 +283,8 @@ static fmi2Status set_values(fmi2Component c, const fmi2ValueReference vr[], siz
     if (!inst) return fmi2Error;
     FmuCore *core = &inst->core;
     int need = inst->state == StepComplete ? VAR_SET_STEP : VAR_SET_INIT;
-    for (size_t i = 0; i < n; i++) {
-        if (check_vr(inst, vr[i], type, fn)) return fmi2Error;
-        if (!(core->flags[vr[i]] & need)) {
-            core_log(core, LOG_ERROR, "logStatusError", "%s: %s: valueReference %u cannot be "
-                     "set in state '%s'%s", core->name, fn, (unsigned)vr[i],
-                     state_name(inst->state), need == VAR_SET_STEP ?
-                     " (only inputs and tunable parameters can)" : " (not an input or parameter)");
-            return fmi2Error;
-        }
-    }
+    if (calls_settable(core, vr, n, type, TYPE_NAMES[type], need, state_name(inst->state), fn))
+        return fmi2Error;
     for (size_t i = 0; i < n; i++) {
         double v;
         if (type == VAR_REAL) v = ((const fmi2Real *)in)[i];
@@ -385,7 +333,7 @@ FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference v
         nkept = n;
         for (size_t i = 0; i < n; i++) {
             const char *s = PY.f_PyUnicode_AsUTF8(PY.f_PyList_GetItem(result, (Py_ssize_t)i));
-            kept[i] = copy(s);
+            kept[i] = calls_copy(s);
             v[i] = kept[i];
         }
         PY.f_PyErr_Clear();
@@ -417,76 +365,21 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
 }
 
 /* ---------------------------------------------------------------- FMU state */
-static State *as_state(Instance *inst, fmi2FMUstate s, const char *fn)
-{
-    State *st = s;
-    if (!st || st->magic != STATE_MAGIC) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: %s: not an FMU state of this FMU",
-                 inst->core.name, fn);
-        return NULL;
-    }
-    return st;
-}
-
-static void drop_state(State *st)
-{
-    if (st->object && runtime_alive()) {
-        Gil gil;
-        gil_take(&gil);
-        PY.f_Py_DecRef(st->object);
-        gil_give(&gil);
-    }
-    st->object = NULL;
-    free(st->bytes);
-    st->bytes = NULL;
-    st->size = 0;
-}
-
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi2GetFMUstate");
     if (!inst || !out) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *obj = NULL;
-    int status = core_call(&inst->core, "get_state", NULL, &obj);
-    gil_give(&gil);
-    if (status >= LOG_ERROR) {
-        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
-        return settle(inst, status, 0);
-    }
-    State *st = *out;
-    if (st && st->magic == STATE_MAGIC) drop_state(st);       /* reuse the host's state */
-    else st = calloc(1, sizeof *st);
-    st->magic = STATE_MAGIC;
-    st->object = obj;
-    st->machine = inst->state;
-    st->time = inst->time;
-    *out = st;
-    return (fmi2Status)status;
+    int status = state_get(&inst->core, inst->state, inst->time, out);
+    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi2Status)status;
 }
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SetFMUstate");
     if (!inst) return fmi2Error;
-    State *st = as_state(inst, s, "fmi2SetFMUstate");
+    FmuState *st = state_of(&inst->core, s, "fmi2SetFMUstate");
     if (!st) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1);
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    FmuCore *core = &inst->core;
-    int status = core_call(core, "set_state", args, NULL);
-    core->stale = 0;
-    gil_give(&gil);
-    if (status < LOG_ERROR) {
-        /* the instance continues from where the state was saved, initialized or not */
-        inst->state = st->machine;
-        inst->time = st->time;
-    }
-    return settle(inst, status, 0);
+    return settle(inst, state_set(&inst->core, st, &inst->state, &inst->time), 0);
 }
 
 FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
@@ -494,69 +387,30 @@ FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
     Instance *inst = enter(c, MASK_State, "fmi2FreeFMUstate");
     if (!inst) return fmi2Error;
     if (!s || !*s) return fmi2OK;
-    State *st = as_state(inst, *s, "fmi2FreeFMUstate");
+    FmuState *st = state_of(&inst->core, *s, "fmi2FreeFMUstate");
     if (!st) return fmi2Error;
-    drop_state(st);
-    st->magic = 0;
-    free(st);
+    state_free(st);
     *s = NULL;
     return fmi2OK;
-}
-
-static int serialize(Instance *inst, State *st)
-{
-    if (st->bytes) return LOG_OK;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1), *blob = NULL;
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    int status = core_call(&inst->core, "serialize", args, &blob);
-    char *data = NULL;
-    Py_ssize_t n = 0;
-    if (status < LOG_ERROR && blob && PY.f_PyBytes_AsStringAndSize(blob, &data, &n) == 0) {
-        st->size = frame_size(inst->core.guid, (size_t)n);
-        st->bytes = malloc(st->size);
-        frame_write(st->bytes, inst->core.guid, (uint32_t)st->machine, st->time,
-                    (const unsigned char *)data, (size_t)n);
-    } else if (status < LOG_ERROR) {
-        PY.f_PyErr_Clear();
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: the state did not serialize to bytes",
-                 inst->core.name);
-        status = LOG_ERROR;
-    }
-    if (blob) PY.f_Py_DecRef(blob);
-    gil_give(&gil);
-    return status;
 }
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SerializedFMUstateSize");
     if (!inst || !size) return fmi2Error;
-    State *st = as_state(inst, s, "fmi2SerializedFMUstateSize");
+    FmuState *st = state_of(&inst->core, s, "fmi2SerializedFMUstateSize");
     if (!st) return fmi2Error;
-    int status = serialize(inst, st);
-    if (status >= LOG_ERROR) return settle(inst, status, 0);
-    *size = st->size;
-    return fmi2OK;
+    return settle(inst, state_size(&inst->core, st, size), 0);
 }
 
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte out[], size_t size)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SerializeFMUstate");
     if (!inst || !out) return fmi2Error;
-    State *st = as_state(inst, s, "fmi2SerializeFMUstate");
+    FmuState *st = state_of(&inst->core, s, "fmi2SerializeFMUstate");
     if (!st) return fmi2Error;
-    int status = serialize(inst, st);
-    if (status >= LOG_ERROR) return settle(inst, status, 0);
-    if (size < st->size) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: fmi2SerializeFMUstate: buffer of "
-                 "%zu bytes, the state needs %zu", inst->core.name, size, st->size);
-        return fmi2Error;
-    }
-    memcpy(out, st->bytes, st->size);
-    return fmi2OK;
+    int status = state_serialize(&inst->core, st, (unsigned char *)out, size, "fmi2SerializeFMUstate");
+    return status == LOG_ERROR ? fmi2Error : settle(inst, status, 0);
 }
 
 FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte in[], size_t size,
@@ -564,36 +418,10 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte i
 {
     Instance *inst = enter(c, MASK_State, "fmi2DeSerializeFMUstate");
     if (!inst || !out) return fmi2Error;
-    const unsigned char *payload;
-    size_t n;
-    uint32_t machine;
-    double time;
-    const char *why = "";
-    if (frame_read((const unsigned char *)in, size, inst->core.guid, &payload, &n, &machine,
-                   &time, &why) ||
-        !(machine & (Instantiated | InitializationMode | StepComplete | StepFailed |
-                     StepCanceled | Terminated))) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: fmi2DeSerializeFMUstate: %s",
-                 inst->core.name, *why ? why : "saved in an unusable state");
-        return fmi2Error;
-    }
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(1), *obj = NULL;
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyBytes_FromStringAndSize((const char *)payload, (Py_ssize_t)n));
-    int status = core_call(&inst->core, "deserialize", args, &obj);
-    gil_give(&gil);
-    if (status >= LOG_ERROR) {
-        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
-        return settle(inst, status, 0);
-    }
-    State *st = calloc(1, sizeof *st);
-    st->magic = STATE_MAGIC;
-    st->object = obj;
-    st->machine = (int)machine;
-    st->time = time;
-    *out = st;
-    return (fmi2Status)status;
+    int status = state_deserialize(&inst->core, (const unsigned char *)in, size,
+                                   Instantiated | InitializationMode | StepComplete | StepFailed |
+                                   StepCanceled | Terminated, out, "fmi2DeSerializeFMUstate");
+    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi2Status)status;
 }
 
 FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],

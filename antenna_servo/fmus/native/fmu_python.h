@@ -3,10 +3,13 @@
  *   python_runtime.c  finds, loads and starts a Python runtime; the GIL per call
  *   fmu_core.c        one Python Adapter per instance (fmi2_adapter.py, embedded), its
  *                     value buffer, messages, and the framed (versioned, checked) state bytes
+ *   fmu_calls.c       the version-neutral operations over the core: life-cycle calls, value
+ *                     reference checks, the FMU state (calls_*, state_*)
  *   fmi2_python.c     the FMI 2.0 co-simulation functions and their state machine
+ *   fmi3_python.c     the FMI 3.0 co-simulation functions and their state machine
  *
- * An FMI 3.0 layer would add fmi3_python.c on the same core (FmuCore, core_*), with its own
- * state machine and types.
+ * Each FMI edition is only signatures, per-function state masks, transitions and types over
+ * the same core.
  *
  * Python's C API is never linked: every function is resolved at run time (PY.f_<name>) from
  * the host's interpreter or from the libpython recorded at build time, so that one binary
@@ -153,6 +156,37 @@ static inline void core_mark(FmuCore *core, uint32_t vr)
     }
     core->stale = 1;
 }
+
+/* ------------------------------------------------------------------ version-neutral calls */
+/* An adapter method without arguments (enter/exit initialization, terminate). */
+HIDDEN int calls_simple(FmuCore *core, const char *method);
+/* setup_experiment(start, stop or None, tolerance or None). */
+HIDDEN int calls_setup(FmuCore *core, double start, int stop_defined, double stop,
+                       int tolerance_defined, double tolerance);
+/* 0 if vr is a variable of `type` (VAR_*); otherwise -1 after logging, naming it. */
+HIDDEN int calls_check(FmuCore *core, uint32_t vr, int type, const char *type_name, const char *fn);
+/* Refresh the on-demand outputs if one of vr[] is one and an input changed; a status. */
+HIDDEN int calls_before_get(FmuCore *core, const uint32_t vr[], size_t n);
+/* 0 if every vr[] is of `type` and has the flag `need` (VAR_SET_INIT or VAR_SET_STEP);
+ * otherwise -1 after logging why (`state` names the instance's FMI state). */
+HIDDEN int calls_settable(FmuCore *core, const uint32_t vr[], size_t n, int type,
+                          const char *type_name, int need, const char *state, const char *fn);
+HIDDEN char *calls_copy(const char *s);
+
+/* FMU states: the adapter's state object with the instance's FMI state and time. */
+typedef struct FmuState FmuState;
+/* The state `s`, if it is one of ours; otherwise NULL after logging. */
+HIDDEN FmuState *state_of(FmuCore *core, void *s, const char *fn);
+/* Save into *io (reused if it is one of ours, else a new state); a status. */
+HIDDEN int state_get(FmuCore *core, int machine, double time, void **io);
+/* Restore; on success *machine and *time are the saved ones. */
+HIDDEN int state_set(FmuCore *core, FmuState *st, int *machine, double *time);
+HIDDEN void state_free(FmuState *st);
+HIDDEN int state_size(FmuCore *core, FmuState *st, size_t *size);
+HIDDEN int state_serialize(FmuCore *core, FmuState *st, unsigned char *out, size_t size, const char *fn);
+/* A new state from serialized bytes saved in one of the `usable` FMI states (a mask). */
+HIDDEN int state_deserialize(FmuCore *core, const unsigned char *in, size_t size, int usable,
+                             void **out, const char *fn);
 
 /* Serialized state: a frame around the adapter's bytes. */
 HIDDEN size_t frame_size(const char *guid, size_t payload);
