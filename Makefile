@@ -10,19 +10,31 @@ PKG := antenna_servo
 # The blocks' sources and build inputs; the controller's gains file is written on purpose by
 # `python -m antenna_servo.validation.controller_design --write`, never by a target here.
 FMU_SOURCES := $(wildcard $(PKG)/fmus/*.py $(PKG)/fmus/*/*.py $(PKG)/fmus/native/*.c \
-                          $(PKG)/fmus/native/*.h $(PKG)/fmus/native/fmi2/*.h) \
+                          $(PKG)/fmus/native/*.h $(PKG)/fmus/native/fmi2/*.h \
+                          $(PKG)/fmus/native/fmi3/*.h) \
                $(PKG)/fmus/controller/controller_gains.json
 # build/fmus/<block>.fmu for every block of fmus/blocks.py (the one list of them) and the variants;
 # the stamp lists what the last build wrote, so a deleted FMU is rebuilt too
 FMUS := build/fmus/.built
 BUILT := $(shell cat $(FMUS) 2>/dev/null)
 MISSING := $(filter-out $(wildcard $(BUILT)),$(BUILT))
+# the FMI 3.0 edition of the same blocks and variants: build/fmus3/<block>.fmu, variants/
+FMUS3 := build/fmus3/.built
+BUILT3 := $(shell cat $(FMUS3) 2>/dev/null)
+MISSING3 := $(filter-out $(wildcard $(BUILT3)),$(BUILT3))
 SSP := build/antenna_servo.ssp
 # the FMUs and the package to hand to others: each FMU carries its Python runtime (--portable)
 PORTABLE := build/portable/fmus/.built
 PORTABLE_SSP := build/portable/antenna_servo.ssp
 
-.PHONY: all venv fmus ssp run test bench validate fuzz clean
+# fmi-sim (the Rust FMI 3.0 host of the tests), built once by cargo into .tools/ (kept by
+# `make clean`); building it needs libclang (.ci/tools.sh installs it)
+FMI_SIM_VERSION := 0.7.0
+FMI_SIM_ROOT := .tools/fmi-sim-$(FMI_SIM_VERSION)
+export FMI_SIM_BIN := $(CURDIR)/$(FMI_SIM_ROOT)/bin/fmi-sim
+CARGO ?= cargo
+
+.PHONY: all venv fmus fmus3 fmi-sim ssp run test bench validate fuzz clean
 
 all: fmus
 
@@ -40,14 +52,27 @@ $(FMUS): $(FMU_SOURCES) $(STAMP) $(if $(MISSING),FORCE)
 	$(PY) -m antenna_servo.fmus.build --out build/fmus
 	ls build/fmus/*.fmu build/fmus/variants/*.fmu > $@
 
+fmus3: $(STAMP) $(FMUS3)
+
+$(FMUS3): $(FMU_SOURCES) $(STAMP) $(if $(MISSING3),FORCE)
+	$(PY) -m antenna_servo.fmus.build --fmi 3 --out build/fmus3
+	ls build/fmus3/*.fmu build/fmus3/variants/*.fmu > $@
+
 FORCE:
+
+fmi-sim: $(FMI_SIM_BIN)
+
+$(FMI_SIM_BIN):
+	.ci/tools.sh
+	$(CARGO) install fmi-sim --version $(FMI_SIM_VERSION) --locked --root $(FMI_SIM_ROOT)
 
 $(PORTABLE): $(FMU_SOURCES) $(STAMP)
 	$(PY) -m antenna_servo.fmus.build --portable --out build/portable/fmus
 	ls build/portable/fmus/*.fmu build/portable/fmus/variants/*.fmu > $@
 
-test: fmus $(SSP) $(PORTABLE_SSP)
+test: fmus fmus3 $(SSP) $(PORTABLE_SSP)
 	.ci/tools.sh
+	$(MAKE) --no-print-directory fmi-sim
 	$(PY) -m pytest -q
 
 clean:

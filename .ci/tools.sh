@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # System tools the tests use beyond Python: gcc (the FMUs' native layer, the C test host),
 # valgrind, Java 17 and Maven (the FMI4j host), bubblewrap (the sandbox without Python in
-# which the portable FMUs run). As root with apt-get, the
+# which the portable FMUs run), libclang (fmi-sim's build: `make fmi-sim`, cargo, binds the FMI
+# headers with bindgen; not needed once it is built). As root with apt-get, the
 # missing ones are installed (Debian packages); otherwise they are named, and the tests that
 # need them fail.
 set -euo pipefail
@@ -11,6 +12,10 @@ command -v valgrind >/dev/null 2>&1 || need+=(valgrind)
 command -v javac >/dev/null 2>&1 || need+=(openjdk-17-jdk-headless)
 command -v mvn >/dev/null 2>&1 || need+=(maven)
 command -v bwrap >/dev/null 2>&1 || need+=(bubblewrap)
+if [ ! -x "${FMI_SIM_BIN:-}" ] && \
+        ! ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1; then
+    need+=(libclang-dev)
+fi
 [ ${#need[@]} -eq 0 ] && exit 0
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     apt-get update -qq >/dev/null

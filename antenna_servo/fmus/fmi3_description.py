@@ -6,6 +6,10 @@ Boolean variables with their units, the UnitDefinitions, ModelStructure with the
 dependencies (by value reference, as FMI 3.0 counts them), the step constraint as an
 Annotation (the same element as the FMI 2.0 VendorAnnotations tool) and DefaultExperiment.
 
+A Float64 variable's unit is its declaredType: one Float64Type per unit, named after it, as
+the Modelica Reference FMUs declare theirs (fmi-sim 0.7.0 reads a unit only there: its
+parser refuses a `unit` attribute on a variable).
+
 FMI 3.0 requires an independent variable: `time` [s] gets the value reference after the
 block's last one (the native layer answers it with the instance's time), so every block
 variable keeps the value reference it has in the FMI 2.0 edition.
@@ -44,8 +48,11 @@ def model_description(block, model_identifier):
         "hasEventMode": "false", "providesIntermediateUpdate": "false",
         "mightReturnEarlyFromDoStep": "false", "canReturnEarlyAfterIntermediateUpdate": "false"})
     units = SubElement(root, "UnitDefinitions")
+    types = Element("TypeDefinitions")
     for name, attrs in block.unit_definitions(extra=("s",)):
         SubElement(SubElement(units, "Unit", name=name), "BaseUnit", attrs)
+        SubElement(types, "Float64Type", name=name, unit=name)
+    root.append(types)
     categories = SubElement(root, "LogCategories")
     for name, text in block.log_categories.items():
         SubElement(categories, "Category", name=name, description=text)
@@ -56,7 +63,7 @@ def model_description(block, model_identifier):
 
     variables = SubElement(root, "ModelVariables")
     SubElement(variables, "Float64", name="time", valueReference=str(time_reference(block)),
-               causality="independent", variability="continuous", unit="s",
+               causality="independent", variability="continuous", declaredType="s",
                description="Simulation time")
     vr_of = {}
     for vr, var in block.variables.items():
@@ -68,7 +75,7 @@ def model_description(block, model_identifier):
         if var.causality != "output":
             attrs["start"] = _number(var.kind, var.getter() if var.start is None else var.start)
         if var.kind == "real":
-            attrs["unit"] = var.unit
+            attrs["declaredType"] = var.unit
         SubElement(variables, TYPES[var.kind], attrs)
 
     structure = SubElement(root, "ModelStructure")
