@@ -69,9 +69,11 @@ def read_csv(path):
 
 def run_fmi_sim(fmi_sim, fmu, inputs, out):
     """fmi-sim's co-simulation of `fmu`, the inputs held at `inputs` from the start (as start
-    values, not an input file: fmi-sim interpolates a file's columns with one rounding more)."""
+    values, not an input file: fmi-sim interpolates a file's columns with one rounding more);
+    `fmi_sim` is its path, or a command list ending in it."""
     starts = [a for name, value in inputs.items() for a in ("--init-values", f"{name}={value!r}")]
-    proc = subprocess.run([fmi_sim, "--model", str(fmu), "-o", str(out), "co-simulation",
+    fmi_sim = [fmi_sim] if isinstance(fmi_sim, str) else list(fmi_sim)
+    proc = subprocess.run([*fmi_sim, "--model", str(fmu), "-o", str(out), "co-simulation",
                            *starts, "--output-interval", repr(H), "-f", repr(STOP)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and out.exists(), f"{fmu}: {proc.stderr[-2000:]}"
@@ -98,3 +100,32 @@ def test_fmi_sim_runs_both_editions_with_fmpys_results(fmi_sim, block, tmp_path)
         assert np.array_equal(run2[name], ref[name].astype(float)), f"{block}.{name}: fmi-sim vs fmpy"
         moved += np.any(run3[name] != run3[name][0]) or run3[name][0] != 0.0
     assert moved, f"{block}: every output stayed at zero, the comparison says nothing"
+
+
+def test_a_portable_fmi3_fmu_runs_in_fmi_sim_where_no_python_exists(fmi_sim, tmp_path):
+    """`build --fmi 3 --portable`: the structure (it loads numpy) carries its runtime in
+    binaries/x86_64-linux/python/; fmi-sim runs it in the sandbox without Python, and its
+    results are the lean FMU's."""
+    from antenna_servo.fmus.blocks import BLOCKS as DECLARED
+    from antenna_servo.fmus.build import ROOT as FMUS_ROOT, build_fmu
+    from sandbox import command
+
+    block = DECLARED["structure"]
+    portable = build_fmu(FMUS_ROOT / block.script, [FMUS_ROOT / m for m in block.modules],
+                         tmp_path / "portable" / "structure.fmu", carry_runtime=True, fmi="3")
+    with zipfile.ZipFile(portable) as z:
+        assert "binaries/x86_64-linux/python/lib/libpython3.11.so.1.0" in z.namelist()
+    inputs = {"motor_rate": INPUTS["motor_rate"], "disturbance_torque": INPUTS["disturbance_torque"]}
+    sandboxed = [*command(), fmi_sim]
+    alone = run_fmi_sim(sandboxed, for_fmi_sim(portable, tmp_path / "p.fmu"), inputs,
+                        tmp_path / "p.csv")
+    lean = run_fmi_sim([fmi_sim], for_fmi_sim(FMU3_DIR / "structure.fmu", tmp_path / "l.fmu"),
+                       inputs, tmp_path / "l.csv")
+    # the sandbox is real: there the lean FMU finds no Python and fmi-sim cannot instantiate it
+    refused = subprocess.run([*sandboxed, "--model", str(tmp_path / "l.fmu"), "co-simulation",
+                              "-f", "0.01"], capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "instantiating" in refused.stderr
+    assert set(alone) == set(lean)
+    for name in lean:
+        assert np.array_equal(alone[name], lean[name]), name
+    assert np.any(lean["encoder_angle"] != 0.0)
