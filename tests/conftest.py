@@ -6,6 +6,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = ROOT / "build" / "fmus"
+FMU3_DIR = ROOT / "build" / "fmus3"
 for sub in ("common", "controller", "amplifier", "hydraulics", "structure"):
     sys.path.insert(0, str(ROOT / "antenna_servo" / "fmus" / sub))
 sys.path.insert(0, str(ROOT))
@@ -18,12 +19,22 @@ from antenna_servo.fmus.blocks import NAMES  # noqa: E402
 BLOCKS = NAMES
 
 
+def _built(folder, target):
+    missing = [b for b in BLOCKS if not (folder / f"{b}.fmu").exists()]
+    if missing:
+        pytest.fail(f"FMUs not built: {missing}; run `make {target}`")
+    return {b: folder / f"{b}.fmu" for b in BLOCKS}
+
+
 @pytest.fixture(scope="session")
 def fmu_paths():
-    missing = [b for b in BLOCKS if not (FMU_DIR / f"{b}.fmu").exists()]
-    if missing:
-        pytest.fail(f"FMUs not built: {missing}; run `make fmus`")
-    return {b: FMU_DIR / f"{b}.fmu" for b in BLOCKS}
+    return _built(FMU_DIR, "fmus")
+
+
+@pytest.fixture(scope="session")
+def fmu3_paths():
+    """The FMI 3.0 edition of the blocks (build/fmus3/)."""
+    return _built(FMU3_DIR, "fmus3")
 
 
 @pytest.fixture

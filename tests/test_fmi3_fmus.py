@@ -15,22 +15,12 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from conftest import BLOCKS, FMU_DIR
-
-FMU3_DIR = FMU_DIR.parent / "fmus3"
+from conftest import BLOCKS
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 # amplitude of each input's test signal (in its unit), so every block moves
 AMPLITUDE = {"encoder_counts": 3.0, "position_command": 2e-5, "rate_command": 0.2,
              "rate_command_voltage": 2.0, "motor_rate": 5.0, "valve_current": 2.0,
              "flow": 30.0, "load_torque": 10.0, "disturbance_torque": 1e4}
-
-
-@pytest.fixture(scope="module")
-def fmu3_paths():
-    missing = [b for b in BLOCKS if not (FMU3_DIR / f"{b}.fmu").exists()]
-    if missing:
-        pytest.fail(f"FMI 3.0 FMUs not built: {missing}; run `make fmus3`")
-    return {b: FMU3_DIR / f"{b}.fmu" for b in BLOCKS}
 
 
 def signals(md, stop, h):
@@ -51,13 +41,18 @@ def test_fmpy_validate_finds_no_problems(fmu3_paths, block):
     assert read_model_description(str(fmu3_paths[block])).fmiVersion == "3.0"
 
 
+def unit(variable):
+    """A variable's unit: its own, or its declared type's (how the FMI 3.0 edition gives it)."""
+    return variable.unit or (variable.declaredType.unit if variable.declaredType else None)
+
+
 @pytest.mark.parametrize("block", BLOCKS)
 def test_same_interface_as_the_fmi2_edition(fmu_paths, fmu3_paths, block):
     md2 = read_model_description(str(fmu_paths[block]))
     md3 = read_model_description(str(fmu3_paths[block]))
     vars3 = {v.name: v for v in md3.modelVariables}
     time = vars3.pop("time")
-    assert time.causality == "independent" and time.unit == "s"
+    assert time.causality == "independent" and unit(time) == "s"
     assert time.valueReference == len(md2.modelVariables)    # after the block's own
     assert set(vars3) == {v.name for v in md2.modelVariables}
     units = {u.name for u in md3.unitDefinitions}
@@ -68,9 +63,9 @@ def test_same_interface_as_the_fmi2_edition(fmu_paths, fmu3_paths, block):
         assert v3.variability == v2.variability, v2.name
         if v2.start is not None:      # pythonfmu writes 16 digits, the FMI 3.0 writer repr()
             assert float(v3.start) == pytest.approx(float(v2.start), rel=1e-15), v2.name
-        assert v3.unit == v2.unit, v2.name
+        assert unit(v3) == v2.unit, v2.name
         if v3.type == "Float64":
-            assert v3.unit in units, f"{block}.{v2.name}: unit {v3.unit} not defined"
+            assert unit(v3) in units, f"{block}.{v2.name}: unit {unit(v3)} not defined"
     deps2 = {u.variable.name: [d.name for d in u.dependencies] for u in md2.outputs}
     deps3 = {u.variable.name: [d.name for d in u.dependencies] for u in md3.outputs}
     assert deps3 == deps2 and deps3

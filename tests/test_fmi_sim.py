@@ -21,9 +21,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from conftest import BLOCKS, FMU_DIR, ROOT
-
-FMU3_DIR = FMU_DIR.parent / "fmus3"
+from conftest import BLOCKS, ROOT
 H, STOP = 1e-3, 0.2
 # a constant value on each input (in its unit), so that every block moves from rest
 INPUTS = {"encoder_counts": 3.0, "position_command": 2e-5, "rate_command": 0.2,
@@ -81,10 +79,9 @@ def run_fmi_sim(fmi_sim, fmu, inputs, out):
 
 
 @pytest.mark.parametrize("block", BLOCKS)
-def test_fmi_sim_runs_both_editions_with_fmpys_results(fmi_sim, block, tmp_path):
-    fmu2, fmu3 = FMU_DIR / f"{block}.fmu", FMU3_DIR / f"{block}.fmu"
-    if not fmu3.exists():
-        pytest.fail(f"{fmu3} not built; run `make fmus3`")
+def test_fmi_sim_runs_both_editions_with_fmpys_results(fmi_sim, fmu_paths, fmu3_paths, block,
+                                                       tmp_path):
+    fmu2, fmu3 = fmu_paths[block], fmu3_paths[block]
     md = read_model_description(str(fmu2))
     inputs = {v.name: INPUTS[v.name] for v in md.modelVariables if v.causality == "input"}
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
@@ -102,7 +99,7 @@ def test_fmi_sim_runs_both_editions_with_fmpys_results(fmi_sim, block, tmp_path)
     assert moved, f"{block}: every output stayed at zero, the comparison says nothing"
 
 
-def test_a_portable_fmi3_fmu_runs_in_fmi_sim_where_no_python_exists(fmi_sim, tmp_path):
+def test_a_portable_fmi3_fmu_runs_in_fmi_sim_where_no_python_exists(fmi_sim, fmu3_paths, tmp_path):
     """`build --fmi 3 --portable`: the structure (it loads numpy) carries its runtime in
     binaries/x86_64-linux/python/; fmi-sim runs it in the sandbox without Python, and its
     results are the lean FMU's."""
@@ -119,7 +116,7 @@ def test_a_portable_fmi3_fmu_runs_in_fmi_sim_where_no_python_exists(fmi_sim, tmp
     sandboxed = [*command(), fmi_sim]
     alone = run_fmi_sim(sandboxed, for_fmi_sim(portable, tmp_path / "p.fmu"), inputs,
                         tmp_path / "p.csv")
-    lean = run_fmi_sim([fmi_sim], for_fmi_sim(FMU3_DIR / "structure.fmu", tmp_path / "l.fmu"),
+    lean = run_fmi_sim([fmi_sim], for_fmi_sim(fmu3_paths["structure"], tmp_path / "l.fmu"),
                        inputs, tmp_path / "l.csv")
     # the sandbox is real: there the lean FMU finds no Python and fmi-sim cannot instantiate it
     refused = subprocess.run([*sandboxed, "--model", str(tmp_path / "l.fmu"), "co-simulation",

@@ -82,6 +82,14 @@ def stage(prefix, script, modules, stage_dir, fmi="2"):
     return stage_dir / (f"{prefix}.py" if fmi == "3" else script.name), extras
 
 
+def forget_modules(folder):
+    """Drop the modules named like the sources in `folder` (a staging folder) from sys.modules:
+    a build imports its own staged copies, not those of an FMU the process loaded before (or of
+    the other edition), and leaves none behind."""
+    for path in Path(folder).rglob("*.py"):
+        sys.modules.pop(path.stem, None)
+
+
 def normalize_zip(path, native=None, extra=None):
     """Rewrite an archive with sorted entries and a fixed timestamp; with `native` (library
     path, runtime file text) its binaries are replaced by our own native layer; `extra`
@@ -134,6 +142,7 @@ def build_fmu(script, modules, out_file, prefix=None, binary="native", carry_run
     out_file.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu_{prefix}_") as tmp:
         staged, extras = stage(prefix, script, modules, Path(tmp) / prefix, fmi)
+        forget_modules(tmp)
         if fmi == "3":
             library, runtime = native_binary("3")
             fmi3_package.package(staged, extras, out_file, library, runtime)
@@ -142,7 +151,7 @@ def build_fmu(script, modules, out_file, prefix=None, binary="native", carry_run
                                  needsExecutionTool="false", canGetAndSetFMUstate="true",
                                  canSerializeFMUstate="true")
         sys.path[:] = [p for p in sys.path if not p.startswith(tmp)]
-        fmi3_package.forget_modules(tmp)
+        forget_modules(tmp)
     if fmi == "2":
         normalize_zip(out_file, native_binary() if binary == "native" else None)
     if carry_runtime:

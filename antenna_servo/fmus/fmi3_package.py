@@ -5,8 +5,9 @@
     binaries/x86_64-linux/python.cfg     the Python runtime it starts (as in the FMI 2.0 edition)
     resources/                           the staged sources, slavemodule.txt, the data files
 
-The block is instantiated once here, from the staged files, to read its declarations; the
-native adapter finds it at run time the same way (resources/slavemodule.txt).
+The block is instantiated once here, from the staged files (the build has dropped any module
+of the same names from sys.modules), to read its declarations; the native adapter finds it at
+run time the same way (resources/slavemodule.txt).
 """
 import sys
 from pathlib import Path
@@ -16,15 +17,6 @@ from antenna_servo.fmus.fmi3_description import model_description
 from antenna_servo.fmus.native.fmi2_adapter import load_class
 
 PLATFORM = "binaries/x86_64-linux"
-
-
-def forget_modules(folder):
-    """Drop the modules imported from `folder` (a staging folder) from sys.modules, so that
-    the next build of the same block (the other edition) imports its own staged copies."""
-    folder = str(folder)
-    for name, module in list(sys.modules.items()):
-        if (getattr(module, "__file__", None) or "").startswith(folder):
-            del sys.modules[name]
 
 
 def describe(staged):
@@ -37,7 +29,6 @@ def describe(staged):
         return block.modelName, model_description(block, block.modelName)
     finally:
         sys.path[:] = [p for p in sys.path if p != resources]
-        forget_modules(resources)
 
 
 def package(staged, extras, out_file, library, runtime):

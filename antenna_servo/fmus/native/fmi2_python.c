@@ -88,20 +88,13 @@ static void host_log(void *host, int status, const char *category, const char *m
 static Instance *enter(fmi2Component c, int mask, const char *fn)
 {
     Instance *inst = c;
-    if (!inst) return NULL;
-    if (!(inst->state & mask)) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError",
-                 "%s: %s is not allowed in state '%s'", inst->core.name, fn, state_name(inst->state));
-        return NULL;
-    }
-    return inst;
+    return inst && !calls_enter(&inst->core, inst->state, mask, state_name(inst->state), fn)
+        ? inst : NULL;
 }
 
 static fmi2Status settle(Instance *inst, int status, int on_error)
 {
-    if (status == LOG_FATAL) inst->state = Fatal;
-    else if (status == LOG_ERROR && on_error) inst->state = on_error;
-    return (fmi2Status)status;
+    return (fmi2Status)calls_settle(&inst->state, status, on_error, Fatal);
 }
 
 /* ---------------------------------------------------------------- common functions */
@@ -143,10 +136,7 @@ static char *uri_to_path(const char *uri)
 
 static void free_instance(Instance *inst)
 {
-    core_destroy(&inst->core);
-    free(inst->core.name);
-    free(inst->core.guid);
-    free(inst->core.resources);
+    calls_free(&inst->core);
     free(inst);
 }
 
@@ -180,13 +170,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
         free_instance(inst);
         return NULL;
     }
-    char why[1200];
-    if (runtime_start(why, sizeof why)) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: %s", inst->core.name, why);
-        free_instance(inst);
-        return NULL;
-    }
-    if (core_create(&inst->core, visible) != LOG_OK) {
+    if (calls_start(&inst->core, visible)) {
         free_instance(inst);
         return NULL;
     }
@@ -240,8 +224,7 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
 {
     Instance *inst = enter(c, MASK_Reset, "fmi2Reset");
     if (!inst) return fmi2Error;
-    core_destroy(&inst->core);
-    if (core_create(&inst->core, inst->visible) != LOG_OK) {
+    if (calls_reset(&inst->core, inst->visible) != LOG_OK) {
         inst->state = Error;
         return fmi2Error;
     }
@@ -263,17 +246,8 @@ static fmi2Status get_values(fmi2Component c, const fmi2ValueReference vr[], siz
 {
     Instance *inst = enter(c, MASK_Get, fn);
     if (!inst) return fmi2Error;
-    FmuCore *core = &inst->core;
-    int status = calls_before_get(core, vr, n);
-    if (status >= LOG_ERROR) return settle(inst, status, 0);
-    for (size_t i = 0; i < n; i++) {
-        if (check_vr(inst, vr[i], type, fn)) return fmi2Error;
-        double v = core->values[vr[i]];
-        if (type == VAR_REAL) ((fmi2Real *)out)[i] = v;
-        else if (type == VAR_INTEGER) ((fmi2Integer *)out)[i] = (fmi2Integer)v;
-        else ((fmi2Boolean *)out)[i] = v != 0.0 ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
+    return settle(inst, calls_get(&inst->core, vr, n, type, TYPE_NAMES[type], fn, out,
+                                  sizeof(fmi2Boolean), UINT32_MAX, 0.0), 0);
 }
 
 static fmi2Status set_values(fmi2Component c, const fmi2ValueReference vr[], size_t n, int type,
@@ -281,19 +255,9 @@ static fmi2Status set_values(fmi2Component c, const fmi2ValueReference vr[], siz
 {
     Instance *inst = enter(c, MASK_Set, fn);
     if (!inst) return fmi2Error;
-    FmuCore *core = &inst->core;
     int need = inst->state == StepComplete ? VAR_SET_STEP : VAR_SET_INIT;
-    if (calls_settable(core, vr, n, type, TYPE_NAMES[type], need, state_name(inst->state), fn))
-        return fmi2Error;
-    for (size_t i = 0; i < n; i++) {
-        double v;
-        if (type == VAR_REAL) v = ((const fmi2Real *)in)[i];
-        else if (type == VAR_INTEGER) v = ((const fmi2Integer *)in)[i];
-        else v = ((const fmi2Boolean *)in)[i] ? 1.0 : 0.0;
-        core->values[vr[i]] = v;
-        core_mark(core, vr[i]);
-    }
-    return fmi2OK;
+    return settle(inst, calls_set(&inst->core, vr, n, type, TYPE_NAMES[type], need,
+                                  state_name(inst->state), fn, in, sizeof(fmi2Boolean)), 0);
 }
 
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
@@ -368,60 +332,44 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi2GetFMUstate");
-    if (!inst || !out) return fmi2Error;
-    int status = state_get(&inst->core, inst->state, inst->time, out);
-    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi2Status)status;
+    return inst ? settle(inst, state_get(&inst->core, inst->state, inst->time, out,
+                                         "fmi2GetFMUstate"), 0) : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SetFMUstate");
-    if (!inst) return fmi2Error;
-    FmuState *st = state_of(&inst->core, s, "fmi2SetFMUstate");
-    if (!st) return fmi2Error;
-    return settle(inst, state_set(&inst->core, st, &inst->state, &inst->time), 0);
+    return inst ? settle(inst, state_set(&inst->core, s, &inst->state, &inst->time,
+                                         "fmi2SetFMUstate"), 0) : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
 {
     Instance *inst = enter(c, MASK_State, "fmi2FreeFMUstate");
-    if (!inst) return fmi2Error;
-    if (!s || !*s) return fmi2OK;
-    FmuState *st = state_of(&inst->core, *s, "fmi2FreeFMUstate");
-    if (!st) return fmi2Error;
-    state_free(st);
-    *s = NULL;
-    return fmi2OK;
+    return inst ? (fmi2Status)state_free(&inst->core, s, "fmi2FreeFMUstate") : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SerializedFMUstateSize");
-    if (!inst || !size) return fmi2Error;
-    FmuState *st = state_of(&inst->core, s, "fmi2SerializedFMUstateSize");
-    if (!st) return fmi2Error;
-    return settle(inst, state_size(&inst->core, st, size), 0);
+    return inst ? settle(inst, state_size(&inst->core, s, size, "fmi2SerializedFMUstateSize"), 0)
+                : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte out[], size_t size)
 {
     Instance *inst = enter(c, MASK_State, "fmi2SerializeFMUstate");
-    if (!inst || !out) return fmi2Error;
-    FmuState *st = state_of(&inst->core, s, "fmi2SerializeFMUstate");
-    if (!st) return fmi2Error;
-    int status = state_serialize(&inst->core, st, (unsigned char *)out, size, "fmi2SerializeFMUstate");
-    return status == LOG_ERROR ? fmi2Error : settle(inst, status, 0);
+    return inst ? settle(inst, state_serialize(&inst->core, s, (unsigned char *)out, size,
+                                               "fmi2SerializeFMUstate"), 0) : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte in[], size_t size,
                                                fmi2FMUstate *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi2DeSerializeFMUstate");
-    if (!inst || !out) return fmi2Error;
-    int status = state_deserialize(&inst->core, (const unsigned char *)in, size,
-                                   Instantiated | InitializationMode | StepComplete | StepFailed |
-                                   StepCanceled | Terminated, out, "fmi2DeSerializeFMUstate");
-    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi2Status)status;
+    return inst ? settle(inst, state_deserialize(&inst->core, (const unsigned char *)in, size,
+                                                 ANY_INSTANCE & ~Error, out,
+                                                 "fmi2DeSerializeFMUstate"), 0) : fmi2Error;
 }
 
 FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],

@@ -70,13 +70,8 @@ static void host_log(void *host, int status, const char *category, const char *m
 static Instance *enter(fmi3Instance c, int mask, const char *fn)
 {
     Instance *inst = c;
-    if (!inst) return NULL;
-    if (!(inst->state & mask)) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError",
-                 "%s: %s is not allowed in state '%s'", inst->core.name, fn, state_name(inst->state));
-        return NULL;
-    }
-    return inst;
+    return inst && !calls_enter(&inst->core, inst->state, mask, state_name(inst->state), fn)
+        ? inst : NULL;
 }
 
 /* 0 if the array arguments are usable (n values for n references, no NULL); else log. */
@@ -98,9 +93,7 @@ static int arrays(Instance *inst, const void *vr, size_t nvr, const void *values
 
 static fmi3Status settle(Instance *inst, int status, int on_error)
 {
-    if (status == LOG_FATAL) inst->state = Fatal;
-    else if (status == LOG_ERROR && on_error) inst->state = on_error;
-    return (fmi3Status)status;
+    return (fmi3Status)calls_settle(&inst->state, status, on_error, Fatal);
 }
 
 static fmi3Status refuse(fmi3Instance c, const char *fn, const char *why)
@@ -123,10 +116,7 @@ FMI3_Export fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_
 
 static void free_instance(Instance *inst)
 {
-    core_destroy(&inst->core);
-    free(inst->core.name);
-    free(inst->core.guid);
-    free(inst->core.resources);
+    calls_free(&inst->core);
     free(inst);
 }
 
@@ -160,13 +150,7 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(
         free_instance(inst);
         return NULL;
     }
-    char why[1200];
-    if (runtime_start(why, sizeof why)) {
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: %s", inst->core.name, why);
-        free_instance(inst);
-        return NULL;
-    }
-    if (core_create(&inst->core, visible) != LOG_OK) {
+    if (calls_start(&inst->core, visible)) {
         free_instance(inst);
         return NULL;
     }
@@ -251,8 +235,7 @@ FMI3_Export fmi3Status fmi3Reset(fmi3Instance c)
 {
     Instance *inst = enter(c, MASK_Reset, "fmi3Reset");
     if (!inst) return fmi3Error;
-    core_destroy(&inst->core);
-    if (core_create(&inst->core, inst->visible) != LOG_OK) {
+    if (calls_reset(&inst->core, inst->visible) != LOG_OK) {
         inst->state = Error;
         return fmi3Error;
     }
@@ -269,21 +252,9 @@ static fmi3Status get_values(fmi3Instance c, const fmi3ValueReference vr[], size
 {
     Instance *inst = enter(c, MASK_Get, fn);
     if (!inst || arrays(inst, vr, n, out, nvalues, fn)) return fmi3Error;
-    FmuCore *core = &inst->core;
-    int status = calls_before_get(core, vr, n);
-    if (status >= LOG_ERROR) return settle(inst, status, 0);
-    for (size_t i = 0; i < n; i++) {
-        if (type == VAR_REAL && vr[i] == core->count) {        /* the independent variable */
-            ((fmi3Float64 *)out)[i] = inst->time;
-            continue;
-        }
-        if (calls_check(core, vr[i], type, TYPE_NAMES[type], fn)) return fmi3Error;
-        double v = core->values[vr[i]];
-        if (type == VAR_REAL) ((fmi3Float64 *)out)[i] = v;
-        else if (type == VAR_INTEGER) ((fmi3Int32 *)out)[i] = (fmi3Int32)v;
-        else ((fmi3Boolean *)out)[i] = v != 0.0;
-    }
-    return fmi3OK;
+    /* `time`, the independent variable, is the value reference after the block's last */
+    return settle(inst, calls_get(&inst->core, vr, n, type, TYPE_NAMES[type], fn, out,
+                                  sizeof(fmi3Boolean), (uint32_t)inst->core.count, inst->time), 0);
 }
 
 static fmi3Status set_values(fmi3Instance c, const fmi3ValueReference vr[], size_t n, int type,
@@ -291,19 +262,9 @@ static fmi3Status set_values(fmi3Instance c, const fmi3ValueReference vr[], size
 {
     Instance *inst = enter(c, MASK_Set, fn);
     if (!inst || arrays(inst, vr, n, in, nvalues, fn)) return fmi3Error;
-    FmuCore *core = &inst->core;
     int need = inst->state == StepMode ? VAR_SET_STEP : VAR_SET_INIT;
-    if (calls_settable(core, vr, n, type, TYPE_NAMES[type], need, state_name(inst->state), fn))
-        return fmi3Error;
-    for (size_t i = 0; i < n; i++) {
-        double v;
-        if (type == VAR_REAL) v = ((const fmi3Float64 *)in)[i];
-        else if (type == VAR_INTEGER) v = ((const fmi3Int32 *)in)[i];
-        else v = ((const fmi3Boolean *)in)[i] ? 1.0 : 0.0;
-        core->values[vr[i]] = v;
-        core_mark(core, vr[i]);
-    }
-    return fmi3OK;
+    return settle(inst, calls_set(&inst->core, vr, n, type, TYPE_NAMES[type], need,
+                                  state_name(inst->state), fn, in, sizeof(fmi3Boolean)), 0);
 }
 
 FMI3_Export fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
@@ -391,64 +352,44 @@ FMI3_Export fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueRefe
 FMI3_Export fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi3GetFMUState");
-    if (!inst) return fmi3Error;
-    if (!out) return refuse(c, "fmi3GetFMUState", "NULL argument");
-    int status = state_get(&inst->core, inst->state, inst->time, out);
-    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi3Status)status;
+    return inst ? settle(inst, state_get(&inst->core, inst->state, inst->time, out,
+                                         "fmi3GetFMUState"), 0) : fmi3Error;
 }
 
 FMI3_Export fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState s)
 {
     Instance *inst = enter(c, MASK_State, "fmi3SetFMUState");
-    if (!inst) return fmi3Error;
-    FmuState *st = state_of(&inst->core, s, "fmi3SetFMUState");
-    if (!st) return fmi3Error;
-    return settle(inst, state_set(&inst->core, st, &inst->state, &inst->time), 0);
+    return inst ? settle(inst, state_set(&inst->core, s, &inst->state, &inst->time,
+                                         "fmi3SetFMUState"), 0) : fmi3Error;
 }
 
 FMI3_Export fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *s)
 {
     Instance *inst = enter(c, MASK_State, "fmi3FreeFMUState");
-    if (!inst) return fmi3Error;
-    if (!s || !*s) return fmi3OK;
-    FmuState *st = state_of(&inst->core, *s, "fmi3FreeFMUState");
-    if (!st) return fmi3Error;
-    state_free(st);
-    *s = NULL;
-    return fmi3OK;
+    return inst ? (fmi3Status)state_free(&inst->core, s, "fmi3FreeFMUState") : fmi3Error;
 }
 
 FMI3_Export fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState s, size_t *size)
 {
     Instance *inst = enter(c, MASK_State, "fmi3SerializedFMUStateSize");
-    if (!inst) return fmi3Error;
-    if (!size) return refuse(c, "fmi3SerializedFMUStateSize", "NULL argument");
-    FmuState *st = state_of(&inst->core, s, "fmi3SerializedFMUStateSize");
-    if (!st) return fmi3Error;
-    return settle(inst, state_size(&inst->core, st, size), 0);
+    return inst ? settle(inst, state_size(&inst->core, s, size, "fmi3SerializedFMUStateSize"), 0)
+                : fmi3Error;
 }
 
 FMI3_Export fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState s, fmi3Byte out[],
                                              size_t size)
 {
     Instance *inst = enter(c, MASK_State, "fmi3SerializeFMUState");
-    if (!inst) return fmi3Error;
-    if (!out) return refuse(c, "fmi3SerializeFMUState", "NULL argument");
-    FmuState *st = state_of(&inst->core, s, "fmi3SerializeFMUState");
-    if (!st) return fmi3Error;
-    int status = state_serialize(&inst->core, st, out, size, "fmi3SerializeFMUState");
-    return status == LOG_ERROR ? fmi3Error : settle(inst, status, 0);
+    return inst ? settle(inst, state_serialize(&inst->core, s, out, size,
+                                               "fmi3SerializeFMUState"), 0) : fmi3Error;
 }
 
 FMI3_Export fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte in[], size_t size,
                                                fmi3FMUState *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi3DeserializeFMUState");
-    if (!inst) return fmi3Error;
-    if (!out) return refuse(c, "fmi3DeserializeFMUState", "NULL argument");
-    int status = state_deserialize(&inst->core, in, size, ANY_INSTANCE & ~Error, out,
-                                   "fmi3DeserializeFMUState");
-    return status >= LOG_ERROR ? settle(inst, status, 0) : (fmi3Status)status;
+    return inst ? settle(inst, state_deserialize(&inst->core, in, size, ANY_INSTANCE & ~Error,
+                                                 out, "fmi3DeserializeFMUState"), 0) : fmi3Error;
 }
 
 /* ---------------------------------------------------------------- not provided */

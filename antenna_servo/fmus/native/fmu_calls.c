@@ -7,6 +7,46 @@
 #include <stdlib.h>
 #include <string.h>
 
+int calls_enter(FmuCore *core, int state, int mask, const char *state_name, const char *fn)
+{
+    if (state & mask) return 0;
+    core_log(core, LOG_ERROR, "logStatusError", "%s: %s is not allowed in state '%s'",
+             core->name, fn, state_name);
+    return -1;
+}
+
+int calls_settle(int *state, int status, int on_error, int fatal)
+{
+    if (status == LOG_FATAL) *state = fatal;
+    else if (status == LOG_ERROR && on_error) *state = on_error;
+    return status;
+}
+
+int calls_start(FmuCore *core, int visible)
+{
+    char why[1200];
+    if (runtime_start(why, sizeof why)) {
+        core_log(core, LOG_ERROR, "logStatusError", "%s: %s", core->name, why);
+        return -1;
+    }
+    return core_create(core, visible) == LOG_OK ? 0 : -1;
+}
+
+void calls_free(FmuCore *core)
+{
+    core_destroy(core);
+    free(core->name);
+    free(core->guid);
+    free(core->resources);
+    core->name = core->guid = core->resources = NULL;
+}
+
+int calls_reset(FmuCore *core, int visible)
+{
+    core_destroy(core);
+    return core_create(core, visible) == LOG_OK ? LOG_OK : LOG_ERROR;
+}
+
 int calls_simple(FmuCore *core, const char *method)
 {
     Gil gil;
@@ -45,7 +85,7 @@ int calls_check(FmuCore *core, uint32_t vr, int type, const char *type_name, con
     return 0;
 }
 
-int calls_before_get(FmuCore *core, const uint32_t vr[], size_t n)
+static int before_get(FmuCore *core, const uint32_t vr[], size_t n)
 {
     if (!core->stale) return LOG_OK;
     for (size_t i = 0; i < n; i++)
@@ -53,34 +93,63 @@ int calls_before_get(FmuCore *core, const uint32_t vr[], size_t n)
     return LOG_OK;
 }
 
-int calls_settable(FmuCore *core, const uint32_t vr[], size_t n, int type, const char *type_name,
-                   int need, const char *state, const char *fn)
+int calls_get(FmuCore *core, const uint32_t vr[], size_t n, int type, const char *type_name,
+              const char *fn, void *out, size_t boolean_size, uint32_t time_vr, double time)
+{
+    int status = before_get(core, vr, n);
+    if (status >= LOG_ERROR) return status;
+    for (size_t i = 0; i < n; i++) {
+        if (type == VAR_REAL && vr[i] == time_vr) {        /* the independent variable */
+            ((double *)out)[i] = time;
+            continue;
+        }
+        if (calls_check(core, vr[i], type, type_name, fn)) return LOG_ERROR;
+        double v = core->values[vr[i]];
+        if (type == VAR_REAL) ((double *)out)[i] = v;
+        else if (type == VAR_INTEGER) ((int32_t *)out)[i] = (int32_t)v;
+        else if (boolean_size == 1) ((unsigned char *)out)[i] = v != 0.0;
+        else ((int *)out)[i] = v != 0.0;
+    }
+    return LOG_OK;
+}
+
+int calls_set(FmuCore *core, const uint32_t vr[], size_t n, int type, const char *type_name,
+              int need, const char *state, const char *fn, const void *in, size_t boolean_size)
 {
     for (size_t i = 0; i < n; i++) {
-        if (calls_check(core, vr[i], type, type_name, fn)) return -1;
+        if (calls_check(core, vr[i], type, type_name, fn)) return LOG_ERROR;
         if (!(core->flags[vr[i]] & need)) {
             core_log(core, LOG_ERROR, "logStatusError", "%s: %s: valueReference %u cannot be "
                      "set in state '%s'%s", core->name, fn, (unsigned)vr[i], state,
                      need == VAR_SET_STEP ? " (only inputs and tunable parameters can)" :
                      " (not an input or parameter)");
-            return -1;
+            return LOG_ERROR;
         }
     }
-    return 0;
+    for (size_t i = 0; i < n; i++) {
+        double v;
+        if (type == VAR_REAL) v = ((const double *)in)[i];
+        else if (type == VAR_INTEGER) v = ((const int32_t *)in)[i];
+        else if (boolean_size == 1) v = ((const unsigned char *)in)[i] ? 1.0 : 0.0;
+        else v = ((const int *)in)[i] ? 1.0 : 0.0;
+        core->values[vr[i]] = v;
+        core_mark(core, vr[i]);
+    }
+    return LOG_OK;
 }
 
 /* ---------------------------------------------------------------- FMU state */
 #define STATE_MAGIC 0x46535450u    /* "PTSF" */
-struct FmuState {
+typedef struct FmuState {
     uint32_t magic;
     PyObject *object;              /* the adapter's state object */
     int machine;                   /* the instance's FMI state when it was saved */
     double time;
     unsigned char *bytes;          /* serialized form, made on first request */
     size_t size;
-};
+} FmuState;
 
-FmuState *state_of(FmuCore *core, void *s, const char *fn)
+static FmuState *state_of(FmuCore *core, void *s, const char *fn)
 {
     FmuState *st = s;
     if (!st || st->magic != STATE_MAGIC) {
@@ -116,8 +185,15 @@ static FmuState *new_state(PyObject *obj, int machine, double time, FmuState *re
     return st;
 }
 
-int state_get(FmuCore *core, int machine, double time, void **io)
+static int null_argument(FmuCore *core, const char *fn)
 {
+    core_log(core, LOG_ERROR, "logStatusError", "%s: %s: NULL argument", core->name, fn);
+    return LOG_ERROR;
+}
+
+int state_get(FmuCore *core, int machine, double time, void **io, const char *fn)
+{
+    if (!io) return null_argument(core, fn);
     Gil gil;
     gil_take(&gil);
     PyObject *obj = NULL;
@@ -128,8 +204,10 @@ int state_get(FmuCore *core, int machine, double time, void **io)
     return status;
 }
 
-int state_set(FmuCore *core, FmuState *st, int *machine, double *time)
+int state_set(FmuCore *core, void *s, int *machine, double *time, const char *fn)
 {
+    FmuState *st = state_of(core, s, fn);
+    if (!st) return LOG_ERROR;
     Gil gil;
     gil_take(&gil);
     PY.f_Py_IncRef(st->object);
@@ -146,11 +224,16 @@ int state_set(FmuCore *core, FmuState *st, int *machine, double *time)
     return status;
 }
 
-void state_free(FmuState *st)
+int state_free(FmuCore *core, void **s, const char *fn)
 {
+    if (!s || !*s) return LOG_OK;
+    FmuState *st = state_of(core, *s, fn);
+    if (!st) return LOG_ERROR;
     drop_state(st);
     st->magic = 0;
     free(st);
+    *s = NULL;
+    return LOG_OK;
 }
 
 static int serialize(FmuCore *core, FmuState *st)
@@ -180,15 +263,21 @@ static int serialize(FmuCore *core, FmuState *st)
     return status;
 }
 
-int state_size(FmuCore *core, FmuState *st, size_t *size)
+int state_size(FmuCore *core, void *s, size_t *size, const char *fn)
 {
+    if (!size) return null_argument(core, fn);
+    FmuState *st = state_of(core, s, fn);
+    if (!st) return LOG_ERROR;
     int status = serialize(core, st);
     if (status < LOG_ERROR) *size = st->size;
     return status;
 }
 
-int state_serialize(FmuCore *core, FmuState *st, unsigned char *out, size_t size, const char *fn)
+int state_serialize(FmuCore *core, void *s, unsigned char *out, size_t size, const char *fn)
 {
+    if (!out) return null_argument(core, fn);
+    FmuState *st = state_of(core, s, fn);
+    if (!st) return LOG_ERROR;
     int status = serialize(core, st);
     if (status >= LOG_ERROR) return status;
     if (size < st->size) {
@@ -203,6 +292,7 @@ int state_serialize(FmuCore *core, FmuState *st, unsigned char *out, size_t size
 int state_deserialize(FmuCore *core, const unsigned char *in, size_t size, int usable,
                       void **out, const char *fn)
 {
+    if (!out) return null_argument(core, fn);
     const unsigned char *payload;
     size_t n;
     uint32_t machine;

@@ -157,7 +157,19 @@ static inline void core_mark(FmuCore *core, uint32_t vr)
     core->stale = 1;
 }
 
-/* ------------------------------------------------------------------ version-neutral calls */
+/* ------------------------------------------------------------------ version-neutral calls
+ * Each FMI edition keeps its own state numbering; these take its state (a bit), mask and names. */
+/* 0 if `state` is in `mask`; otherwise -1 after logging "<fn> is not allowed in state ..". */
+HIDDEN int calls_enter(FmuCore *core, int state, int mask, const char *state_name, const char *fn);
+/* The instance's state after a call's status: `fatal` on LOG_FATAL, `on_error` (if not 0) on
+ * LOG_ERROR; returns the status. */
+HIDDEN int calls_settle(int *state, int status, int on_error, int fatal);
+/* Start (or join) the runtime and create the Python side; 0, or -1 after logging why. */
+HIDDEN int calls_start(FmuCore *core, int visible);
+/* Release the Python side and the names (core->name, guid, resources). */
+HIDDEN void calls_free(FmuCore *core);
+/* A fresh Python side for the instance; a status. */
+HIDDEN int calls_reset(FmuCore *core, int visible);
 /* An adapter method without arguments (enter/exit initialization, terminate). */
 HIDDEN int calls_simple(FmuCore *core, const char *method);
 /* setup_experiment(start, stop or None, tolerance or None). */
@@ -165,25 +177,27 @@ HIDDEN int calls_setup(FmuCore *core, double start, int stop_defined, double sto
                        int tolerance_defined, double tolerance);
 /* 0 if vr is a variable of `type` (VAR_*); otherwise -1 after logging, naming it. */
 HIDDEN int calls_check(FmuCore *core, uint32_t vr, int type, const char *type_name, const char *fn);
-/* Refresh the on-demand outputs if one of vr[] is one and an input changed; a status. */
-HIDDEN int calls_before_get(FmuCore *core, const uint32_t vr[], size_t n);
-/* 0 if every vr[] is of `type` and has the flag `need` (VAR_SET_INIT or VAR_SET_STEP);
- * otherwise -1 after logging why (`state` names the instance's FMI state). */
-HIDDEN int calls_settable(FmuCore *core, const uint32_t vr[], size_t n, int type,
-                          const char *type_name, int need, const char *state, const char *fn);
+/* Get n values of `type` into `out` (double, int32_t, or the edition's boolean of
+ * `boolean_size` bytes), refreshing on-demand outputs first; `time_vr` (if a Real) reads
+ * `time`.  A status (LOG_ERROR after logging). */
+HIDDEN int calls_get(FmuCore *core, const uint32_t vr[], size_t n, int type, const char *type_name,
+                     const char *fn, void *out, size_t boolean_size, uint32_t time_vr, double time);
+/* Set n values if every vr[] is of `type` and has the flag `need` (VAR_SET_INIT or
+ * VAR_SET_STEP; `state` names the instance's FMI state in the message); a status. */
+HIDDEN int calls_set(FmuCore *core, const uint32_t vr[], size_t n, int type, const char *type_name,
+                     int need, const char *state, const char *fn, const void *in,
+                     size_t boolean_size);
 HIDDEN char *calls_copy(const char *s);
 
-/* FMU states: the adapter's state object with the instance's FMI state and time. */
-typedef struct FmuState FmuState;
-/* The state `s`, if it is one of ours; otherwise NULL after logging. */
-HIDDEN FmuState *state_of(FmuCore *core, void *s, const char *fn);
+/* FMU states: the adapter's state object with the instance's FMI state and time.  Each
+ * function checks its arguments (NULL, a state of this layer) and logs under `fn`. */
 /* Save into *io (reused if it is one of ours, else a new state); a status. */
-HIDDEN int state_get(FmuCore *core, int machine, double time, void **io);
+HIDDEN int state_get(FmuCore *core, int machine, double time, void **io, const char *fn);
 /* Restore; on success *machine and *time are the saved ones. */
-HIDDEN int state_set(FmuCore *core, FmuState *st, int *machine, double *time);
-HIDDEN void state_free(FmuState *st);
-HIDDEN int state_size(FmuCore *core, FmuState *st, size_t *size);
-HIDDEN int state_serialize(FmuCore *core, FmuState *st, unsigned char *out, size_t size, const char *fn);
+HIDDEN int state_set(FmuCore *core, void *state, int *machine, double *time, const char *fn);
+HIDDEN int state_free(FmuCore *core, void **state, const char *fn);
+HIDDEN int state_size(FmuCore *core, void *state, size_t *size, const char *fn);
+HIDDEN int state_serialize(FmuCore *core, void *state, unsigned char *out, size_t size, const char *fn);
 /* A new state from serialized bytes saved in one of the `usable` FMI states (a mask). */
 HIDDEN int state_deserialize(FmuCore *core, const unsigned char *in, size_t size, int usable,
                              void **out, const char *fn);
