@@ -30,7 +30,7 @@ from pathlib import Path
 from pythonfmu.builder import FmuBuilder
 
 from antenna_servo.fmus.blocks import BLOCKS, VARIANTS
-from antenna_servo.fmus.native.compile import CompileError, compile_library, runtime_file
+from antenna_servo.fmus.native.compile import CHILD, CompileError, compile_library, runtime_file
 from antenna_servo.fmus.native.elf import ElfError
 from antenna_servo.fmus.native.runtime_bundle import BundleError, bundle
 
@@ -79,6 +79,7 @@ def normalize_zip(path, native=None, extra=None):
         stock = [n for n, _ in entries if n.startswith("binaries/linux64/") and n.endswith(".so")]
         entries = [(n, d) for n, d in entries if not n.startswith("binaries/")]
         entries += [(stock[0], Path(library).read_bytes()),
+                    (f"binaries/linux64/{CHILD}", Path(library).with_name(CHILD).read_bytes()),
                     ("binaries/linux64/python.cfg", runtime.encode())]
         entries += [(f"binaries/linux64/{n}", d) for n, d in (extra or {}).items()]
     entries.sort()

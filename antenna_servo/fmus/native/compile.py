@@ -14,7 +14,10 @@ import sysconfig
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ("python_runtime.c", "fmu_core.c", "fmi2_python.c")
+SOURCES = ("python_runtime.c", "fmu_core.c", "fmi2_python.c", "child_core.c", "child_serve.c")
+#: the child process's executable (a host on another Python version runs the block there),
+#: put beside the library in every FMU
+CHILD = "python_child"
 CFLAGS = ("-std=c11", "-O2", "-g0", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
           "-Wno-unused-parameter", "-Wno-missing-field-initializers", "-Wno-format-truncation", "-Werror")
 # no Python symbol may be linked (every one is resolved at run time), and the library stays
@@ -73,7 +76,8 @@ def runtime_file():
 
 
 def compile_library(out_dir):
-    """Build fmi2_python.so into out_dir; return its path."""
+    """Build fmi2_python.so and, beside it, the child executable (CHILD) into out_dir; return
+    the library's path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     adapter_header(out_dir / "adapter_source.h")
@@ -81,7 +85,9 @@ def compile_library(out_dir):
     cc = shlex.split(os.environ.get("CC", "gcc"))
     cmd = [*cc, *CFLAGS, "-I.", "-Ifmi2", f"-I{out_dir.resolve()}",
            f"-I{sysconfig.get_paths()['include']}", *SOURCES, "-o", str(out.resolve()), *LDFLAGS]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=HERE)
-    if proc.returncode != 0:
-        raise CompileError(f"{' '.join(cmd)}\n{proc.stderr.strip()}")
+    child = [*cc, *CFLAGS, "child_main.c", "-o", str((out_dir / CHILD).resolve()), "-s", "-ldl"]
+    for command in (cmd, child):
+        proc = subprocess.run(command, capture_output=True, text=True, cwd=HERE)
+        if proc.returncode != 0:
+            raise CompileError(f"{' '.join(command)}\n{proc.stderr.strip()}")
     return out

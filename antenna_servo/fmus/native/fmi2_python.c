@@ -56,10 +56,10 @@ typedef struct {
 #define STATE_MAGIC 0x46535450u    /* "PTSF" */
 typedef struct {
     uint32_t magic;
-    PyObject *object;              /* the adapter's state object */
+    CoreState *object;             /* the block's state */
     int machine;                   /* the instance's FMI state when it was saved */
     double time;
-    unsigned char *bytes;          /* serialized form, made on first request */
+    unsigned char *bytes;          /* framed serialized form, made on first request */
     size_t size;
 } State;
 
@@ -210,15 +210,9 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c)
     if (c) free_instance(c);
 }
 
-/* Call an adapter method without arguments or with a tuple built under the GIL. */
 static int call_simple(Instance *inst, const char *method)
 {
-    Gil gil;
-    gil_take(&gil);
-    int status = core_call(&inst->core, method, NULL, NULL);
-    inst->core.stale = 1;          /* the call may have changed on-demand outputs */
-    gil_give(&gil);
-    return status;
+    return core_simple(&inst->core, method);
 }
 
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolerance_defined,
@@ -227,16 +221,8 @@ FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranc
 {
     Instance *inst = enter(c, MASK_SetupExperiment, "fmi2SetupExperiment");
     if (!inst) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(3);
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyFloat_FromDouble(start));
-    PyObject *s = stop_defined ? PY.f_PyFloat_FromDouble(stop) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 1, s);
-    PyObject *t = tolerance_defined ? PY.f_PyFloat_FromDouble(tolerance) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 2, t);
-    int status = core_call(&inst->core, "setup_experiment", args, NULL);
-    gil_give(&gil);
+    int status = core_setup_experiment(&inst->core, start, stop_defined, stop,
+                                       tolerance_defined, tolerance);
     if (status < LOG_ERROR) inst->time = start;
     return settle(inst, status, Error);
 }
@@ -365,34 +351,11 @@ FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference 
  * pointers stay valid until the next fmi2GetString on the instance. */
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
-    static __thread char **kept;
-    static __thread size_t nkept;
     Instance *inst = enter(c, MASK_Get, "fmi2GetString");
     if (!inst) return fmi2Error;
     for (size_t i = 0; i < n; i++)
         if (check_vr(inst, vr[i], VAR_STRING, "fmi2GetString")) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *list = PY.f_PyList_New((Py_ssize_t)n), *result = NULL;
-    for (size_t i = 0; i < n; i++) PY.f_PyList_SetItem(list, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
-    PyObject *args = PY.f_PyTuple_New(1);
-    PY.f_PyTuple_SetItem(args, 0, list);
-    int status = core_call(&inst->core, "get_string", args, &result);
-    if (status < LOG_ERROR && result) {
-        for (size_t i = 0; i < nkept; i++) free(kept[i]);
-        free(kept);
-        kept = calloc(n ? n : 1, sizeof *kept);
-        nkept = n;
-        for (size_t i = 0; i < n; i++) {
-            const char *s = PY.f_PyUnicode_AsUTF8(PY.f_PyList_GetItem(result, (Py_ssize_t)i));
-            kept[i] = copy(s);
-            v[i] = kept[i];
-        }
-        PY.f_PyErr_Clear();
-    }
-    if (result) PY.f_Py_DecRef(result);
-    gil_give(&gil);
-    return settle(inst, status, 0);
+    return settle(inst, core_get_string(&inst->core, vr, n, v), 0);
 }
 
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
@@ -401,19 +364,7 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
     if (!inst) return fmi2Error;
     for (size_t i = 0; i < n; i++)
         if (check_vr(inst, vr[i], VAR_STRING, "fmi2SetString")) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *vrs = PY.f_PyList_New((Py_ssize_t)n), *vals = PY.f_PyList_New((Py_ssize_t)n);
-    for (size_t i = 0; i < n; i++) {
-        PY.f_PyList_SetItem(vrs, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
-        PY.f_PyList_SetItem(vals, (Py_ssize_t)i, PY.f_PyUnicode_FromString(v[i] ? v[i] : ""));
-    }
-    PyObject *args = PY.f_PyTuple_New(2);
-    PY.f_PyTuple_SetItem(args, 0, vrs);
-    PY.f_PyTuple_SetItem(args, 1, vals);
-    int status = core_call(&inst->core, "set_string", args, NULL);
-    gil_give(&gil);
-    return settle(inst, status, 0);
+    return settle(inst, core_set_string(&inst->core, vr, n, v), 0);
 }
 
 /* ---------------------------------------------------------------- FMU state */
@@ -430,12 +381,7 @@ static State *as_state(Instance *inst, fmi2FMUstate s, const char *fn)
 
 static void drop_state(State *st)
 {
-    if (st->object && runtime_alive()) {
-        Gil gil;
-        gil_take(&gil);
-        PY.f_Py_DecRef(st->object);
-        gil_give(&gil);
-    }
+    core_state_free(st->object);
     st->object = NULL;
     free(st->bytes);
     st->bytes = NULL;
@@ -446,15 +392,9 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
 {
     Instance *inst = enter(c, MASK_State, "fmi2GetFMUstate");
     if (!inst || !out) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *obj = NULL;
-    int status = core_call(&inst->core, "get_state", NULL, &obj);
-    gil_give(&gil);
-    if (status >= LOG_ERROR) {
-        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
-        return settle(inst, status, 0);
-    }
+    CoreState *obj = NULL;
+    int status = core_state_get(&inst->core, &obj);
+    if (status >= LOG_ERROR) return settle(inst, status, 0);
     State *st = *out;
     if (st && st->magic == STATE_MAGIC) drop_state(st);       /* reuse the host's state */
     else st = calloc(1, sizeof *st);
@@ -472,15 +412,7 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
     if (!inst) return fmi2Error;
     State *st = as_state(inst, s, "fmi2SetFMUstate");
     if (!st) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1);
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    FmuCore *core = &inst->core;
-    int status = core_call(core, "set_state", args, NULL);
-    core->stale = 0;
-    gil_give(&gil);
+    int status = core_state_set(&inst->core, st->object);
     if (status < LOG_ERROR) {
         /* the instance continues from where the state was saved, initialized or not */
         inst->state = st->machine;
@@ -506,27 +438,13 @@ FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
 static int serialize(Instance *inst, State *st)
 {
     if (st->bytes) return LOG_OK;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1), *blob = NULL;
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    int status = core_call(&inst->core, "serialize", args, &blob);
-    char *data = NULL;
-    Py_ssize_t n = 0;
-    if (status < LOG_ERROR && blob && PY.f_PyBytes_AsStringAndSize(blob, &data, &n) == 0) {
-        st->size = frame_size(inst->core.guid, (size_t)n);
+    int status = core_state_bytes(&inst->core, st->object);
+    if (status < LOG_ERROR) {
+        CoreState *cs = st->object;
+        st->size = frame_size(inst->core.guid, cs->size);
         st->bytes = malloc(st->size);
-        frame_write(st->bytes, inst->core.guid, (uint32_t)st->machine, st->time,
-                    (const unsigned char *)data, (size_t)n);
-    } else if (status < LOG_ERROR) {
-        PY.f_PyErr_Clear();
-        core_log(&inst->core, LOG_ERROR, "logStatusError", "%s: the state did not serialize to bytes",
-                 inst->core.name);
-        status = LOG_ERROR;
+        frame_write(st->bytes, inst->core.guid, (uint32_t)st->machine, st->time, cs->bytes, cs->size);
     }
-    if (blob) PY.f_Py_DecRef(blob);
-    gil_give(&gil);
     return status;
 }
 
@@ -577,16 +495,9 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte i
                  inst->core.name, *why ? why : "saved in an unusable state");
         return fmi2Error;
     }
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(1), *obj = NULL;
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyBytes_FromStringAndSize((const char *)payload, (Py_ssize_t)n));
-    int status = core_call(&inst->core, "deserialize", args, &obj);
-    gil_give(&gil);
-    if (status >= LOG_ERROR) {
-        if (obj) { gil_take(&gil); PY.f_Py_DecRef(obj); gil_give(&gil); }
-        return settle(inst, status, 0);
-    }
+    CoreState *obj = NULL;
+    int status = core_state_from_bytes(&inst->core, payload, n, &obj);
+    if (status >= LOG_ERROR) return settle(inst, status, 0);
     State *st = calloc(1, sizeof *st);
     st->magic = STATE_MAGIC;
     st->object = obj;

@@ -118,6 +118,7 @@ int core_call(FmuCore *core, const char *method, PyObject *args, PyObject **resu
 
 int core_do_step(FmuCore *core, double t, double h)
 {
+    if (core->child) return child_do_step(core, t, h);
     Gil gil;
     gil_take(&gil);
     unmark(core);
@@ -135,6 +136,7 @@ int core_do_step(FmuCore *core, double t, double h)
 int core_refresh(FmuCore *core)
 {
     if (!core->stale) return LOG_OK;
+    if (core->child) return child_refresh(core);
     Gil gil;
     gil_take(&gil);
     unmark(core);
@@ -183,6 +185,7 @@ static int view(PyObject *adapter, const char *attr, Py_buffer *out, size_t item
 
 int core_create(FmuCore *core, int visible)
 {
+    if (runtime_foreign()) return child_create(core, visible);
     Gil gil;
     char line[1024] = "";
     int status = LOG_OK;
@@ -247,6 +250,8 @@ int core_create(FmuCore *core, int visible)
 
 void core_destroy(FmuCore *core)
 {
+    core_keep_strings(core, NULL, 0);
+    if (core->child) child_destroy(core);
     if (core->adapter && runtime_alive()) {
         Gil gil;
         gil_take(&gil);
@@ -267,6 +272,197 @@ void core_destroy(FmuCore *core)
     core->values = NULL;
     core->dirty = NULL;
     core->count = 0;
+}
+
+/* ------------------------------------------------------------------ operations */
+int core_setup_experiment(FmuCore *core, double start, int has_stop, double stop,
+                          int has_tolerance, double tolerance)
+{
+    if (core->child) return child_setup_experiment(core, start, has_stop, stop, has_tolerance, tolerance);
+    Gil gil;
+    gil_take(&gil);
+    PyObject *args = PY.f_PyTuple_New(3);
+    PY.f_PyTuple_SetItem(args, 0, PY.f_PyFloat_FromDouble(start));
+    PyObject *s = has_stop ? PY.f_PyFloat_FromDouble(stop) : (PY.f_Py_IncRef(PY.none), PY.none);
+    PY.f_PyTuple_SetItem(args, 1, s);
+    PyObject *t = has_tolerance ? PY.f_PyFloat_FromDouble(tolerance) : (PY.f_Py_IncRef(PY.none), PY.none);
+    PY.f_PyTuple_SetItem(args, 2, t);
+    int status = core_call(core, "setup_experiment", args, NULL);
+    gil_give(&gil);
+    return status;
+}
+
+int core_simple(FmuCore *core, const char *method)
+{
+    core->stale = 1;               /* the call may change on-demand outputs */
+    if (core->child) return child_simple(core, method);
+    Gil gil;
+    gil_take(&gil);
+    int status = core_call(core, method, NULL, NULL);
+    gil_give(&gil);
+    return status;
+}
+
+int core_keep_strings(FmuCore *core, const char *const *values, size_t n)
+{
+    for (size_t i = 0; i < core->nstrings; i++) free(core->strings[i]);
+    free(core->strings);
+    core->strings = NULL;
+    core->nstrings = 0;
+    if (!n) return 0;
+    core->strings = calloc(n, sizeof *core->strings);
+    if (!core->strings) return -1;
+    core->nstrings = n;
+    for (size_t i = 0; i < n; i++)
+        if (!(core->strings[i] = strdup(values[i] ? values[i] : ""))) return -1;
+    return 0;
+}
+
+int core_get_string(FmuCore *core, const uint32_t *vr, size_t n, const char **out)
+{
+    if (core->child) return child_get_string(core, vr, n, out);
+    Gil gil;
+    gil_take(&gil);
+    PyObject *list = PY.f_PyList_New((Py_ssize_t)n), *result = NULL;
+    for (size_t i = 0; i < n; i++) PY.f_PyList_SetItem(list, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
+    PyObject *args = PY.f_PyTuple_New(1);
+    PY.f_PyTuple_SetItem(args, 0, list);
+    int status = core_call(core, "get_string", args, &result);
+    if (status < LOG_ERROR && result) {
+        const char **text = calloc(n ? n : 1, sizeof *text);
+        for (size_t i = 0; text && i < n; i++)
+            text[i] = PY.f_PyUnicode_AsUTF8(PY.f_PyList_GetItem(result, (Py_ssize_t)i));
+        PY.f_PyErr_Clear();
+        core_keep_strings(core, text, text ? n : 0);
+        free(text);
+        for (size_t i = 0; i < n; i++) out[i] = i < core->nstrings ? core->strings[i] : "";
+    }
+    if (result) PY.f_Py_DecRef(result);
+    gil_give(&gil);
+    return status;
+}
+
+int core_set_string(FmuCore *core, const uint32_t *vr, size_t n, const char *const *values)
+{
+    if (core->child) return child_set_string(core, vr, n, values);
+    Gil gil;
+    gil_take(&gil);
+    PyObject *vrs = PY.f_PyList_New((Py_ssize_t)n), *vals = PY.f_PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; i < n; i++) {
+        PY.f_PyList_SetItem(vrs, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
+        PY.f_PyList_SetItem(vals, (Py_ssize_t)i, PY.f_PyUnicode_FromString(values[i] ? values[i] : ""));
+    }
+    PyObject *args = PY.f_PyTuple_New(2);
+    PY.f_PyTuple_SetItem(args, 0, vrs);
+    PY.f_PyTuple_SetItem(args, 1, vals);
+    int status = core_call(core, "set_string", args, NULL);
+    gil_give(&gil);
+    return status;
+}
+
+int core_state_get(FmuCore *core, CoreState **out)
+{
+    if (core->child) return child_state_get(core, out);
+    Gil gil;
+    gil_take(&gil);
+    PyObject *obj = NULL;
+    int status = core_call(core, "get_state", NULL, &obj);
+    if (status >= LOG_ERROR && obj) { PY.f_Py_DecRef(obj); obj = NULL; }
+    gil_give(&gil);
+    if (status >= LOG_ERROR) return status;
+    CoreState *st = calloc(1, sizeof *st);
+    st->object = obj;
+    *out = st;
+    return status;
+}
+
+int core_state_set(FmuCore *core, CoreState *st)
+{
+    int status;
+    if (core->child) {
+        status = child_state_set(core, st);
+    } else if (!st->object) {
+        /* bytes only (deserialized in a process whose instances run in children) */
+        core_log(core, LOG_ERROR, "logStatusError", "%s: the FMU state holds no state object",
+                 core->name);
+        return LOG_ERROR;
+    } else {
+        Gil gil;
+        gil_take(&gil);
+        PY.f_Py_IncRef(st->object);
+        PyObject *args = PY.f_PyTuple_New(1);
+        PY.f_PyTuple_SetItem(args, 0, st->object);
+        status = core_call(core, "set_state", args, NULL);
+        gil_give(&gil);
+    }
+    core->stale = 0;
+    return status;
+}
+
+int core_state_bytes(FmuCore *core, CoreState *st)
+{
+    if (st->bytes) return LOG_OK;
+    if (core->child || !st->object) {
+        core_log(core, LOG_ERROR, "logStatusError", "%s: the FMU state has no bytes", core->name);
+        return LOG_ERROR;
+    }
+    Gil gil;
+    gil_take(&gil);
+    PY.f_Py_IncRef(st->object);
+    PyObject *args = PY.f_PyTuple_New(1), *blob = NULL;
+    PY.f_PyTuple_SetItem(args, 0, st->object);
+    int status = core_call(core, "serialize", args, &blob);
+    char *data = NULL;
+    Py_ssize_t n = 0;
+    if (status < LOG_ERROR && blob && PY.f_PyBytes_AsStringAndSize(blob, &data, &n) == 0) {
+        st->bytes = malloc(n ? (size_t)n : 1);
+        memcpy(st->bytes, data, (size_t)n);
+        st->size = (size_t)n;
+    } else if (status < LOG_ERROR) {
+        PY.f_PyErr_Clear();
+        core_log(core, LOG_ERROR, "logStatusError", "%s: the state did not serialize to bytes",
+                 core->name);
+        status = LOG_ERROR;
+    }
+    if (blob) PY.f_Py_DecRef(blob);
+    gil_give(&gil);
+    return status;
+}
+
+int core_state_from_bytes(FmuCore *core, const unsigned char *bytes, size_t size, CoreState **out)
+{
+    PyObject *obj = NULL;
+    int status = LOG_OK;
+    if (!core->child) {     /* a child reads the bytes when the state is set */
+        Gil gil;
+        gil_take(&gil);
+        PyObject *args = PY.f_PyTuple_New(1);
+        PY.f_PyTuple_SetItem(args, 0, PY.f_PyBytes_FromStringAndSize((const char *)bytes, (Py_ssize_t)size));
+        status = core_call(core, "deserialize", args, &obj);
+        if (status >= LOG_ERROR && obj) { PY.f_Py_DecRef(obj); obj = NULL; }
+        gil_give(&gil);
+        if (status >= LOG_ERROR) return status;
+    }
+    CoreState *st = calloc(1, sizeof *st);
+    st->object = obj;
+    st->bytes = malloc(size ? size : 1);
+    memcpy(st->bytes, bytes, size);
+    st->size = size;
+    *out = st;
+    return status;
+}
+
+void core_state_free(CoreState *st)
+{
+    if (!st) return;
+    if (st->object && runtime_alive()) {
+        Gil gil;
+        gil_take(&gil);
+        PY.f_Py_DecRef(st->object);
+        gil_give(&gil);
+    }
+    free(st->bytes);
+    free(st);
 }
 
 /* ------------------------------------------------------------------ state frame

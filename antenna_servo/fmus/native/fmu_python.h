@@ -4,6 +4,9 @@
  *   fmu_core.c        one Python Adapter per instance (fmi2_adapter.py, embedded), its
  *                     value buffer, messages, and the framed (versioned, checked) state bytes
  *   fmi2_python.c     the FMI 2.0 co-simulation functions and their state machine
+ *   child_core.c      the same core operations in a child process, for a host that runs
+ *                     another Python version (child_serve.c runs them there, child_main.c
+ *                     is its executable, child_link.h the wire between the two)
  *
  * An FMI 3.0 layer would add fmi3_python.c on the same core (FmuCore, core_*), with its own
  * state machine and types.
@@ -88,8 +91,14 @@ typedef struct {
 extern PyApi PY HIDDEN;
 
 /* Start (once) or join a Python runtime.  0 on success; otherwise -1 and a one-line reason
- * in `why`.  Never finalizes anything. */
+ * in `why`.  Never finalizes anything.  When the host runs an interpreter of another
+ * version, nothing is loaded and runtime_foreign() tells the instances to run their Python
+ * side in a child process. */
 HIDDEN int runtime_start(char *why, size_t size);
+/* The host's Python version ("3.13.0") when it is not the build's, else NULL. */
+HIDDEN const char *runtime_foreign(void);
+/* Mark this process as a child serving one instance (it never delegates again). */
+HIDDEN void runtime_serving(void);
 /* The module folders recorded at build time (a host's own interpreter may lack them). */
 HIDDEN const char *const *runtime_search_path(void);
 /* Whether Python may still be called (not finalizing): checked before releasing objects
@@ -111,6 +120,14 @@ enum {
 
 typedef void (*CoreLogger)(void *host, int status, const char *category, const char *message);
 
+typedef struct ChildLink ChildLink;     /* child_core.c: the instance runs in a child process */
+/* A saved FMU state: the block's state object (in process) and/or its serialized bytes. */
+typedef struct {
+    PyObject *object;
+    unsigned char *bytes;           /* the block's serialization (not framed), made on demand */
+    size_t size;
+} CoreState;
+
 typedef struct {
     char *name;
     char *guid;
@@ -126,6 +143,9 @@ typedef struct {
     uint8_t *flags;
     size_t count;                   /* number of value references */
     int stale;                      /* an input changed since the on-demand outputs were computed */
+    char **strings;                 /* the last fmi2GetString's values, kept for the host */
+    size_t nstrings;
+    ChildLink *child;               /* not NULL: every operation is a round trip to the child */
 } FmuCore;
 
 /* Log through the host (printf-style, one line). */
@@ -144,6 +164,40 @@ HIDDEN int core_call(FmuCore *core, const char *method, PyObject *args, PyObject
 HIDDEN int core_do_step(FmuCore *core, double t, double h);
 /* Recompute on-demand outputs if an input changed since they were last computed. */
 HIDDEN int core_refresh(FmuCore *core);
+/* The operations a front end calls (none needs Python's API or the GIL); each returns its
+ * FMI status after logging why.  setup_experiment(start, stop or None, tolerance or None): */
+HIDDEN int core_setup_experiment(FmuCore *core, double start, int has_stop, double stop,
+                                 int has_tolerance, double tolerance);
+/* A method without arguments: enter_initialization_mode, exit_initialization_mode, terminate. */
+HIDDEN int core_simple(FmuCore *core, const char *method);
+/* String values; `out` points into the core's storage until the next core_get_string. */
+HIDDEN int core_get_string(FmuCore *core, const uint32_t *vr, size_t n, const char **out);
+HIDDEN int core_set_string(FmuCore *core, const uint32_t *vr, size_t n, const char *const *values);
+/* The block's whole state as a new CoreState, and back (into any instance of the FMU). */
+HIDDEN int core_state_get(FmuCore *core, CoreState **out);
+HIDDEN int core_state_set(FmuCore *core, CoreState *state);
+/* The state's bytes (serialized on first request, kept in the state). */
+HIDDEN int core_state_bytes(FmuCore *core, CoreState *state);
+/* A CoreState of bytes from core_state_bytes (of this FMU). */
+HIDDEN int core_state_from_bytes(FmuCore *core, const unsigned char *bytes, size_t size,
+                                 CoreState **out);
+HIDDEN void core_state_free(CoreState *state);
+
+/* child_core.c: the same operations as round trips to a child process. */
+HIDDEN int child_create(FmuCore *core, int visible);
+HIDDEN void child_destroy(FmuCore *core);
+HIDDEN int child_do_step(FmuCore *core, double t, double h);
+HIDDEN int child_refresh(FmuCore *core);
+HIDDEN int child_setup_experiment(FmuCore *core, double start, int has_stop, double stop,
+                                  int has_tolerance, double tolerance);
+HIDDEN int child_simple(FmuCore *core, const char *method);
+HIDDEN int child_get_string(FmuCore *core, const uint32_t *vr, size_t n, const char **out);
+HIDDEN int child_set_string(FmuCore *core, const uint32_t *vr, size_t n, const char *const *values);
+HIDDEN int child_state_get(FmuCore *core, CoreState **out);
+HIDDEN int child_state_set(FmuCore *core, CoreState *state);
+/* Keep `n` strings (copies) as the core's string values; 0, or -1 out of memory. */
+HIDDEN int core_keep_strings(FmuCore *core, const char *const *values, size_t n);
+
 /* Record that vr was set (the value is already in core->values). */
 static inline void core_mark(FmuCore *core, uint32_t vr)
 {

@@ -3,8 +3,10 @@
  * Order:
  *  1. the host process already runs an initialized interpreter (fmpy, libcosimpy, ecospy, or
  *     another of our FMUs started one): Py_IsInitialized is found in the global namespace and
- *     returns true.  It is used as it is; only the recorded module folders are appended to
- *     sys.path (by the adapter);
+ *     returns true.  If its version is the build's major.minor, it is used as it is; only the
+ *     recorded module folders are appended to sys.path (by the adapter).  If it is another
+ *     version, nothing is loaded: runtime_foreign() then names it, and every instance runs its
+ *     Python side in a child process that starts the runtime of step 2 (child_core.c);
  *  2. otherwise the runtime file is read: $FMU_PYTHON_CONFIG if set, else python.cfg beside
  *     this library (written by the build).  Its `library` is loaded with RTLD_GLOBAL (so that
  *     extension modules and the other FMUs find its symbols), an isolated interpreter is
@@ -64,6 +66,18 @@ static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
 static int started;                   /* 1: runtime usable */
 static char start_error[1024];        /* why it is not, once tried and failed */
 static __thread int thread_known;     /* this thread has a Python thread state of its own */
+static char foreign[32];              /* the host's Python version, when not the build's */
+static int serving;                   /* this process is a child serving one instance */
+
+const char *runtime_foreign(void)
+{
+    return foreign[0] ? foreign : NULL;
+}
+
+void runtime_serving(void)
+{
+    serving = 1;
+}
 
 static const char *const no_paths[] = {NULL};
 
@@ -287,6 +301,14 @@ static int start_locked(char *why, size_t size)
     int have_file = read_runtime_file(file_error, sizeof file_error) == 0;
     void *probe = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (probe && ((int (*)(void))probe)()) {
+        const char *(*version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+        char want[16];
+        snprintf(want, sizeof want, "%d.%d.", PY_MAJOR_VERSION, PY_MINOR_VERSION);
+        if (!serving && version && strncmp(version(), want, strlen(want))) {
+            /* another Python: none of its functions is used; the instances run in children */
+            snprintf(foreign, sizeof foreign, "%.*s", (int)strcspn(version(), " "), version());
+            return 0;
+        }
         /* the recorded folders, if any, are appended to the host's sys.path (by the adapter) */
         if (resolve(RTLD_DEFAULT, why, size, "the host's Python") ||
             version_matches(why, size, "the host's Python"))
@@ -364,7 +386,7 @@ int runtime_start(char *why, size_t size)
 
 int runtime_alive(void)
 {
-    return started && PY.f_Py_IsInitialized() && !PY.is_finalizing();
+    return started && !foreign[0] && PY.f_Py_IsInitialized() && !PY.is_finalizing();
 }
 
 void gil_take(Gil *gil)
