@@ -1,0 +1,139 @@
+"""The FMUs built on this Python (3.11) in a host that runs Python 3.13: fmpy 0.3.32 on 3.13.
+
+The host's interpreter is of another version, so each instance runs its Python side in a child
+process (fmus/native/child_core.c): the lean FMUs' with the build's libpython, the portable
+ones' with the runtime they carry.  Each lean and portable FMU, driven by fmpy on 3.13
+(tests/other_python_host.py), must give, bit for bit, the outputs of the lean FMU driven by
+fmpy in this process, and replay its saved state bit for bit, set back into the same instance
+and deserialized into another.  A stopped child must give an error within the call timeout, a
+killed one at once, each with one logged line; the block's messages must reach the host's
+logger; and the child must not outlive its host.
+
+The 3.13 interpreter is pyenv's (/root/.pyenv/versions/3.13.*, part of this machine kind's
+image) or python3.13 on PATH; its venv with fmpy==0.3.32 from PyPI is made once in the archive
+cache folder (antenna_servo.fmi.cache).
+"""
+import fcntl
+import glob
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from antenna_servo.fmi.cache import cache_root
+from host_reference import FMUS, H, describe, fmpy_replay, sine_inputs
+from test_portable_fmus import PORTABLE
+
+HERE = Path(__file__).resolve().parent
+STEPS, SAVE_AT = 60, 40
+FMPY = "fmpy==0.3.32"
+
+
+def python313():
+    found = sorted(glob.glob("/root/.pyenv/versions/3.13*/bin/python3.13"))
+    found = found or [p for p in [shutil.which("python3.13")] if p and "shims" not in p]
+    if not found:
+        pytest.fail("no Python 3.13 (looked in /root/.pyenv/versions/3.13* and PATH)")
+    return found[-1]
+
+
+@pytest.fixture(scope="module")
+def other_python():
+    """The python of a 3.13 venv with fmpy, made once (under a lock) in the cache folder."""
+    venv = cache_root() / f"python3.13-{FMPY.replace('==', '-')}"
+    exe = venv / "bin" / "python"
+    with open(cache_root() / ".python3.13-venv.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (venv / "ready").is_file():
+            shutil.rmtree(venv, ignore_errors=True)
+            subprocess.run([python313(), "-m", "venv", str(venv)], check=True)
+            subprocess.run([str(exe), "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                            FMPY], check=True, timeout=600)
+            (venv / "ready").write_text(FMPY + "\n")
+    return exe
+
+
+def run_other(exe, job, env=None, timeout=300):
+    proc = subprocess.run([str(exe), str(HERE / "other_python_host.py")], input=json.dumps(job),
+                          capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+@pytest.fixture(scope="module")
+def specs(tmp_path_factory):
+    """block -> (folder, model id, guid, inputs, outputs) of the lean FMUs."""
+    return {b: describe(p) for b, p in FMUS.items()}
+
+
+@pytest.fixture(scope="module")
+def reference(specs):
+    """block -> rows of the lean FMU through fmpy in this process (3.11, in process)."""
+    return {b: fmpy_replay(FMUS[b], *specs[b][3:], sine_inputs(specs[b][3], STEPS))
+            for b in FMUS}
+
+
+@pytest.mark.parametrize("kind", ["lean", "portable"])
+def test_a_python_313_host_runs_the_311_fmus_bit_for_bit(other_python, specs, reference, kind):
+    paths = FMUS if kind == "lean" else PORTABLE
+    job = {"steps": STEPS, "h": H, "save_at": SAVE_AT,
+           "fmus": [{"path": str(paths[b]), "ins": specs[b][3], "outs": specs[b][4]} for b in FMUS]}
+    out = run_other(other_python, job)
+    assert out["python"].startswith("3.13."), out["python"]
+    for b, result in zip(FMUS, out["fmus"]):
+        rows, ref = np.array(result["rows"]), reference[b]
+        assert np.any(ref[:, 1:] != ref[0, 1:]), f"{b}: the excitation did not move the outputs"
+        assert np.array_equal(rows, ref), f"{b} ({kind}) on Python 3.13 differs from 3.11"
+        assert np.array_equal(np.array(result["again"]), ref[SAVE_AT:]), f"{b}: restored state"
+        assert np.array_equal(np.array(result["fresh"]), ref[SAVE_AT:]), f"{b}: deserialized state"
+
+
+def test_a_stopped_or_killed_child_is_one_line_and_an_error_not_a_hang(other_python, specs):
+    ins, outs = specs["motor"][3], specs["motor"][4]
+    md = read_model_description(str(FMUS["motor"]))
+    inertia = next(v.valueReference for v in md.modelVariables if v.name == "inertia")
+    job = {"faults": {"path": str(FMUS["motor"]), "ins": ins, "outs": outs, "bad": [inertia, -1.0]}}
+    out = run_other(other_python, job, env={"FMU_PYTHON_CHILD_TIMEOUT": "2"})
+    hung, killed, bad = out["hung"], out["killed"], out["bad"]
+    assert hung["error"] and "status 4 (fatal)" in hung["error"], hung
+    assert 1.5 < hung["seconds"] < 30, hung
+    assert [line for line in hung["log"] if "did not answer within 2 s and was killed" in line] \
+        and len(hung["log"]) == 1, hung["log"]
+    assert killed["error"] and "status 4 (fatal)" in killed["error"] and killed["seconds"] < 5, killed
+    assert len(killed["log"]) == 1 and "was killed by signal 9" in killed["log"][0], killed["log"]
+    for case in (hung, killed):
+        assert case["free"]["error"] is None and case["free"]["seconds"] < 10, case["free"]
+    # the block's own message, logged in the child, reaches the host's logger
+    assert bad["error"] and "status 3 (error)" in bad["error"], bad
+    assert any("'inertia'" in line for line in bad["log"]), bad["log"]
+
+
+def alive(pid):
+    """Whether the process runs (a zombie waits only to be reaped: it runs no more)."""
+    try:
+        return not Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1].startswith("Z")
+    except OSError:
+        return False
+
+
+def test_the_child_dies_with_its_host(other_python):
+    proc = subprocess.Popen([str(other_python), str(HERE / "other_python_host.py")],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc.stdin.write(json.dumps({"linger": str(PORTABLE["dac"])}))
+    proc.stdin.close()
+    child = int(proc.stdout.readline())
+    assert alive(child)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 10
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(child), f"the child {child} outlived its host"
