@@ -79,7 +79,7 @@ $(STOCK_SSP): $(FMU_SOURCES) $(SSP_SOURCES) $(STAMP)
 	$(PY) -m antenna_servo.fmus.build --binary stock --out build/fmus_stock
 	$(PY) -m antenna_servo.ssp.build --fmus build/fmus_stock --out $@
 
-bench: $(SSP) $(STOCK_SSP)
+bench: $(SSP) $(STOCK_SSP) $(PORTABLE_SSP)
 	$(PY) -m antenna_servo.bench
 
 # many more mutated inputs than the test suite runs (SEED=n CASES=n to vary)

@@ -9,15 +9,10 @@ and deserialized into another.  A stopped child must give an error within the ca
 killed one at once, each with one logged line; the block's messages must reach the host's
 logger; and the child must not outlive its host.
 
-The 3.13 interpreter is pyenv's (/root/.pyenv/versions/3.13.*, part of this machine kind's
-image) or python3.13 on PATH; its venv with fmpy==0.3.32 from PyPI is made once in the archive
-cache folder (antenna_servo.fmi.cache).
+The 3.13 interpreter and its venv with fmpy: antenna_servo.bench.other_python.
 """
-import fcntl
-import glob
 import json
 import os
-import shutil
 import signal
 import subprocess
 import time
@@ -27,37 +22,21 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from antenna_servo.fmi.cache import cache_root
+from antenna_servo.bench.other_python import NoOtherPython, venv_python
 from host_reference import FMUS, H, describe, fmpy_replay, sine_inputs
 from test_portable_fmus import PORTABLE
 
 HERE = Path(__file__).resolve().parent
 STEPS, SAVE_AT = 60, 40
-FMPY = "fmpy==0.3.32"
-
-
-def python313():
-    found = sorted(glob.glob("/root/.pyenv/versions/3.13*/bin/python3.13"))
-    found = found or [p for p in [shutil.which("python3.13")] if p and "shims" not in p]
-    if not found:
-        pytest.fail("no Python 3.13 (looked in /root/.pyenv/versions/3.13* and PATH)")
-    return found[-1]
 
 
 @pytest.fixture(scope="module")
 def other_python():
-    """The python of a 3.13 venv with fmpy, made once (under a lock) in the cache folder."""
-    venv = cache_root() / f"python3.13-{FMPY.replace('==', '-')}"
-    exe = venv / "bin" / "python"
-    with open(cache_root() / ".python3.13-venv.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (venv / "ready").is_file():
-            shutil.rmtree(venv, ignore_errors=True)
-            subprocess.run([python313(), "-m", "venv", str(venv)], check=True)
-            subprocess.run([str(exe), "-m", "pip", "install", "-q", "--disable-pip-version-check",
-                            FMPY], check=True, timeout=600)
-            (venv / "ready").write_text(FMPY + "\n")
-    return exe
+    """The python of a 3.13 venv with fmpy (made once in the cache folder)."""
+    try:
+        return venv_python()
+    except NoOtherPython as exc:
+        pytest.fail(str(exc))
 
 
 def run_other(exe, job, env=None, timeout=300):

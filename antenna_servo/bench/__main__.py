@@ -3,9 +3,9 @@ import argparse
 import sys
 
 from antenna_servo.bench import (accuracy, case_cost, diagnosis, engines, fmu_step_cost, isolation,
-                                 sweep)
+                                 portable_cost, sweep)
 
-PARTS = ("steps", "case", "isolation", "engines", "studies", "accuracy", "diagnosis")
+PARTS = ("steps", "portable", "case", "isolation", "engines", "studies", "accuracy", "diagnosis")
 
 
 def main(argv=None, prog="python -m antenna_servo.bench"):
@@ -13,10 +13,14 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     p.add_argument("--fmus", default="build/fmus", help="folder of the built FMUs (default build/fmus)")
     p.add_argument("--ssp", default="build/antenna_servo.ssp",
                    help="the system package (default build/antenna_servo.ssp)")
+    p.add_argument("--portable-fmus", default="build/portable/fmus",
+                   help="folder of the portable FMUs (default build/portable/fmus)")
     p.add_argument("--stock-ssp", default="build/antenna_servo_stock.ssp",
                    help="the package on pythonfmu's stock binary (default build/antenna_servo_stock.ssp)")
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
+                        "portable = portable against lean FMUs and the child process for a "
+                        "host on another Python (start-up and per step), "
                         "case = the AZ case's instructions per ms, native and stock binary, "
                         "isolation = the AZ case in-process against supervised, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
@@ -24,6 +28,8 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
                         "diagnosis = one six-parameter diagnosis on 2 workers")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
+             ("portable", "Portable against lean FMUs, and the child process for another Python",
+              lambda: portable_cost.main(["--fmus", args.fmus, "--portable", args.portable_fmus])),
              ("case", "The AZ case in instructions: native layer against the stock binary",
               lambda: case_cost.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("isolation", "The AZ case with its FMUs in-process and supervised in a child process",

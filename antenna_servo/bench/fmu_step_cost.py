@@ -52,18 +52,41 @@ H = {h!r}
 EXCITE = {excite}
 """
 
-FMI_CASE = """
+# How an instance is opened: open_fmu(block, path) -> (fmpy slave, input vrs, Real output vrs,
+# what to keep alive).  FMI_OPEN through the project's FMI layer; FMPY_OPEN with fmpy alone (for
+# an interpreter that has fmpy and nothing of this project: bench/portable_cost.py).
+FMI_OPEN = """
 from antenna_servo.fmi.instance import open_instance
 
+def open_fmu(block, fmu_path):
+    instance = open_instance(fmu_path, "bench_" + block, logging_on=False)
+    ins = [v.vr for v in instance.info.inputs]
+    outs = [v.vr for v in instance.info.outputs if v.type == "Real"]
+    return instance.fmu, ins, outs, instance
+"""
+
+FMPY_OPEN = """
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+def open_fmu(block, fmu_path):
+    md = read_model_description(fmu_path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu_path), instanceName="bench_" + block,
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    outs = [v.valueReference for v in md.modelVariables
+            if v.causality == "output" and v.type == "Real"]
+    return fmu, ins, outs, fmu
+"""
+
+RAW_LOOP = """
 def prepare(block, fmu_path):
     inputs = [EXCITE[block](k * H) for k in range(STEPS)]   # precomputed: not measured
-    instance = open_instance(fmu_path, "bench_" + block, logging_on=False)
-    fmu = instance.fmu
+    fmu, ins, outs, keep = open_fmu(block, fmu_path)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    ins = [v.vr for v in instance.info.inputs]
-    outs = [v.vr for v in instance.info.outputs if v.type == "Real"]
     in_vr = (ctypes.c_uint * len(ins))(*ins)
     out_vr = (ctypes.c_uint * len(outs))(*outs)
     in_val = (ctypes.c_double * len(ins))()
@@ -73,7 +96,7 @@ def prepare(block, fmu_path):
     set_real, get_real, do_step = (fmu.dll[f] for f in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
     h, true = ctypes.c_double(H), ctypes.c_int(1)
     n_in, n_out = ctypes.c_size_t(len(ins)), ctypes.c_size_t(len(outs))
-    KEEP.append(instance)
+    KEEP.append(keep)
     done = [0]                   # steps of earlier repeats: time goes on
 
     def loop():
@@ -87,6 +110,7 @@ def prepare(block, fmu_path):
         done[0] += STEPS
     return loop
 """
+FMI_CASE = FMI_OPEN + RAW_LOOP
 
 PHYSICS_CASE = """
 import importlib
@@ -148,8 +172,8 @@ def script(blocks, case, folder, steps, tail, repeats=1):
     return head + COMMON.format(h=H, excite=excite) + case + tail
 
 
-def run(code, timeout=900):
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
+def run(code, timeout=900, python=sys.executable):
+    proc = subprocess.run([str(python), "-c", textwrap.dedent(code)], capture_output=True,
                           text=True, timeout=timeout, cwd=ROOT)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):

@@ -1,0 +1,47 @@
+"""A host on another Python version than the build's: a Python 3.13 venv with fmpy, made once
+(under a lock) in the archive cache folder (fmi.cache.cache_root).
+
+The interpreter is pyenv's (/root/.pyenv/versions/3.13.*, part of the machine image) or a
+python3.13 on PATH; fmpy (FMPY, the version pyproject pins) comes from PyPI.  Used by
+`make bench` (bench/portable_cost.py) and by tests/test_other_python.py.
+"""
+import fcntl
+import glob
+import shutil
+import subprocess
+from pathlib import Path
+
+from antenna_servo.fmi.cache import cache_root
+
+FMPY = "fmpy==0.3.32"
+VERSION = "3.13"
+
+
+class NoOtherPython(RuntimeError):
+    """No Python 3.13 interpreter on this machine."""
+
+
+def interpreter():
+    """The Python 3.13 executable (NoOtherPython names where it looked)."""
+    found = sorted(glob.glob(f"/root/.pyenv/versions/{VERSION}*/bin/python{VERSION}"))
+    found = found or [p for p in [shutil.which(f"python{VERSION}")] if p and "shims" not in p]
+    if not found:
+        raise NoOtherPython(f"no Python {VERSION} (looked in /root/.pyenv/versions/{VERSION}* "
+                            "and on PATH)")
+    return found[-1]
+
+
+def venv_python():
+    """The python of the venv with fmpy (made on first use)."""
+    root = cache_root()
+    venv = root / f"python{VERSION}-{FMPY.replace('==', '-')}"
+    exe = venv / "bin" / "python"
+    with open(root / f".python{VERSION}-venv.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (venv / "ready").is_file():
+            shutil.rmtree(venv, ignore_errors=True)
+            subprocess.run([interpreter(), "-m", "venv", str(venv)], check=True)
+            subprocess.run([str(exe), "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                            FMPY], check=True, timeout=900)
+            (venv / "ready").write_text(FMPY + "\n")
+    return Path(exe)
