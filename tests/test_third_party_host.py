@@ -28,7 +28,7 @@ def _tool(name):
     return path
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def fmi4j_host(tmp_path_factory):
     """(java executable, class path) of the compiled host."""
     work = tmp_path_factory.mktemp("fmi4j")
