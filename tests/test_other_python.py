@@ -1,4 +1,5 @@
-"""The FMUs built on this Python (3.11) in a host that runs Python 3.13: fmpy 0.3.32 on 3.13.
+"""The FMUs built on this Python (3.11) in hosts that run Python 3.13: fmpy 0.3.32 and
+libcosimpy 0.0.6 on 3.13.
 
 The host's interpreter is of another version, so each instance runs its Python side in a child
 process (fmus/native/child_core.c): the lean FMUs' with the build's libpython, the portable
@@ -7,7 +8,9 @@ ones' with the runtime they carry.  Each lean and portable FMU, driven by fmpy o
 fmpy in this process, and replay its saved state bit for bit, set back into the same instance
 and deserialized into another.  A stopped child must give an error within the call timeout, a
 killed one at once, each with one logged line; the block's messages must reach the host's
-logger; and the child must not outlive its host.
+logger; and the child must not outlive its host.  libcosim (libcosimpy on 3.13) runs the lean
+and the portable package's AZ engine variant, all six FMUs in one execution, and writes the
+same CSV bytes as on 3.11.
 
 The 3.13 interpreter and its venv with fmpy: antenna_servo.bench.other_python.
 """
@@ -15,6 +18,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +31,7 @@ from host_reference import FMUS, H, describe, fmpy_replay, sine_inputs
 from test_portable_fmus import PORTABLE
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 STEPS, SAVE_AT = 60, 40
 
 
@@ -116,3 +121,26 @@ def test_the_child_dies_with_its_host(other_python):
     while alive(child) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(child), f"the child {child} outlived its host"
+
+
+def libcosim_csv(python, ssp, out):
+    """Run the package's AZ engine variant in libcosim (ssp.engines) on `python`; the CSV."""
+    proc = subprocess.run([str(python), "-m", "antenna_servo.ssp.engines", "libcosim", str(ssp),
+                           "--set", "az", "--stop-time", "1", "--input",
+                           "controller.position_command=1.797596e-05", "--csv", str(out)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out.read_bytes()
+
+
+def test_libcosim_on_python_313_runs_the_packages_as_on_311(other_python, tmp_path):
+    ssps = {"lean": ROOT / "build" / "antenna_servo.ssp",
+            "portable": ROOT / "build" / "portable" / "antenna_servo.ssp"}
+    ref = libcosim_csv(sys.executable, ssps["lean"], tmp_path / "ref.csv")
+    rows = [line.split(",") for line in ref.decode().splitlines()]
+    column = rows[0].index("motor.pressure")
+    pressure = np.array([float(r[column]) for r in rows[1:]])
+    assert len(rows) == 1001 and np.ptp(pressure) > 100, "the command step did not move the axis"
+    for kind, ssp in ssps.items():
+        assert libcosim_csv(other_python, ssp, tmp_path / f"{kind}.csv") == ref, kind

@@ -1,9 +1,9 @@
-"""A host on another Python version than the build's: a Python 3.13 venv with fmpy, made once
-(under a lock) in the archive cache folder (fmi.cache.cache_root).
+"""A host on another Python version than the build's: a Python 3.13 venv with fmpy and
+libcosimpy, made once (under a lock) in the archive cache folder (fmi.cache.cache_root).
 
 The interpreter is pyenv's (/root/.pyenv/versions/3.13.*, part of the machine image) or a
-python3.13 on PATH; fmpy (FMPY, the version pyproject pins) comes from PyPI.  Used by
-`make bench` (bench/portable_cost.py) and by tests/test_other_python.py.
+python3.13 on PATH; the packages (PACKAGES, the versions pyproject pins) come from PyPI.  Used
+by `make bench` (bench/portable_cost.py) and by tests/test_other_python.py.
 """
 import fcntl
 import glob
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from antenna_servo.fmi.cache import cache_root
 
-FMPY = "fmpy==0.3.32"
+PACKAGES = ("fmpy==0.3.32", "libcosimpy==0.0.6")
 VERSION = "3.13"
 
 
@@ -32,9 +32,9 @@ def interpreter():
 
 
 def venv_python():
-    """The python of the venv with fmpy (made on first use)."""
+    """The python of the venv with PACKAGES (made on first use)."""
     root = cache_root()
-    venv = root / f"python{VERSION}-{FMPY.replace('==', '-')}"
+    venv = root / f"python{VERSION}-{'-'.join(p.replace('==', '-') for p in PACKAGES)}"
     exe = venv / "bin" / "python"
     with open(root / f".python{VERSION}-venv.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -42,6 +42,6 @@ def venv_python():
             shutil.rmtree(venv, ignore_errors=True)
             subprocess.run([interpreter(), "-m", "venv", str(venv)], check=True)
             subprocess.run([str(exe), "-m", "pip", "install", "-q", "--disable-pip-version-check",
-                            FMPY], check=True, timeout=900)
-            (venv / "ready").write_text(FMPY + "\n")
+                            *PACKAGES], check=True, timeout=900)
+            (venv / "ready").write_text("\n".join(PACKAGES) + "\n")
     return Path(exe)
