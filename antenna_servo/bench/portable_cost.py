@@ -118,13 +118,16 @@ def child_instructions(python, folder, n):
     for count in (n, 2 * n):
         code = steps.script(BLOCKS, steps.FMPY_OPEN + steps.RAW_LOOP, folder, count,
                             "\nKEEP = []\nfor b, f in zip(BLOCKS, FMUS):\n    prepare(b, f)()\n"
+                            # freed: each child then exits by itself and writes its profile
+                            "for fmu in KEEP:\n    fmu.fmi2FreeInstance(fmu.component)\n"
                             "print('RESULT {}')\n")
         with tempfile.TemporaryDirectory() as tmp:
             cmd = ["valgrind", "--tool=callgrind", "--trace-children=yes",
                    f"--callgrind-out-file={tmp}/cg.%p", str(python), "-c", textwrap.dedent(code)]
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=3600,
                                   cwd=steps.ROOT, env={"OPENBLAS_NUM_THREADS": "1",
-                                                       "PATH": "/usr/bin:/bin"})
+                                                       "PATH": "/usr/bin:/bin",
+                                                       "FMU_PYTHON_CHILD_TIMEOUT": "3600"})
             if "RESULT" not in proc.stdout:
                 raise RuntimeError((proc.stderr.strip().splitlines() or ["callgrind failed"])[-1])
             total = 0

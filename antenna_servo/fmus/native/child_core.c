@@ -256,7 +256,8 @@ void child_destroy(FmuCore *core)
 {
     ChildLink *link = core->child;
     if (link->fd >= 0) close(link->fd);       /* the child reads end-of-file and exits */
-    if (link->pid > 0 && reap(link->pid, 2000) == -1) {
+    /* it exits at once; a child slowed down (under a profiler) gets 10 s before the kill */
+    if (link->pid > 0 && reap(link->pid, 10000) == -1) {
         kill(link->pid, SIGKILL);
         reap(link->pid, 5000);
     }
