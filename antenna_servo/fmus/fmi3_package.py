@@ -2,6 +2,7 @@
 
     modelDescription.xml                 fmi3_description.py, from the block's declarations
     binaries/x86_64-linux/<id>.so        the FMI 3.0 native layer (fmus/native/fmi3_python.c)
+    binaries/x86_64-linux/python_child   the child process's executable (native/compile.py CHILD)
     binaries/x86_64-linux/python.cfg     the Python runtime it starts (as in the FMI 2.0 edition)
     resources/                           the staged sources, slavemodule.txt, the data files
 
@@ -14,6 +15,7 @@ from pathlib import Path
 
 from antenna_servo.fmus.archive import read_entries, write_zip
 from antenna_servo.fmus.fmi3_description import model_description
+from antenna_servo.fmus.native.compile import CHILD
 from antenna_servo.fmus.native.fmi2_adapter import load_class
 
 PLATFORM = "binaries/x86_64-linux"
@@ -36,6 +38,7 @@ def package(staged, extras, out_file, library, runtime):
     identifier, description = describe(staged)
     entries = [("modelDescription.xml", description),
                (f"{PLATFORM}/{identifier}.so", Path(library).read_bytes()),
+               (f"{PLATFORM}/{CHILD}", Path(library).with_name(CHILD).read_bytes()),
                (f"{PLATFORM}/python.cfg", runtime.encode()),
                ("resources/slavemodule.txt", (staged.parent / "slavemodule.txt").read_bytes())]
     entries += [(f"resources/{p.name}", p.read_bytes()) for p in [staged, *extras]]

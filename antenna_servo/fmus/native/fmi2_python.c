@@ -273,38 +273,15 @@ FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference 
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
 { return set_values(c, vr, n, VAR_BOOLEAN, "fmi2SetBoolean", v); }
 
-/* Strings go through Python (the blocks have none; kept for completeness).  The returned
+/* Strings go through the block (the blocks have none; kept for completeness).  The returned
  * pointers stay valid until the next fmi2GetString on the instance. */
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
-    static __thread char **kept;
-    static __thread size_t nkept;
     Instance *inst = enter(c, MASK_Get, "fmi2GetString");
     if (!inst) return fmi2Error;
     for (size_t i = 0; i < n; i++)
         if (check_vr(inst, vr[i], VAR_STRING, "fmi2GetString")) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *list = PY.f_PyList_New((Py_ssize_t)n), *result = NULL;
-    for (size_t i = 0; i < n; i++) PY.f_PyList_SetItem(list, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
-    PyObject *args = PY.f_PyTuple_New(1);
-    PY.f_PyTuple_SetItem(args, 0, list);
-    int status = core_call(&inst->core, "get_string", args, &result);
-    if (status < LOG_ERROR && result) {
-        for (size_t i = 0; i < nkept; i++) free(kept[i]);
-        free(kept);
-        kept = calloc(n ? n : 1, sizeof *kept);
-        nkept = n;
-        for (size_t i = 0; i < n; i++) {
-            const char *s = PY.f_PyUnicode_AsUTF8(PY.f_PyList_GetItem(result, (Py_ssize_t)i));
-            kept[i] = calls_copy(s);
-            v[i] = kept[i];
-        }
-        PY.f_PyErr_Clear();
-    }
-    if (result) PY.f_Py_DecRef(result);
-    gil_give(&gil);
-    return settle(inst, status, 0);
+    return settle(inst, core_get_string(&inst->core, vr, n, v), 0);
 }
 
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
@@ -313,19 +290,7 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
     if (!inst) return fmi2Error;
     for (size_t i = 0; i < n; i++)
         if (check_vr(inst, vr[i], VAR_STRING, "fmi2SetString")) return fmi2Error;
-    Gil gil;
-    gil_take(&gil);
-    PyObject *vrs = PY.f_PyList_New((Py_ssize_t)n), *vals = PY.f_PyList_New((Py_ssize_t)n);
-    for (size_t i = 0; i < n; i++) {
-        PY.f_PyList_SetItem(vrs, (Py_ssize_t)i, PY.f_PyLong_FromLong((long)vr[i]));
-        PY.f_PyList_SetItem(vals, (Py_ssize_t)i, PY.f_PyUnicode_FromString(v[i] ? v[i] : ""));
-    }
-    PyObject *args = PY.f_PyTuple_New(2);
-    PY.f_PyTuple_SetItem(args, 0, vrs);
-    PY.f_PyTuple_SetItem(args, 1, vals);
-    int status = core_call(&inst->core, "set_string", args, NULL);
-    gil_give(&gil);
-    return settle(inst, status, 0);
+    return settle(inst, core_set_string(&inst->core, vr, n, v), 0);
 }
 
 /* ---------------------------------------------------------------- FMU state */

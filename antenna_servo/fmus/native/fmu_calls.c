@@ -49,28 +49,13 @@ int calls_reset(FmuCore *core, int visible)
 
 int calls_simple(FmuCore *core, const char *method)
 {
-    Gil gil;
-    gil_take(&gil);
-    int status = core_call(core, method, NULL, NULL);
-    core->stale = 1;          /* the call may have changed on-demand outputs */
-    gil_give(&gil);
-    return status;
+    return core_simple(core, method);
 }
 
 int calls_setup(FmuCore *core, double start, int stop_defined, double stop,
                 int tolerance_defined, double tolerance)
 {
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(3);
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyFloat_FromDouble(start));
-    PyObject *s = stop_defined ? PY.f_PyFloat_FromDouble(stop) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 1, s);
-    PyObject *t = tolerance_defined ? PY.f_PyFloat_FromDouble(tolerance) : (PY.f_Py_IncRef(PY.none), PY.none);
-    PY.f_PyTuple_SetItem(args, 2, t);
-    int status = core_call(core, "setup_experiment", args, NULL);
-    gil_give(&gil);
-    return status;
+    return core_setup_experiment(core, start, stop_defined, stop, tolerance_defined, tolerance);
 }
 
 /* ---------------------------------------------------------------- values */
@@ -142,10 +127,10 @@ int calls_set(FmuCore *core, const uint32_t vr[], size_t n, int type, const char
 #define STATE_MAGIC 0x46535450u    /* "PTSF" */
 typedef struct FmuState {
     uint32_t magic;
-    PyObject *object;              /* the adapter's state object */
+    CoreState *object;             /* the block's state (in process or in a child) */
     int machine;                   /* the instance's FMI state when it was saved */
     double time;
-    unsigned char *bytes;          /* serialized form, made on first request */
+    unsigned char *bytes;          /* framed serialized form, made on first request */
     size_t size;
 } FmuState;
 
@@ -162,19 +147,14 @@ static FmuState *state_of(FmuCore *core, void *s, const char *fn)
 
 static void drop_state(FmuState *st)
 {
-    if (st->object && runtime_alive()) {
-        Gil gil;
-        gil_take(&gil);
-        PY.f_Py_DecRef(st->object);
-        gil_give(&gil);
-    }
+    core_state_free(st->object);
     st->object = NULL;
     free(st->bytes);
     st->bytes = NULL;
     st->size = 0;
 }
 
-static FmuState *new_state(PyObject *obj, int machine, double time, FmuState *reuse)
+static FmuState *new_state(CoreState *obj, int machine, double time, FmuState *reuse)
 {
     FmuState *st = reuse && reuse->magic == STATE_MAGIC ? reuse : calloc(1, sizeof *st);
     if (st == reuse) drop_state(st);
@@ -194,12 +174,8 @@ static int null_argument(FmuCore *core, const char *fn)
 int state_get(FmuCore *core, int machine, double time, void **io, const char *fn)
 {
     if (!io) return null_argument(core, fn);
-    Gil gil;
-    gil_take(&gil);
-    PyObject *obj = NULL;
-    int status = core_call(core, "get_state", NULL, &obj);
-    if (status >= LOG_ERROR && obj) PY.f_Py_DecRef(obj);
-    gil_give(&gil);
+    CoreState *obj = NULL;
+    int status = core_state_get(core, &obj);
     if (status < LOG_ERROR) *io = new_state(obj, machine, time, *io);   /* reuses the host's */
     return status;
 }
@@ -208,14 +184,7 @@ int state_set(FmuCore *core, void *s, int *machine, double *time, const char *fn
 {
     FmuState *st = state_of(core, s, fn);
     if (!st) return LOG_ERROR;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1);
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    int status = core_call(core, "set_state", args, NULL);
-    core->stale = 0;
-    gil_give(&gil);
+    int status = core_state_set(core, st->object);
     if (status < LOG_ERROR) {
         /* the instance continues from where the state was saved, initialized or not */
         *machine = st->machine;
@@ -239,27 +208,13 @@ int state_free(FmuCore *core, void **s, const char *fn)
 static int serialize(FmuCore *core, FmuState *st)
 {
     if (st->bytes) return LOG_OK;
-    Gil gil;
-    gil_take(&gil);
-    PY.f_Py_IncRef(st->object);
-    PyObject *args = PY.f_PyTuple_New(1), *blob = NULL;
-    PY.f_PyTuple_SetItem(args, 0, st->object);
-    int status = core_call(core, "serialize", args, &blob);
-    char *data = NULL;
-    Py_ssize_t n = 0;
-    if (status < LOG_ERROR && blob && PY.f_PyBytes_AsStringAndSize(blob, &data, &n) == 0) {
-        st->size = frame_size(core->guid, (size_t)n);
+    int status = core_state_bytes(core, st->object);
+    if (status < LOG_ERROR) {
+        CoreState *cs = st->object;
+        st->size = frame_size(core->guid, cs->size);
         st->bytes = malloc(st->size);
-        frame_write(st->bytes, core->guid, (uint32_t)st->machine, st->time,
-                    (const unsigned char *)data, (size_t)n);
-    } else if (status < LOG_ERROR) {
-        PY.f_PyErr_Clear();
-        core_log(core, LOG_ERROR, "logStatusError", "%s: the state did not serialize to bytes",
-                 core->name);
-        status = LOG_ERROR;
+        frame_write(st->bytes, core->guid, (uint32_t)st->machine, st->time, cs->bytes, cs->size);
     }
-    if (blob) PY.f_Py_DecRef(blob);
-    gil_give(&gil);
     return status;
 }
 
@@ -304,13 +259,8 @@ int state_deserialize(FmuCore *core, const unsigned char *in, size_t size, int u
                  *why ? why : "saved in an unusable state");
         return LOG_ERROR;
     }
-    Gil gil;
-    gil_take(&gil);
-    PyObject *args = PY.f_PyTuple_New(1), *obj = NULL;
-    PY.f_PyTuple_SetItem(args, 0, PY.f_PyBytes_FromStringAndSize((const char *)payload, (Py_ssize_t)n));
-    int status = core_call(core, "deserialize", args, &obj);
-    if (status >= LOG_ERROR && obj) PY.f_Py_DecRef(obj);
-    gil_give(&gil);
+    CoreState *obj = NULL;
+    int status = core_state_from_bytes(core, payload, n, &obj);
     if (status < LOG_ERROR) *out = new_state(obj, (int)machine, time, NULL);
     return status;
 }
