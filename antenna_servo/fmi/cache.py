@@ -184,11 +184,18 @@ def _hold(root, digest):
 # ---------------------------------------------------------------------- extraction
 def _extract(archive, root, digest):
     """Extract `archive` into `root/digest` with its manifest, replacing whatever was there."""
+    _install(root, digest, lambda content: safe_extract(archive, content))
+
+
+def _install(root, digest, fill):
+    """fill(folder) makes the entry's files; they become `root/digest` with its manifest,
+    replacing whatever was there."""
     partial = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{digest[:16]}-", suffix=".partial", dir=root))
     try:
         (partial / _MARKER).write_text(digest)
         content = partial / "content"
-        safe_extract(archive, content)
+        content.mkdir()
+        fill(content)
         manifest = _manifest_of(content)
         tmp = partial / "manifest"
         tmp.write_text(json.dumps({"archive": digest, "files": manifest}), encoding="utf-8")
@@ -238,6 +245,23 @@ def extract_once(archive):
     _hold(root, digest)
     _CACHE[key] = digest
     return _named(folder, archive)
+
+
+def built_once(recipe, build):
+    """The cache folder of a build (compiled host code) described by the text `recipe` (its
+    sources and commands): build(folder) makes the files once; later uses verify them
+    against the manifest, and build again when they differ."""
+    digest = hashlib.sha256(recipe.encode("utf-8")).hexdigest()
+    root = cache_root()
+    folder = root / digest
+    manifest = _read_manifest(root, digest)
+    if manifest is None or not _matches(folder, manifest):
+        _install(root, digest, build)
+        _trim(root, keep=folder)
+    else:
+        _touch(folder)
+    _hold(root, digest)
+    return folder
 
 
 def extract_bytes(data, digest=None):

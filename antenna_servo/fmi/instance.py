@@ -35,6 +35,8 @@ class Raw:
         self.do_step = fmu.dll["fmi2DoStep"]
         self.get_real = fmu.dll["fmi2GetReal"]
         self.set_real = fmu.dll["fmi2SetReal"]
+        self.get_integer = fmu.dll["fmi2GetInteger"]
+        self.get_boolean = fmu.dll["fmi2GetBoolean"]
         # state save/restore for the error-controlled step (adaptive.py)
         self.get_state = fmu.dll["fmi2GetFMUstate"]
         self.set_state = fmu.dll["fmi2SetFMUstate"]
@@ -42,6 +44,13 @@ class Raw:
         for f in (self.do_step, self.get_real, self.set_real, self.get_state, self.set_state,
                   self.free_state):
             f.restype = ctypes.c_int
+
+    def pointers(self):
+        """(component, fmi2DoStep, fmi2GetReal, fmi2SetReal, fmi2GetInteger, fmi2GetBoolean) as
+        addresses: what compiled code calls (orchestrator/native_loop.c); a binding without
+        them runs on the Python loop."""
+        return (self.c.value,) + tuple(ctypes.cast(f, ctypes.c_void_p).value for f in (
+            self.do_step, self.get_real, self.set_real, self.get_integer, self.get_boolean))
 
 
 # Messages are routed by instance name: one logger for the whole process (fmpy's native

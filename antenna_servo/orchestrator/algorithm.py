@@ -71,6 +71,8 @@ class EngineConfig:
     algorithm: 'gauss-seidel' or 'jacobi'; start_time: the first communication point.
     n_ticks: base steps to run; stimuli: {system input name: values on the tick grid 0..n_ticks}.
     extra_outputs: (comp, var) outputs to keep in buffers (system outputs).
+    loop: which loop runs the ticks: 'c' (native_loop.c; an error where it cannot),
+        'python' (the generated functions) or 'auto' (C where it can, else Python).
     """
     order: list
     plan: object
@@ -81,6 +83,7 @@ class EngineConfig:
     n_ticks: int
     stimuli: dict
     extra_outputs: tuple = ()
+    loop: str = "auto"        # 'c', 'python' or 'auto' (C where it can run: native_loop.py)
 
 
 class Engine:
@@ -89,6 +92,8 @@ class Engine:
     #: ticks between calls of `poll(t)` (a stop-request check), rounded to whole hyperperiods
     POLL_TICKS = 2048
     poll = None
+    #: soh's coefficient on the second difference, as both loops use it
+    SOH = SOH_CURVATURE
 
     def __init__(self, instances, config, observers=()):
         """instances: {name: fmi.instance.Instance} in SSD order; config: EngineConfig;
@@ -112,9 +117,10 @@ class Engine:
         self.algorithm = algorithm
         self.start = float(start_time)
         self.n_ticks = int(n_ticks)
-        self.used = [0.0] * len(links)       # the value each link's input took over its last step
-        # extrapolating holds: each link's last two exchanged source values (q, r)
-        self.hist = ([0.0] * len(links), [0.0] * len(links))
+        # the value each link's input took over its last step, and for extrapolating holds
+        # each link's last two exchanged source values (q, r): shared by both loops
+        self.used = (ctypes.c_double * len(links))()
+        self.hist = ((ctypes.c_double * len(links))(), (ctypes.c_double * len(links))())
         self.stimuli = stimuli
         # stimuli are referred to by position (S0, S1, ...), never by their names
         self.stim_names = list(stimuli)
@@ -148,10 +154,42 @@ class Engine:
                           for n in self.names}
         self.vrs = vrs
         self.observers = list(observers)
-        self.codes = [code for code in (o.attach(self) for o in self.observers) if code is not None]
+        attached = [(o, o.attach(self)) for o in self.observers]
+        self.codes = [code for _, code in attached if code is not None]
         self._compile()
+        self.native, self.loop = self._native(config.loop, attached)
         for o in self.observers:
             getattr(o, "compiled", lambda engine: None)(self)
+
+    def _native(self, loop, attached):
+        """(NativeSchedule or None, 'c' or 'python (why)'): the loop that runs the ticks."""
+        from . import native_loop
+        if loop == "python":
+            return None, "python (asked for)"
+        why = native_loop.unsupported(self)
+        roles = {}
+        for o, code in attached:
+            role = getattr(o, "native", None) if code is not None else "none"
+            if role is None or (role == "recording" and any(
+                    self.vrs[c][v].type == "String" for _, c, v in o.typed)):
+                why = why or f"{type(o).__name__} needs the Python loop"
+            roles.setdefault(role, []).append(o)
+        if why is None:
+            try:
+                return native_loop.NativeSchedule(
+                    self, roles.get("recording", []), (roles.get("monitor") or [None])[0],
+                    (roles.get("timing") or [None])[0]), "c"
+            except native_loop.NoCompiler as exc:
+                why = str(exc)
+        if loop == "c":
+            from .errors import UnsupportedError
+            raise UnsupportedError(f"the C loop cannot run this schedule: {why}")
+        return None, f"python ({why})"
+
+    def time(self, k):
+        """t_k in s, as both loops compute it."""
+        t = (k * self.plan.base.numerator) / self.plan.base.denominator
+        return t if self.start == 0.0 else self.start + t
 
     @property
     def call_sites(self):
@@ -495,16 +533,19 @@ class Engine:
         full = min(k1, (self.n_ticks // L) * L)
         for o in self.observers:
             o.resume(k0)
+        loop, tail = (self._loop, self._tail) if self.native is None else \
+            (self.native.run, self.native.run)
         if k0 < full:
-            if self.poll is None:
-                self._loop(k0, full)
+            if self.poll is None and self.native is None:
+                loop(k0, full)
             else:             # whole hyperperiods at a time, looking for a stop request between
                 chunk = L * max(1, self.POLL_TICKS // L)
                 for a in range(k0, full, chunk):
-                    self.poll(self.start + float(a * self.plan.base))
-                    self._loop(a, min(a + chunk, full))
+                    if self.poll is not None:
+                        self.poll(self.start + float(a * self.plan.base))
+                    loop(a, min(a + chunk, full))
         if max(k0, full) < k1:
-            self._tail(max(k0, full), k1)
+            tail(max(k0, full), k1)
         if k1 == self.n_ticks:
             self._final(k1)
 

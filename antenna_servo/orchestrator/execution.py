@@ -32,6 +32,7 @@ from .progress import ProgressBar, simulated_time
 from .results import Result
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+LOOPS = ("auto", "c", "python")
 
 #: the coupling monitor's default tolerance (a fraction of each signal's peak)
 COUPLING_TOLERANCE = 0.2
@@ -98,6 +99,9 @@ class RunOptions:
         and the rows so far (it costs some wall time: `make bench`, part isolation); not with
         observe_steps (its callback needs the instances in this process).
     fmu_memory: bytes the FMUs' child process may take (default supervisor.FMU_MEMORY).
+    loop: what runs the ticks: 'c' (the compiled loop, native_loop.py; UnsupportedError
+        where it cannot), 'python' (the generated Python functions), 'auto' (C where it can,
+        else Python; Result.loop says which and why).  Both give the same bits.
 
     Made, it is checked: an unknown algorithm is UnknownReferenceError, a numeric option
     that is not a number or out of range OptionError (naming its command-line flag).
@@ -128,11 +132,14 @@ class RunOptions:
     observe_steps: object = None
     isolate: bool = False
     fmu_memory: object = None
+    loop: str = "auto"
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
             raise UnknownReferenceError(f"algorithm '{self.algorithm}': choose one of "
                                         f"{', '.join(ALGORITHMS)}")
+        if self.loop not in LOOPS:
+            raise UnknownReferenceError(f"loop '{self.loop}': choose one of {', '.join(LOOPS)}")
         for name, (low, low_ok, high) in _RANGES.items():
             value = getattr(self, name)
             if value is None:
@@ -351,8 +358,9 @@ def execute_here(system, o, instantiate=Instance, sinks=None, watchers=()):
             instances[n].setup(start, stop, parameters[n])
         extra_out = [(c, v) for c, v, _, _, _ in system.system_outputs.values()]
         engine = Engine(instances, EngineConfig(system.order, plan, links, system.feedthrough,
-                                                o.algorithm, start, n_ticks, stimuli, extra_out),
-                        observers)
+                                                o.algorithm, start, n_ticks, stimuli, extra_out,
+                                                o.loop), observers)
+        result.loop = engine.loop
         engine.initialize()
         engine.poll = guard.check
         guard.check(start)

@@ -56,6 +56,10 @@ def hung_call(thread_id):
     Engine's generated schedule, or an fmi.instance.Instance method), else None."""
     frame = sys._current_frames().get(thread_id)
     while frame is not None:
+        owner = frame.f_locals.get("self")
+        native = getattr(owner, "fmu_call", None)       # the C loop (native_loop.py)
+        if callable(native) and native():
+            return native()
         sources = frame.f_globals.get("SOURCES")
         lines = sources.get(frame.f_code.co_filename) if isinstance(sources, dict) else None
         if lines and 0 < frame.f_lineno <= len(lines):

@@ -70,7 +70,11 @@ class Code:
 
 
 class Observer:
-    """The protocol (module docstring), every method a no-op."""
+    """The protocol (module docstring), every method a no-op.
+
+    native: what the C loop (native_loop.py) does for an observer that contributes code:
+    'recording', 'monitor' or 'timing'; None: its code needs the Python loop."""
+    native = None
 
     def attach(self, engine):
         return None
@@ -104,7 +108,9 @@ class Observer:
 class Recording(Observer):
     """Samples `columns` ('comp.var') every `every` ticks and at t_end, and hands each row to
     its `sinks` (observers' `row`).  Values come from the Engine's buffers where the variable
-    is exchanged anyway, else are read at the row; a non-finite value is an error."""
+    is exchanged anyway, else are read at the row; a non-finite value is an error.  The C
+    loop records the rows itself and hands them to the sinks a chunk at a time (row_block)."""
+    native = "recording"
 
     def __init__(self, columns, every, sinks=(), name="record"):
         """name: of its function in the generated loop (two recordings on one engine need
@@ -290,10 +296,12 @@ class Progress(Observer):
 
 class Timing(Observer):
     """Wall time spent inside FMU calls (s), from the last reset; costs two clock reads per
-    call, which count as master time.  Result.fmu_time."""
+    call, which count as master time.  Result.fmu_time.  The C loop reads the clock around
+    its calls into the same total."""
+    native = "timing"
 
     def __init__(self):
-        self.total = [0.0]
+        self.total = (ctypes.c_double * 1)()
 
     def attach(self, engine):
         return Code(names={"FT": self.total, "clock": time.perf_counter},
@@ -352,7 +360,9 @@ class CouplingMonitor(Observer):
 
     classes: per Real link (in the Engine's order) (destination kind, unit, checked): see
     execution.coupling_classes.  Result.coupling; a checked link above the tolerance warns.
+    The C loop makes the same comparison on the same accumulators.
     """
+    native = "monitor"
 
     def __init__(self, classes, warn=True):
         """warn: put the connections above the run's tolerance in its warnings."""
@@ -362,7 +372,7 @@ class CouplingMonitor(Observer):
     def attach(self, engine):
         self.links = engine.links
         n = len(self.links)
-        self.defect, self.peak = [0.0] * n, [0.0] * n
+        self.defect, self.peak = (ctypes.c_double * n)(), (ctypes.c_double * n)()
         return Code(names={"MX": self.defect, "PK": self.peak, "INF": math.inf},
                     prologue=[f"m{i} = MX[{i}]; p{i} = PK[{i}]" for i in range(n)],
                     epilogue=[f"MX[{i}] = m{i}; PK[{i}] = p{i}" for i in range(n)],

@@ -59,6 +59,7 @@ class Result:
     complete: bool = False
     csv_path: object = None
     fmu_time: object = None      # s inside FMU calls during the run (timing=True), else None
+    loop: str = ""               # what ran the ticks: 'c', or 'python (why)'
     ended_by: object = None      # the component that ended the simulation itself, if one did
 
     @property

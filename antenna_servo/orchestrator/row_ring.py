@@ -51,6 +51,26 @@ class RingWriter(Observer):
         self.pack = struct.Struct(f"={width}d").pack_into
         self.size = 8 * width
 
+    def native_ring(self):
+        """(address of the first slot, address of the counts, slots): where the C loop
+        writes the rows itself (native_loop.py), in this layout."""
+        import ctypes
+        if not hasattr(self, "_address"):
+            self._address = ctypes.addressof(ctypes.c_char.from_buffer(self.ring))
+        return self._address + _HEAD, self._address, self.slots
+
+    def native_written(self):
+        """After the C loop wrote rows: take its count, ring at half full, wait while full."""
+        n, counts = self.counts[0], self.counts
+        self.n = n
+        if n - counts[1] >= self.slots // 2 + 1:
+            if not self.rung:
+                self.rung = True
+                self.bell()
+            while n - counts[1] >= self.slots // 2 + 1:
+                time.sleep(_FULL_WAIT_S)
+        self.rung = False
+
     def row(self, k, t, values):
         n, counts = self.n, self.counts
         if n - counts[1] >= self.slots // 2 + 1:

@@ -34,6 +34,7 @@ import pickle
 import re
 import resource
 import signal
+import struct
 import tempfile
 import time
 import traceback
@@ -74,8 +75,15 @@ def mark(page, text):
 
 def read_mark(page):
     """(component, call) on the page, or None."""
-    parts = bytes(page[:]).rstrip(b"\0").decode("utf-8", "replace").split("\0")
+    parts = bytes(page[:MARK_SIZE]).rstrip(b"\0").decode("utf-8", "replace").split("\0")
     return tuple(parts) if len(parts) == 2 and parts[0] else None
+
+
+def read_native_mark(page, names):
+    """(component, call) the C loop noted after the text (native_loop.py), or None."""
+    from .native_loop import CALLS
+    n, call = struct.unpack_from("=qq", page, MARK_SIZE)
+    return (names[n - 1], CALLS[call]) if 0 < n <= len(names) and 0 <= call < len(CALLS) else None
 
 
 class CallSites(Observer):
@@ -90,6 +98,9 @@ class CallSites(Observer):
         self.engine = engine
         self._send()
         mark(self.page, "")
+        if engine.native is not None:      # the C loop notes its calls where we read them
+            engine.native.share_where(ctypes.addressof(ctypes.c_char.from_buffer(self.page))
+                                      + MARK_SIZE)
 
     def _send(self):
         sources, names = self.engine.call_sites
@@ -176,7 +187,7 @@ def _where(system, trace_text, sites, page):
             if found:
                 found = tuple(found.split(" in ", 1))
                 break
-    found = found or read_mark(page)
+    found = found or read_native_mark(page, names) or read_mark(page)
     if not found:
         return "an FMU call"
     comp, call = found
@@ -219,7 +230,7 @@ def supervise(system, o):
     FmuCrashError, FmuExitError, FmuMemoryError, RunTimeoutError or InterruptedRun naming the
     component and the FMI call when the child does not end by itself."""
     limit = int(o.fmu_memory or FMU_MEMORY)
-    page = mmap.mmap(-1, MARK_SIZE)
+    page = mmap.mmap(-1, MARK_SIZE + 16)     # the text, then the C loop's two int64
     ring = new_ring()
     trace = tempfile.TemporaryFile()
     reader, writer = Pipe(duplex=False)

@@ -46,8 +46,10 @@ KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "paramet
 class TickStimulus:
     """A system input's values on the tick grid, computed a chunk of ticks at a time.
 
-    The generated loop reads `S[k]`; only the current chunk is held, so memory does not grow
-    with the length of the run.  The grid is start + k * base (base a Fraction, in s).
+    The generated loop reads `S[k]`, the C loop a block (`block`); only the current chunk is
+    held, so memory does not grow with the length of the run.  The grid is start + k * base
+    (base a Fraction, in s).  Chunks start at multiples of CHUNK whatever the ticks asked
+    for, so a value never depends on which loop asked for it.
     """
 
     CHUNK = 1 << 15
@@ -64,8 +66,8 @@ class TickStimulus:
         i = k - self.lo
         if 0 <= i < len(self.values):
             return self.values[i]
-        self.lo = k
-        t = self.times(k, k + self.CHUNK)
+        self.lo = k - k % self.CHUNK
+        t = self.times(self.lo, self.lo + self.CHUNK)
         total = np.zeros_like(t)
         for stim, spec in self.stimuli:
             values = np.broadcast_to(np.asarray(stim(t), dtype=float), t.shape)
@@ -73,8 +75,20 @@ class TickStimulus:
                 bad = t[~np.isfinite(values)][0]
                 raise StimulusError(f"--input {self.name}={spec}: non-finite value at t={bad:.6g} s")
             total = total + values
-        self.values = total.tolist()
-        return self.values[0]
+        self.array, self.values = total, total.tolist()
+        return self.values[k - self.lo]
+
+    def block(self, k0, k1):
+        """The values at ticks k0 .. k1-1 (a float64 array)."""
+        out = np.empty(k1 - k0)
+        k = k0
+        while k < k1:
+            self[k]
+            i = k - self.lo
+            n = min(k1 - k, len(self.values) - i)
+            out[k - k0:k - k0 + n] = self.array[i:i + n]
+            k += n
+        return out
 
 
 class System:
@@ -574,7 +588,7 @@ class System:
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None,
             error_estimate=True, error_tolerance=DEFAULT_TOLERANCE, isolate=False,
-            fmu_memory=None):
+            fmu_memory=None, loop="auto"):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
         of these keywords (their meaning and units: RunOptions)."""
         return execute(self, RunOptions(
@@ -585,7 +599,7 @@ class System:
             timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
             hold=hold, error_control=error_control, observe_steps=observe_steps,
             error_estimate=error_estimate, error_tolerance=error_tolerance,
-            isolate=isolate, fmu_memory=fmu_memory))
+            isolate=isolate, fmu_memory=fmu_memory, loop=loop))
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 
