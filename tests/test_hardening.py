@@ -230,12 +230,13 @@ def test_ctrl_c_keeps_the_csv_blames_nobody_and_exits_130(package, tmp_path):
 def test_timeout_stops_the_run_and_keeps_its_rows(package, tmp_path):
     out = tmp_path / "t.csv"
     # 8 s: the limit counts from before the FMUs are instantiated, which alone took more than
-    # 3 s on a loaded machine; 1000 s simulated take over a minute, so the limit still stops it
-    code, _, err = cli("run", package, "--stop-time", "1000", "--quiet", "--csv", out,
+    # 3 s on a loaded machine; 10^4 s simulated take over a minute even in the compiled loop
+    # (about 100 x real time), so the limit still stops it
+    code, _, err = cli("run", package, "--stop-time", "10000", "--quiet", "--csv", out,
                        "--timeout", "8")
     assert code == 16 and one_error_line(err) and "wall-clock limit of 8 s" in err, err
     rows = out.read_text().splitlines()
-    assert len(rows) > 2 and float(rows[-1].split(",")[0]) < 1000
+    assert len(rows) > 2 and float(rows[-1].split(",")[0]) < 10000
 
 
 def test_guard_gives_up_on_a_call_that_never_returns():

@@ -118,6 +118,11 @@ class Instance:
             raise FmuError(self._reason(f"{name} ({info.path}): fmi2Instantiate failed")) from None
         self.raw = Raw(self.fmu)
 
+    def route_messages(self):
+        """Messages logged under this instance's name come to it (again): for an instance
+        made before a fork and used in the child."""
+        _LIVE[self.name] = self
+
     def _log(self, status, message):
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status), text))

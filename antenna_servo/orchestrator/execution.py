@@ -287,13 +287,17 @@ def isolated(o):
     return bool(o.isolate)
 
 
-def execute(system, o):
+def execute(system, o, pool=None):
     """Run `system` (system.System) with RunOptions `o`; returns a Result.  A run that fails
     mid-way raises with the partial Result attached (error.result).  With `isolate` the FMUs
-    execute in a supervised child process (supervisor.py)."""
+    execute in a supervised child process (supervisor.py), on copies of the instances of
+    `pool` (supervisor.InstancePool) where one is given."""
     if isolated(o):
         from .supervisor import supervise
-        return supervise(system, o)
+        return supervise(system, o, pool)
+    if pool is not None:
+        raise UnsupportedError("an instance pool serves supervised runs only (isolate): an "
+                               "in-process run would leave its state in the pool's instances")
     return execute_here(system, o)
 
 

@@ -22,7 +22,10 @@ and the rows received so far (and their CSV) are kept:
   address space bounded (RLIMIT_AS) as a backstop.
 
 fork, not spawn: the child inherits the resolved System, so nothing is read twice and the
-supervision costs one fork per run.  The child has its own process group (a terminal's
+supervision costs one fork per run.  With an InstancePool the child also inherits the FMU
+instances, made once in this process (fmi2Instantiate, never initialized here): copy-on-write
+gives every run a pristine copy, so a study's runs do not pay instantiation each, and one
+run's state never reaches another's.  The child has its own process group (a terminal's
 Ctrl-C reaches this process only) and dies with its parent (PR_SET_PDEATHSIG).
 """
 import ctypes
@@ -65,7 +68,30 @@ class MarkedInstance(Instance):
     page = None
 
     def _calling(self, what):
-        mark(self.page, f"{self.name}\0{what}")
+        if self.page is not None:          # None: made in the supervisor, for a pool
+            mark(self.page, f"{self.name}\0{what}")
+
+
+class InstancePool:
+    """Instances made once per process and component (instantiated, not initialized) that
+    supervised runs use: each run's child gets its own copy as it was made (fork's
+    copy-on-write), initializes it with the run's parameters and frees it; this process
+    never calls them again.  studies/worker.py keeps one per worker."""
+
+    def __init__(self):
+        self._made = {}
+
+    def take(self, system):
+        """{component: MarkedInstance} for `system`, made where this pool has none for that
+        component's FMU (name, GUID and extracted folder)."""
+        out = {}
+        for n in system.components:
+            info = system.infos[n]
+            key = (n, info.guid, str(info.folder))
+            if key not in self._made:
+                self._made[key] = MarkedInstance(info, n)
+            out[n] = self._made[key]
+        return out
 
 
 def mark(page, text):
@@ -112,7 +138,7 @@ class CallSites(Observer):
             self._send()
 
 
-def _child(system, o, conn, page, ring, trace, parent):
+def _child(system, o, conn, page, ring, trace, parent, made=None):
     """The child's whole life: run, send the outcome, leave with os._exit (no atexit)."""
     def send(msg):               # b"P" + a pickle; b"W": read the ring now (RingWriter)
         conn.send_bytes(b"P" + pickle.dumps(msg, pickle.HIGHEST_PROTOCOL))
@@ -147,7 +173,13 @@ def _child(system, o, conn, page, ring, trace, parent):
 
         child_options = dataclasses.replace(o, progress=False, on_hang=None, isolate=False)
         try:
-            result = execution.execute_here(system, child_options, MarkedInstance, sinks,
+            def instantiate(info, name):        # the pool's copy, else a new one
+                inst = (made or {}).get(name)
+                if inst is None or inst.info is not info:
+                    return MarkedInstance(info, name)
+                inst.route_messages()
+                return inst
+            result = execution.execute_here(system, child_options, instantiate, sinks,
                                             [CallSites(send, page)])
             send(("done", result))
         except OrchestratorError as exc:
@@ -224,8 +256,9 @@ def _signal_text(signum):
     return f"{name}, {signal.strsignal(signum)}" if signal.strsignal(signum) else name
 
 
-def supervise(system, o):
-    """Run `system` with RunOptions `o`, its FMUs in a forked child process; returns the
+def supervise(system, o, pool=None):
+    """Run `system` with RunOptions `o`, its FMUs in a forked child process (with the
+    instances of InstancePool `pool` where given); returns the
     Result, or raises as the in-process run would (the partial Result attached), and with
     FmuCrashError, FmuExitError, FmuMemoryError, RunTimeoutError or InterruptedRun naming the
     component and the FMI call when the child does not end by itself."""
@@ -235,10 +268,11 @@ def supervise(system, o):
     trace = tempfile.TemporaryFile()
     reader, writer = Pipe(duplex=False)
     parent = os.getpid()
+    made = pool.take(system) if pool is not None else None
     pid = os.fork()
     if pid == 0:
         reader.close()
-        _child(system, o, writer, page, ring, trace, parent)
+        _child(system, o, writer, page, ring, trace, parent, made)
     writer.close()
     run = _Supervision(system, o, pid, reader, limit, RingReader(ring))
     try:

@@ -588,9 +588,10 @@ class System:
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None,
             error_estimate=True, error_tolerance=DEFAULT_TOLERANCE, isolate=False,
-            fmu_memory=None, loop="auto"):
+            fmu_memory=None, loop="auto", pool=None):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
-        of these keywords (their meaning and units: RunOptions)."""
+        of these keywords (their meaning and units: RunOptions), and the supervised runs'
+        instance pool (supervisor.InstancePool) `pool`."""
         return execute(self, RunOptions(
             stop_time=stop_time, inputs=inputs, step=step, algorithm=algorithm,
             output_interval=output_interval, csv=csv, record=record,
@@ -599,7 +600,7 @@ class System:
             timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
             hold=hold, error_control=error_control, observe_steps=observe_steps,
             error_estimate=error_estimate, error_tolerance=error_tolerance,
-            isolate=isolate, fmu_memory=fmu_memory, loop=loop))
+            isolate=isolate, fmu_memory=fmu_memory, loop=loop), pool)
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 

@@ -5,8 +5,10 @@ task of the study that Dask computes again if every worker holding it dies) rath
 path, so it runs on any machine of a cluster.
 Each worker unpacks the package once into the archive cache (fmi/archive.py),
 in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
-killed worker leaves nothing behind in the temporary directory; every run instantiates
-fresh FMUs.
+killed worker leaves nothing behind in the temporary directory.  Each worker instantiates
+the FMUs once (POOL, orchestrator.supervisor.InstancePool); every run is supervised and its
+child process initializes a copy-on-write copy of them with the run's parameters, so runs
+start from the same pristine instances and give the same bits as with fresh ones.
 """
 import hashlib
 import math
@@ -17,6 +19,7 @@ import traceback
 from pathlib import Path
 
 _PACKAGES = {}          # sha256 -> unpacked package folder in this process
+POOL = None             # this worker's instances (InstancePool), made at its first run
 
 
 def package_path(data, digest=None):
@@ -77,6 +80,15 @@ def one_line(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def pool():
+    """This process's instance pool for supervised runs."""
+    global POOL
+    if POOL is None:
+        from antenna_servo.orchestrator.supervisor import InstancePool
+        POOL = InstancePool()
+    return POOL
+
+
 def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_hung_worker):
     """Run one simulation; returns a dict with status, message, figures, wall_time.
 
@@ -108,7 +120,8 @@ def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_h
                             # a study's runs share one schedule: the step's error estimate
                             # is a single run's job (antenna-servo run), not 5 % of each
                             error_estimate=False,
-                            isolate=True)   # a crashing FMU fails its run, not the worker
+                            isolate=True,   # a crashing FMU fails its run, not the worker
+                            pool=pool())
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
