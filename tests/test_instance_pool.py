@@ -51,3 +51,18 @@ def test_a_study_worker_keeps_one_pool(ssp_file):
     b = worker.simulate(data, experiment, {"valve.hysteresis": 0.0}, figures)
     assert a["status"] == b["status"] == "ok" and worker.POOL is pool and pool._made
     assert a["figures"] == b["figures"]
+
+
+def test_a_system_with_other_parameters_is_the_system_loaded_with_them(ssp_file):
+    base = servo_system.load(ssp_file, parameter_set="az")
+    params = {"valve.hysteresis": 0.02, "controller.sample_period": 0.025}
+    loaded = servo_system.load(ssp_file, parameter_set="az", parameters=params)
+    derived = base.with_parameters(params)
+    assert derived.parameters == loaded.parameters and derived.constraints == loaded.constraints
+    assert derived.parameter_origins == loaded.parameter_origins
+    assert derived.load_notes == loaded.load_notes and derived.overrides == params
+    assert derived.plan().describe() == loaded.plan().describe()      # the 25 ms sample period
+    a = derived.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"})
+    b = loaded.run(stop_time=0.5, inputs={"position_command": "step:3counts@0"})
+    assert np.array_equal(a.data, b.data) and a.warnings == b.warnings
+    assert base.parameters["valve"].get("hysteresis") != 0.02 and base.overrides == {}

@@ -1,45 +1,56 @@
-"""Instructions per simulated millisecond of the AZ limit-cycle case in the orchestrator, with
-our native layer and with pythonfmu's stock binary, split into the FMUs' share and the host's.
+"""Instructions per simulated millisecond of the AZ limit-cycle case in the orchestrator, split
+into the FMUs' share and the host's: the compiled loop and the Python loop on our native layer,
+and the compiled loop on pythonfmu's stock binary.
 
 Wall times on a shared machine drift by up to 1.7x; callgrind's instruction counts repeat
-exactly, so this is the figure to compare the two binaries by.  In one interpreter under
-callgrind the case (3-count step, Gauss-Seidel, negotiated step) runs three times: a short
-warm-up (imports, the first compile), then SHORT and LONG simulated seconds, each between
+exactly, so this is the figure to compare loops and binaries by.  In one interpreter under
+callgrind the case (3-count step, Gauss-Seidel, the default step and hold) runs three times: a
+short warm-up (imports, the first compile), then SHORT and LONG simulated seconds, each between
 counter marks (bench/callgrind_marks.c).  The per-millisecond cost is the difference of the
 two measured runs over the difference of their lengths, so what a run pays once (instantiating
 the six FMUs, initialization, compiling the schedule) cancels out.  "in FMUs" is the part
-inside the FMUs' functions (libffi's ffi_call, inclusive); "host" is the rest: the master's
-schedule loop, its links and monitor, recording, and fmpy's ctypes calls.
+inside the FMUs' fmi2DoStep, fmi2GetReal, fmi2SetReal, fmi2GetInteger and fmi2GetBoolean
+(inclusive); "host" is the rest: the schedule loop, its links and monitor, recording, and,
+in the Python loop, ctypes' work around each call.  Target: host below 10 % of the FMUs.
+
+`--root DIR` runs the cases in another source tree (an older checkout: `git archive main`),
+without the loop choice where that tree has none: the "before" of a change.
 
     python -m antenna_servo.bench.case_cost [--ssp build/antenna_servo.ssp]
-        [--stock-ssp build/antenna_servo_stock.ssp] [--short 1] [--long 3]
+        [--stock-ssp build/antenna_servo_stock.ssp] [--short 1] [--long 3] [--root DIR]
 """
 import argparse
 import sys
 from pathlib import Path
 
-from antenna_servo.bench.fmu_step_cost import callgrind_available, instructions
+from antenna_servo.bench.fmu_step_cost import ROOT, callgrind_available, inside_fmi_calls, instructions
 
 CASE = """
 from antenna_servo.servo import system as servo_system
 s = servo_system.load(SSP)
 STEP = {{"position_command": "step:3counts@0"}}
-s.run(stop_time=0.2, inputs=STEP)
+OPTIONS = {options}
+s.run(stop_time=0.2, inputs=STEP, **OPTIONS)
 MARKS.bench_zero()
-s.run(stop_time={short!r}, inputs=STEP)
+s.run(stop_time={short!r}, inputs=STEP, **OPTIONS)
 MARKS.bench_dump(b"short")
 MARKS.bench_zero()
-s.run(stop_time={long!r}, inputs=STEP)
+s.run(stop_time={long!r}, inputs=STEP, **OPTIONS)
 MARKS.bench_dump(b"long")
 print("RESULT {{}}")
 """
 
+#: target: the host's instructions below this share of the FMUs'
+HOST_SHARE = 0.10
 
-def per_ms(ssp, short, long):
-    """(total, in FMUs) instructions per simulated ms of the case on package `ssp`."""
+
+def per_ms(ssp, short, long, loop=None, root=ROOT):
+    """(total, in FMUs) instructions per simulated ms of the case on package `ssp` (loop: 'c',
+    'python', None: the tree's default)."""
+    options = {} if loop is None else {"loop": loop}
     code = "import ctypes\nMARKS = ctypes.CDLL(MARKS_LIB)\n" \
-        f"SSP = {str(ssp)!r}\n" + CASE.format(short=short, long=long)
-    counts = instructions(code)
+        f"SSP = {str(ssp)!r}\n" + CASE.format(short=short, long=long, options=repr(options))
+    counts = instructions(code, root=root, inside=inside_fmi_calls)
     span_ms = (long - short) * 1e3
     return ((counts["long"] - counts["short"]) / span_ms,
             (counts["long in FMU"] - counts["short in FMU"]) / span_ms)
@@ -53,26 +64,38 @@ def main(argv=None):
                    help="the same package with pythonfmu's stock binary in the FMUs")
     p.add_argument("--short", type=float, default=1.0, help="simulated s of the shorter run")
     p.add_argument("--long", type=float, default=3.0, help="simulated s of the longer run")
+    p.add_argument("--root", type=Path, default=None,
+                   help="run the cases in this source tree (default: this one), its default loop")
     args = p.parse_args(argv)
     if not callgrind_available():
         print("  not run: valgrind (with its headers) is not installed")
         return 0
     print(f"AZ case, instructions per simulated ms (callgrind; the {args.long:g} s run less the "
           f"{args.short:g} s run)")
-    print(f"  {'FMUs':<28} {'total':>10} {'in FMUs':>10} {'host':>10}")
+    print(f"  {'case':<40} {'total':>10} {'in FMUs':>10} {'host':>10} {'host/FMUs':>10}")
+    if args.root is not None:
+        cases = ((f"{args.root}, its default loop", args.ssp, None),)
+    else:
+        cases = (("native layer, compiled loop", args.ssp, "c"),
+                 ("native layer, Python loop", args.ssp, "python"),
+                 ("stock pythonfmu binary, compiled loop", args.stock_ssp, "c"))
     figures = {}
-    for name, ssp in (("native layer", args.ssp), ("stock pythonfmu binary", args.stock_ssp)):
+    for name, ssp, loop in cases:
         try:
-            total, fmu = figures[name] = per_ms(Path(ssp).resolve(), args.short, args.long)
-        except Exception as exc:      # noqa: BLE001 - one case failing must not stop the other
-            print(f"  {name:<28} could not run: {exc}")
+            total, fmu = figures[name] = per_ms(Path(ssp).resolve(), args.short, args.long, loop,
+                                                (args.root or ROOT).resolve())
+        except Exception as exc:      # noqa: BLE001 - one case failing must not stop the others
+            print(f"  {name:<40} could not run: {exc}")
             continue
-        print(f"  {name:<28} {total:10.0f} {fmu:10.0f} {total - fmu:10.0f}", flush=True)
-    if len(figures) == 2:
-        (nt, nf), (st, sf) = figures["native layer"], figures["stock pythonfmu binary"]
-        print(f"  stock/native: {st / nt:.2f}x in all, {sf / nf:.2f}x inside the FMUs; with the "
-              f"FMUs free the host's {nt - nf:.0f} per ms would remain "
-              f"(at most {nt / (nt - nf):.2f}x faster than now)")
+        print(f"  {name:<40} {total:10.0f} {fmu:10.0f} {total - fmu:10.0f} "
+              f"{(total - fmu) / fmu:10.1%}", flush=True)
+    c, py = figures.get("native layer, compiled loop"), figures.get("native layer, Python loop")
+    if c and py:
+        host = (c[0] - c[1]) / c[1]
+        print(f"  compiled loop against the Python loop: {py[0] / c[0]:.2f}x fewer instructions in "
+              f"all, the host's {py[0] - py[1]:.0f} -> {c[0] - c[1]:.0f} per ms; target host "
+              f"< {HOST_SHARE:.0%} of the FMUs: {host:.1%} "
+              f"({'met' if host < HOST_SHARE else 'not met'})")
     return 0
 
 

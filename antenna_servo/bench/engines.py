@@ -4,12 +4,13 @@ Every case runs in a subprocess of its own (engines and pythonfmu keep process-w
 state, and a crash must not take the benchmark down), best wall time of `--repeats`, with the
 process's peak RSS.  Cases:
 
-* ours, negotiated: Gauss-Seidel, controller and DAC every 50 ms, the plant every 1 ms;
-  the same with the FMUs built on pythonfmu's stock binary (`--stock-ssp`), for comparison
-  with our native layer;
-* ours, Jacobi, same schedule as the engines: what libcosim and ecos do with the package's
-  step hints (controller 50 ms, everything else 1 ms);
-* ours, Jacobi, every block at 1 ms;
+* ours, default: Gauss-Seidel, soh, controller and DAC every 50 ms, the plant every 2.5 ms,
+  in the compiled loop (native_loop.c) and in the Python loop; the same with the FMUs built
+  on pythonfmu's stock binary (`--stock-ssp`), for comparison with our native layer;
+* ours, Jacobi, zoh: the engines' schedule (controller 50 ms, the plant every 1 ms) except
+  that our DAC follows the controller at 50 ms where theirs steps every 1 ms;
+* ours, Jacobi, every block at 1 ms: at least the engines' FMU calls (the controller too
+  every 1 ms): the schedule the ">= 3x faster than ecos" target is judged on;
 * libcosim (libcosimpy) and ecos (ecospy): the package's engine variant SSD (they cannot read
   system-level connections), stepped 40 000 times in one call;
 * fmpy's simulate_ssp (Jacobi, every block at 1 ms, no parameter bindings: the FMUs' defaults
@@ -29,6 +30,8 @@ import textwrap
 from pathlib import Path
 
 STOP = 40.0
+#: the targets (issue 24): x real time of the default case, and ecos' wall over ours
+REAL_TIME_TARGET, ECOS_TARGET = 100.0, 3.0
 STEP_RAD = 3 * 2 * math.pi / 2 ** 20       # 3 encoder counts
 
 PRELUDE = """
@@ -40,16 +43,26 @@ def report(wall, **extra):
 """
 
 CASES = {
-    "ours, negotiated (Gauss-Seidel, multi-rate)": """
+    "ours, default (GS, soh 2.5 ms), compiled loop": """
 from antenna_servo import orchestrator
 from antenna_servo.servo import system as servo_system
 s = servo_system.load(SSP)
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, timing=True)
-t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
+t = time.perf_counter(); r2 = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 wall = time.perf_counter() - t
+assert r2.loop == "c", r2.loop
 report(wall, overhead=r.master_overhead)
 """,
-    "ours, negotiated, stock pythonfmu binary": """
+    "ours, default, Python loop": """
+from antenna_servo import orchestrator
+from antenna_servo.servo import system as servo_system
+s = servo_system.load(SSP)
+r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, timing=True, loop="python")
+t = time.perf_counter()
+s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, loop="python")
+report(time.perf_counter() - t, overhead=r.master_overhead)
+""",
+    "ours, default, stock pythonfmu binary": """
 from antenna_servo import orchestrator
 from antenna_servo.servo import system as servo_system
 s = servo_system.load(SSP_STOCK)
@@ -57,12 +70,13 @@ s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 t = time.perf_counter(); s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"})
 report(time.perf_counter() - t)
 """,
-    "ours, Jacobi, engines' schedule": """
+    "ours, Jacobi, zoh 1 ms (engines' schedule)": """
 from antenna_servo import orchestrator
 from antenna_servo.servo import system as servo_system
 s = servo_system.load(SSP)
 t = time.perf_counter()
-r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorithm="jacobi")
+r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorithm="jacobi",
+          hold="zoh")
 report(time.perf_counter() - t)
 """,
     "ours, Jacobi, every block at 1 ms": """
@@ -71,7 +85,7 @@ from antenna_servo.servo import system as servo_system
 s = servo_system.load(SSP)
 t = time.perf_counter()
 r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorithm="jacobi",
-          uniform=True)
+          hold="zoh", uniform=True)
 report(time.perf_counter() - t)
 """,
     "libcosim (libcosimpy 0.0.6)": """
@@ -150,7 +164,8 @@ def main(argv=None):
                         help="simulated s of the memory run (default 600)")
     args = parser.parse_args(argv)
     ssp = Path(args.ssp).resolve()
-    print(f"40 s AZ limit-cycle case, 3-count step, 1 ms base step; best of {args.repeats}")
+    print(f"40 s AZ limit-cycle case, 3-count step; best of {args.repeats} (wall times on a "
+          f"machine shared with other work: compare within one run)")
     print(f"  {'case':<46} {'wall s':>8} {'x real time':>12} {'vs ours':>8} {'peak MB':>8}")
     results = {}
     for name, code in CASES.items():
@@ -170,10 +185,22 @@ def main(argv=None):
             extra += f"  (limit cycle: pressure {best['pressure_p2p']:.0f} psi p-p)"
         print(f"  {name:<46} {best['wall']:8.3f} {STOP / best['wall']:12.1f} {ratio:8.2f} "
               f"{best['rss_mb']:8.0f}{extra}")
-    ours, stock = (results.get(k) for k in list(CASES)[:2])
+    ours, python, stock = (results.get(k) for k in list(CASES)[:3])
     if ours and stock:
         print(f"  native layer against pythonfmu's stock binary in this run: "
-              f"{stock['wall'] / ours['wall']:.2f}x faster; {STOP / ours['wall']:.1f}x real time")
+              f"{stock['wall'] / ours['wall']:.2f}x faster")
+    if ours and python:
+        print(f"  compiled loop against the Python loop in this run: "
+              f"{python['wall'] / ours['wall']:.2f}x faster")
+    if ours:
+        x = STOP / ours["wall"]
+        print(f"  target: the default case at >= {REAL_TIME_TARGET:g}x real time: {x:.1f}x "
+              f"({'met' if x >= REAL_TIME_TARGET else 'not met'})")
+    uniform, ecos = results.get("ours, Jacobi, every block at 1 ms"), results.get("ecos (ecospy 0.7.2)")
+    if uniform and ecos:
+        ratio = ecos["wall"] / uniform["wall"]
+        print(f"  target: >= {ECOS_TARGET:g}x faster than ecos, ours every block at 1 ms (at least "
+              f"ecos' FMU calls): {ratio:.2f}x ({'met' if ratio >= ECOS_TARGET else 'not met'})")
     with tempfile.TemporaryDirectory() as tmp:
         short, err_s = run_case(MEMORY, ssp, STOP, csv=str(Path(tmp) / "short.csv"))
         long_, err_l = run_case(MEMORY, ssp, args.long, csv=str(Path(tmp) / "long.csv"))

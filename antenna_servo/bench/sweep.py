@@ -12,6 +12,10 @@ hysteresis 0..N-1 uA, so every run has its own key).  Reported:
                       worker slot spends per run outside the simulation
                       (scheduling, transfer, result storage, idle at the tail)
   no-op latency (ms)  round trip of an empty task on the same cluster (submit to result)
+Then the per-run overhead of a study run in this process (studies.worker.simulate of a 0.1 s
+run: loading the system, the supervised child, initialization, extraction), with the FMU
+instances made afresh for each run and taken from the worker's instance pool.
+Target (issue 24): runs per minute on 2 workers at least twice the 85.7 measured before.
 """
 import argparse
 import os
@@ -24,8 +28,35 @@ ROOT = Path(__file__).resolve().parents[2]
 SSP = ROOT / "build" / "antenna_servo.ssp"     # default of --ssp
 
 
+#: runs per minute of the 40 s case on 2 workers before instances were reused (issue 24)
+BEFORE_RUNS_PER_MIN = 85.7
+
+
 def _noop(x):
     return x
+
+
+def per_run_overhead(ssp, runs=5):
+    """(fresh, pooled): median wall s of studies.worker.simulate on a 0.1 s run, the instances
+    made for each run, and taken from the worker's pool."""
+    from antenna_servo.orchestrator.supervisor import InstancePool
+    from antenna_servo.studies import worker
+    data = Path(ssp).read_bytes()
+    experiment = {"stop_time": 0.1, "algorithm": "gauss-seidel", "output_interval": 0.01,
+                  "parameter_set": "az", "stimulus": {"position_command": "step:3counts@0"}}
+    worker.simulate(data, experiment, {}, [])                 # extraction, imports
+    out = []
+    for fresh in (True, False):
+        walls = []
+        for i in range(runs):
+            if fresh:
+                worker.POOL = InstancePool()
+            t = time.perf_counter()
+            row = worker.simulate(data, experiment, {"valve.hysteresis": i * 0.001}, [])
+            walls.append(time.perf_counter() - t)
+            assert row["status"] == "ok", row["message"]
+        out.append(sorted(walls)[len(walls) // 2])
+    return tuple(out)
 
 
 def study_text(name, n, stop_time):
@@ -102,6 +133,13 @@ def main(argv=None):
             print(f"{r['workers']:>7} {r['runs_per_min']:>9.1f} {r['run_wall']:>8.2f} "
                   f"{r['elapsed']:>11.1f} {r['overhead']:>16.3f} {r['noop_latency'] * 1e3:>18.2f} "
                   f"{r['noop_throughput'] * 1e3:>16.2f}", flush=True)
+            if w == 2 and args.stop_time == 40.0:
+                ratio = r["runs_per_min"] / BEFORE_RUNS_PER_MIN
+                print(f"  target: runs/min on 2 workers at least doubled ({BEFORE_RUNS_PER_MIN} "
+                      f"before): {ratio:.2f}x ({'met' if ratio >= 2 else 'not met'})")
+    fresh, pooled = per_run_overhead(args.ssp.resolve())
+    print(f"per-run overhead (a 0.1 s run, median of 5): instances made for the run "
+          f"{fresh * 1e3:.0f} ms, from the worker's pool {pooled * 1e3:.0f} ms")
     return 0
 
 

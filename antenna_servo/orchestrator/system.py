@@ -15,6 +15,7 @@ stimuli on the tick grid.  Running it is execution.py's job (`System.run` hands 
 A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
+import copy
 import fnmatch
 import math
 from pathlib import Path
@@ -122,9 +123,8 @@ class System:
                 raise MismatchError(f"{what}: " + "; ".join(problems))
         self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
         self._resolve_connections()
-        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
-        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
-        self.parameters = self._resolve_parameters(extra_parameters or {})
+        self._notes_before_parameters = list(self.load_notes)
+        self._apply_parameters(extra_parameters)
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
         internal = [l for l in self.links if l.src is not None]
         pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in internal]
@@ -137,6 +137,24 @@ class System:
         kept = [p for i, p in enumerate(pairs) if i not in cut]
         self.order, _ = component_order(self.components, kept, self.feedthrough)
         self.constraints = {n: self._constraint(n) for n in self.components}
+
+    def _apply_parameters(self, extra):
+        self.load_notes = list(self._notes_before_parameters)
+        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
+        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
+        self.parameters = self._resolve_parameters(extra or {})
+
+    def with_parameters(self, parameters):
+        """This system with `parameters` {'comp.var': value} as its overrides: what
+        load(..., parameters=parameters) with the same other arguments gives, without reading
+        the package and its FMUs again (a study's runs).  This system is not changed."""
+        other = copy.copy(self)
+        other._apply_parameters(parameters)
+        other.constraints = {n: other._constraint(n) for n in other.components}
+        other.overrides = dict(parameters or {})
+        units = getattr(self, "_units", None)
+        other.stimulus_units = dict((units(other) if callable(units) else units) or {})
+        return other
 
     # ------------------------------------------------------------------ checks
     def unit(self, comp, name):
@@ -716,4 +734,5 @@ def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None, 
     system = System(spec, swaps, parameters)
     system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
     system.stimulus_units = dict((units(system) if callable(units) else units) or {})
+    system._units = units
     return system

@@ -19,6 +19,7 @@ import traceback
 from pathlib import Path
 
 _PACKAGES = {}          # sha256 -> unpacked package folder in this process
+_SYSTEMS = {}           # (sha256, parameter set, fixed values) -> the loaded System
 POOL = None             # this worker's instances (InstancePool), made at its first run
 
 
@@ -89,6 +90,21 @@ def pool():
     return POOL
 
 
+def run_system(package, experiment, values, digest=None):
+    """The System of one run: `values` over the experiment's fixed parameters, on the package
+    and parameter set loaded once per process (System.with_parameters)."""
+    from antenna_servo.servo import system as servo_system
+    digest = digest or hashlib.sha256(package).hexdigest()
+    fixed = dict(experiment.get("fixed") or {})
+    key = (digest, experiment.get("parameter_set"), repr(sorted(fixed.items())))
+    base = _SYSTEMS.get(key)
+    if base is None:
+        base = _SYSTEMS[key] = servo_system.load(package_path(package, digest),
+                                                 parameter_set=experiment.get("parameter_set"),
+                                                 parameters=fixed)
+    return base.with_parameters(dict(fixed, **values))
+
+
 def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_hung_worker):
     """Run one simulation; returns a dict with status, message, figures, wall_time.
 
@@ -100,17 +116,12 @@ def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_h
     never raised, so one bad run does not stop a study.
     """
     from antenna_servo import orchestrator
-    from antenna_servo.servo import system as servo_system
     from . import figures as figs
     t0 = time.perf_counter()
     out = {"status": "ok", "message": "", "figures": {}, "wall_time": math.nan,
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        path = package_path(package, digest)
-        params = dict(experiment.get("fixed") or {})
-        params.update(values)
-        system = servo_system.load(path, parameter_set=experiment.get("parameter_set"),
-                                   parameters=params)
+        system = run_system(package, experiment, values, digest)
         result = system.run(stop_time=experiment["stop_time"],
                             start_time=experiment.get("start_time"),
                             inputs=dict(experiment.get("stimulus") or {}),
