@@ -12,9 +12,8 @@ from antenna_servo.orchestrator import native_loop
 from foreign_fmus.build import build_all
 from foreign_fmus.systems import GAIN, INTEGRATOR, MASS, SPRING, ssd
 from foreign_fmus.systems import package as foreign_package
-from fmus_for_tests.fixtures import (FMU_DIR, nan_source_fmu, package, ssp_file,  # noqa: F401
-                                     system, write_package)
-from fmus_for_tests.ssp_text import CONNECTORS, ssd_text
+from fmus_for_tests.fixtures import (nan_source_fmu, package, ssp_file, source_package,  # noqa: F401
+                                     system)
 
 STEP = {"position_command": "step:3counts@0"}
 
@@ -83,16 +82,7 @@ def test_an_fmu_that_ends_the_run_by_discard_ends_it_at_the_same_tick(tmp_path, 
 def _source(tmp_path, fmu, mode):
     """The nan_source FMU (mode: 0 NaN, 1 doStep error, 2 a warning, all at 0.5 s) driving the
     valve through a factor and an offset."""
-    pkg = write_package(Path(tmp_path) / f"src{mode}", FMU_DIR)
-    (pkg / "resources" / "nan_source.fmu").write_bytes(Path(fmu).read_bytes())
-    (pkg / "SystemStructure.ssd").write_text(ssd_text(
-        blocks=("source", "valve"), connectors={"source": [("current", "output", None)],
-                                                "valve": CONNECTORS["valve"]},
-        connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
-        sources={"source": "resources/nan_source.fmu"}, binding=None,
-        transformations={("source", "current", "valve", "valve_current"): (3.0, 0.25)},
-        inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5}))
-    return orchestrator.load(pkg)
+    return orchestrator.load(source_package(Path(tmp_path) / f"src{mode}", fmu, mode, (3.0, 0.25)))
 
 
 def test_factors_offsets_and_a_warning_are_the_same_in_both_loops(tmp_path, nan_source_fmu):

@@ -8,10 +8,11 @@ callgrind the case (3-count step, Gauss-Seidel, the default step and hold) runs 
 short warm-up (imports, the first compile), then SHORT and LONG simulated seconds, each between
 counter marks (bench/callgrind_marks.c).  The per-millisecond cost is the difference of the
 two measured runs over the difference of their lengths, so what a run pays once (instantiating
-the six FMUs, initialization, compiling the schedule) cancels out.  "in FMUs" is the part
-inside the FMUs' fmi2DoStep, fmi2GetReal, fmi2SetReal, fmi2GetInteger and fmi2GetBoolean
-(inclusive); "host" is the rest: the schedule loop, its links and monitor, recording, and,
-in the Python loop, ctypes' work around each call.  Target: host below 10 % of the FMUs.
+the six FMUs, initialization, compiling the schedule) cancels out.  "in FMUs" is counted by a
+second callgrind run of the same case that collects only inside the FMUs' fmi2* functions
+(--toggle-collect: their Python code included, whether ctypes or the compiled loop calls
+them); "host" is the rest: the schedule loop, its links and monitor, recording, and, in the
+Python loop, ctypes' work around each call.  Target: host below 10 % of the FMUs.
 
 `--root DIR` runs the cases in another source tree (an older checkout: `git archive main`),
 without the loop choice where that tree has none: the "before" of a change.
@@ -23,7 +24,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from antenna_servo.bench.fmu_step_cost import ROOT, callgrind_available, inside_fmi_calls, instructions
+from antenna_servo.bench.fmu_step_cost import ROOT, callgrind_available, instructions
 
 CASE = """
 from antenna_servo.servo import system as servo_system
@@ -50,10 +51,11 @@ def per_ms(ssp, short, long, loop=None, root=ROOT):
     options = {} if loop is None else {"loop": loop}
     code = "import ctypes\nMARKS = ctypes.CDLL(MARKS_LIB)\n" \
         f"SSP = {str(ssp)!r}\n" + CASE.format(short=short, long=long, options=repr(options))
-    counts = instructions(code, root=root, inside=inside_fmi_calls)
+    counts = instructions(code, root=root)
+    inside = instructions(code, root=root, collect="fmi2*")
     span_ms = (long - short) * 1e3
     return ((counts["long"] - counts["short"]) / span_ms,
-            (counts["long in FMU"] - counts["short in FMU"]) / span_ms)
+            (inside["long"] - inside["short"]) / span_ms)
 
 
 def main(argv=None):

@@ -172,15 +172,15 @@ def marks_library(folder):
     return lib
 
 
-def instructions(code, timeout=3600, root=ROOT, inside=None):
+def instructions(code, timeout=3600, root=ROOT, collect=None):
     """{block: instructions of its measured loop} of `code` (UNDER_CALLGRIND) under callgrind,
-    run in the source tree `root`; '<block> in FMU' by `inside(dump)` (default inside_fmu)."""
-    inside = inside or inside_fmu
+    run in the source tree `root`, and '<block> in FMU' (inside_fmu).  collect: count only
+    inside the functions matching this callgrind pattern (--toggle-collect)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         code = f"MARKS_LIB = {str(marks_library(tmp))!r}\n" + textwrap.dedent(code)
-        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
-               "-c", code]
+        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+               *([f"--toggle-collect={collect}"] if collect else []), sys.executable, "-c", code]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=root,
                               env={"OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin",
                                    **{k: os.environ[k] for k in ("ANTENNA_SERVO_CACHE", "HOME")
@@ -194,7 +194,7 @@ def instructions(code, timeout=3600, root=ROOT, inside=None):
             summary = re.search(r"^summary: (\d+)", text, re.M)
             if trigger and summary:
                 counts[trigger.group(1)] = int(summary.group(1))
-                counts[trigger.group(1) + " in FMU"] = inside(part)
+                counts[trigger.group(1) + " in FMU"] = inside_fmu(part)
         return counts
 
 
@@ -207,20 +207,6 @@ def inside_fmu(part):
         if m:
             return int(m.group(1).replace(",", ""))
     return float("nan")
-
-
-_FMI_CALL = re.compile(r"\s*([\d,]+)\s.*:fmi2(?:DoStep|GetReal|SetReal|GetInteger|GetBoolean)\s")
-
-
-def inside_fmi_calls(part):
-    """Instructions of a callgrind dump inside the FMUs' fmi2DoStep, GetReal, SetReal,
-    GetInteger and GetBoolean (inclusive, summed over the FMUs' libraries): the FMUs' share
-    whether ctypes or the compiled loop calls them."""
-    proc = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(part)],
-                          capture_output=True, text=True)
-    found = [int(m.group(1).replace(",", "")) for m in map(_FMI_CALL.match, proc.stdout.splitlines())
-             if m]
-    return sum(found) if found else float("nan")
 
 
 def main(argv=None):

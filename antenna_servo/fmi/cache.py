@@ -182,11 +182,6 @@ def _hold(root, digest):
 
 
 # ---------------------------------------------------------------------- extraction
-def _extract(archive, root, digest):
-    """Extract `archive` into `root/digest` with its manifest, replacing whatever was there."""
-    _install(root, digest, lambda content: safe_extract(archive, content))
-
-
 def _install(root, digest, fill):
     """fill(folder) makes the entry's files; they become `root/digest` with its manifest,
     replacing whatever was there."""
@@ -234,34 +229,31 @@ def extract_once(archive):
     st = archive.stat()
     key = (str(archive.resolve()), st.st_size, st.st_mtime_ns)
     digest = _CACHE.get(key) or _digest(archive)
+    folder = _verified(digest, lambda content: safe_extract(archive, content))
+    _CACHE[key] = digest
+    return _named(folder, archive)
+
+
+def _verified(digest, fill):
+    """The cache folder `digest`, verified against its manifest, made by fill(folder) when it
+    is missing, has no manifest or differs from it; held by this process."""
     root = cache_root()
     folder = root / digest
     manifest = _read_manifest(root, digest)
     if manifest is None or not _matches(folder, manifest):
-        _extract(archive, root, digest)
+        _install(root, digest, fill)
         _trim(root, keep=folder)
     else:
         _touch(folder)
     _hold(root, digest)
-    _CACHE[key] = digest
-    return _named(folder, archive)
+    return folder
 
 
 def built_once(recipe, build):
     """The cache folder of a build (compiled host code) described by the text `recipe` (its
     sources and commands): build(folder) makes the files once; later uses verify them
     against the manifest, and build again when they differ."""
-    digest = hashlib.sha256(recipe.encode("utf-8")).hexdigest()
-    root = cache_root()
-    folder = root / digest
-    manifest = _read_manifest(root, digest)
-    if manifest is None or not _matches(folder, manifest):
-        _install(root, digest, build)
-        _trim(root, keep=folder)
-    else:
-        _touch(folder)
-    _hold(root, digest)
-    return folder
+    return _verified(hashlib.sha256(recipe.encode("utf-8")).hexdigest(), build)
 
 
 def extract_bytes(data, digest=None):

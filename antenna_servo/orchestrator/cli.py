@@ -199,6 +199,9 @@ def build_parser(prog="python -m antenna_servo.orchestrator"):
                         "repeatable, one per connection")
     p.add_argument("--profile", action="store_true",
                    help="measure time inside FMU calls and report the master's overhead")
+    p.add_argument("--loop", choices=("auto", "c", "python"), default="auto",
+                   help="what runs the ticks: the compiled loop (c), the generated Python "
+                        "(python), or auto (default: c where it can, else Python); the same bits")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no warnings")
     p.add_argument("--log-level", choices=("error", "warning", "info", "debug"), default="warning",
                    help="messages printed after the run: error (none), warning (default: the "
@@ -301,7 +304,7 @@ def _summary(system, result, args, out, report):
                                       for o, n in sorted(used.items(), reverse=True)), file=out)
     if result.fmu_time is not None:
         print(f"  time inside FMU calls {result.fmu_time:.3f} s, master overhead "
-              f"{100 * result.master_overhead:.1f}%", file=out)
+              f"{100 * result.master_overhead:.1f}% ({result.loop} loop)", file=out)
     for line in report.summary(system, result):      # the domain layer's own lines
         print("  " + line, file=out)
     checked = [c for c in result.coupling if c.checked]
@@ -410,7 +413,7 @@ def cmd_run(args, out):
                              real_time=args.real_time, progress=progress, timing=args.profile,
                              keep=args.keep, timeout=args.timeout, max_memory=max_memory,
                              on_hang=on_hang, hold=_hold(args),
-                             isolate=args.isolate,
+                             isolate=args.isolate, loop=args.loop,
                              fmu_memory=None if args.fmu_memory is None
                              else args.fmu_memory * (1 << 20),
                              error_control=dict(_key_value(e, "--error-control")

@@ -26,7 +26,8 @@ Result keeps), CsvRecorder (the CSV), Progress (the progress bar, progress.py), 
 inside FMU calls), Pacing (real time), CouplingMonitor (the 1949 thesis's third test).
 
 The CSV has a header `time [s],<component>.<variable> [<unit>],...` (values in
-each variable's FMU unit; no brackets for a variable without one) and is flushed after every row, so a run
+each variable's FMU unit; no brackets for a variable without one) and is flushed after every row
+(every block of rows the compiled loop hands over), so a run
 that dies leaves a readable file with everything recorded up to then (as
 `<file>.partial` if the process was killed; see outputs.py).
 """

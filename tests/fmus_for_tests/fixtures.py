@@ -59,9 +59,9 @@ def nan_source_fmu(tmp_path_factory):
                           "nan_source")
 
 
-def source_package(folder, fmu, mode):
+def source_package(folder, fmu, mode, transformation=(1.0, 0.0)):
     """An unpacked package in `folder`: the nan_source test FMU `fmu` (its `mode`, going bad at
-    t = 0.5 s) driving the built valve's current."""
+    t = 0.5 s) driving the built valve's current through `transformation` (factor, offset)."""
     from .ssp_text import CONNECTORS, ssd_text
     pkg = write_package(Path(folder), FMU_DIR)
     (pkg / "resources" / "nan_source.fmu").write_bytes(Path(fmu).read_bytes())
@@ -70,7 +70,7 @@ def source_package(folder, fmu, mode):
                                                 "valve": CONNECTORS["valve"]},
         connections=[("source", "current", "valve", "valve_current")], system_connectors=[],
         sources={"source": "resources/nan_source.fmu"}, binding=None,
-        transformations={("source", "current", "valve", "valve_current"): (1.0, 0.0)},
+        transformations={("source", "current", "valve", "valve_current"): transformation},
         inline_parameters={"source.mode": float(mode), "source.fail_time": 0.5}))
     return pkg
 
