@@ -17,14 +17,15 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
                    help="the package on pythonfmu's stock binary (default build/antenna_servo_stock.ssp)")
     p.add_argument("--only", choices=PARTS, action="append",
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
-                        "case = the AZ case's instructions per ms, native and stock binary, "
+                        "case = the AZ case's instructions per ms (FMUs' and host's), compiled "
+                        "and Python loop, native and stock binary, "
                         "isolation = the AZ case in-process against supervised, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
                         "accuracy = the default, holds and error-controlled step against the reference and a converged run, "
                         "diagnosis = one six-parameter diagnosis on 2 workers")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
-             ("case", "The AZ case in instructions: native layer against the stock binary",
+             ("case", "The AZ case in instructions: compiled and Python loop, native and stock binary",
               lambda: case_cost.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("isolation", "The AZ case with its FMUs in-process and supervised in a child process",
               lambda: isolation.main(["--ssp", args.ssp])),

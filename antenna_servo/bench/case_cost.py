@@ -8,11 +8,15 @@ callgrind the case (3-count step, Gauss-Seidel, the default step and hold) runs 
 short warm-up (imports, the first compile), then SHORT and LONG simulated seconds, each between
 counter marks (bench/callgrind_marks.c).  The per-millisecond cost is the difference of the
 two measured runs over the difference of their lengths, so what a run pays once (instantiating
-the six FMUs, initialization, compiling the schedule) cancels out.  "in FMUs" is counted by a
-second callgrind run of the same case that collects only inside the FMUs' fmi2* functions
-(--toggle-collect: their Python code included, whether ctypes or the compiled loop calls
-them); "host" is the rest: the schedule loop, its links and monitor, recording, and, in the
-Python loop, ctypes' work around each call.  Target: host below 10 % of the FMUs.
+the six FMUs, initialization, compiling the schedule) cancels out.  "in FMUs" is what runs
+inside ctypes' foreign calls (libffi's ffi_call, inclusive: the FMUs' functions with their
+Python code, and libffi's own few instructions per call) in the Python loop.  The compiled
+loop makes the same calls with the same arguments (the same bits), so its FMUs' share is the
+Python loop's and its host is its total less that: ffi_call cannot separate them there (ctypes
+calls the loop, which calls the FMUs), nor can the FMUs' functions be counted by name (the six
+FMUs carry the same stripped library, which callgrind names in one of them only).  "host" is the
+schedule loop, its links and monitor, recording, and, in the Python loop, ctypes' work around
+each call.  Target: the compiled loop's host below 10 % of the FMUs.
 
 `--root DIR` runs the cases in another source tree (an older checkout: `git archive main`),
 without the loop choice where that tree has none: the "before" of a change.
@@ -52,10 +56,9 @@ def per_ms(ssp, short, long, loop=None, root=ROOT):
     code = "import ctypes\nMARKS = ctypes.CDLL(MARKS_LIB)\n" \
         f"SSP = {str(ssp)!r}\n" + CASE.format(short=short, long=long, options=repr(options))
     counts = instructions(code, root=root)
-    inside = instructions(code, root=root, collect="fmi2*")
     span_ms = (long - short) * 1e3
     return ((counts["long"] - counts["short"]) / span_ms,
-            (inside["long"] - inside["short"]) / span_ms)
+            (counts["long in FMU"] - counts["short in FMU"]) / span_ms)
 
 
 def main(argv=None):
@@ -76,28 +79,35 @@ def main(argv=None):
           f"{args.short:g} s run)")
     print(f"  {'case':<40} {'total':>10} {'in FMUs':>10} {'host':>10} {'host/FMUs':>10}")
     if args.root is not None:
-        cases = ((f"{args.root}, its default loop", args.ssp, None),)
+        cases = ((f"{args.root}, its default loop", args.ssp, None, None),)
     else:
-        cases = (("native layer, compiled loop", args.ssp, "c"),
-                 ("native layer, Python loop", args.ssp, "python"),
-                 ("stock pythonfmu binary, compiled loop", args.stock_ssp, "c"))
+        cases = (("native layer, Python loop", args.ssp, "python", None),
+                 ("native layer, compiled loop", args.ssp, "c", "native layer, Python loop"),
+                 ("stock pythonfmu binary, Python loop", args.stock_ssp, "python", None))
     figures = {}
-    for name, ssp, loop in cases:
+    for name, ssp, loop, fmus_of in cases:
         try:
-            total, fmu = figures[name] = per_ms(Path(ssp).resolve(), args.short, args.long, loop,
-                                                (args.root or ROOT).resolve())
+            total, fmu = per_ms(Path(ssp).resolve(), args.short, args.long, loop,
+                                (args.root or ROOT).resolve())
         except Exception as exc:      # noqa: BLE001 - one case failing must not stop the others
             print(f"  {name:<40} could not run: {exc}")
             continue
+        if fmus_of:                   # the same FMU calls as that case (see above)
+            fmu = figures[fmus_of][1] if fmus_of in figures else float("nan")
+        figures[name] = total, fmu
         print(f"  {name:<40} {total:10.0f} {fmu:10.0f} {total - fmu:10.0f} "
               f"{(total - fmu) / fmu:10.1%}", flush=True)
-    c, py = figures.get("native layer, compiled loop"), figures.get("native layer, Python loop")
+    py, c = figures.get("native layer, Python loop"), figures.get("native layer, compiled loop")
     if c and py:
         host = (c[0] - c[1]) / c[1]
         print(f"  compiled loop against the Python loop: {py[0] / c[0]:.2f}x fewer instructions in "
               f"all, the host's {py[0] - py[1]:.0f} -> {c[0] - c[1]:.0f} per ms; target host "
               f"< {HOST_SHARE:.0%} of the FMUs: {host:.1%} "
               f"({'met' if host < HOST_SHARE else 'not met'})")
+    stock = figures.get("stock pythonfmu binary, Python loop")
+    if py and stock:
+        print(f"  stock/native binary: {stock[0] / py[0]:.2f}x in all, {stock[1] / py[1]:.2f}x "
+              "inside the FMUs")
     return 0
 
 

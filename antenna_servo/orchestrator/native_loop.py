@@ -249,8 +249,13 @@ class NativeSchedule:
                     sink.row_block(k, t, values)
 
     def _stimuli(self, k0, k1):
+        """Each stimulus' values at ticks k0 .. k1-1 where the links read them (kept alive by
+        the caller while the loop runs)."""
         e = self.engine
-        blocks = [e.stimuli[name].block(k0, k1) for name in e.stim_names]
+        blocks = [np.asarray(e.stimuli[name].block(k0, k1), dtype=np.float64)
+                  if hasattr(e.stimuli[name], "block") else
+                  np.array([e.stimuli[name][k] for k in range(k0, k1)], dtype=np.float64)
+                  for name in e.stim_names]
         for l in e.links:
             if l.src is None and l.src_var in e.stim_index:
                 b = blocks[e.stim_index[l.src_var]]
@@ -266,33 +271,31 @@ class NativeSchedule:
         """Note the FMU call in progress at `address` (two int64: component + 1, call) from
         now on: a supervised child's page, which its supervisor reads after a crash."""
         self.sched.where = address
+        self.where = (ctypes.c_int64 * 2).from_address(address)
 
     def run(self, k0, k1):
         """Ticks k0 .. k1-1, as the generated loop and tail do."""
         e = self.engine
         self._configure()
-        blocks = self._stimuli(k0, k1)
+        blocks = self._stimuli(k0, k1)       # noqa: F841 - the C loop reads them
         k = k0
-        try:
-            while True:
-                status = self.lib.run_ticks(ctypes.byref(self.sched), k, k1)
-                self._drain()
-                k = self.sched.k
-                if status == DONE:
-                    return k1
-                if status == DRAIN:
-                    continue
-                t = e.time(k)
-                s = self.sched
-                if status == FAILED:
-                    e._fail(s.fail_comp, CALLS[s.fail_call], s.fail_status, t)
-                if status == NOT_FINITE:
-                    e._nan(s.fail_link, t)
-                # a typed read failed or a value is not finite: the recording says which
-                self.recordings[s.fail_rec].sample(k, t)
-                raise AssertionError("the C loop refused a row that the recording accepts")
-        finally:
-            del blocks
+        while True:
+            status = self.lib.run_ticks(ctypes.byref(self.sched), k, k1)
+            self._drain()
+            k = self.sched.k
+            if status == DONE:
+                return k1
+            if status == DRAIN:
+                continue
+            t = e.time(k)
+            s = self.sched
+            if status == FAILED:
+                e._fail(s.fail_comp, CALLS[s.fail_call], s.fail_status, t)
+            if status == NOT_FINITE:
+                e._nan(s.fail_link, t)
+            # a typed read failed or a value is not finite: the recording says which
+            self.recordings[s.fail_rec].sample(k, t)
+            raise AssertionError("the C loop refused a row that the recording accepts")
 
 
 def unsupported(engine):
