@@ -172,18 +172,19 @@ def marks_library(folder):
     return lib
 
 
-def instructions(code, timeout=3600, root=ROOT):
-    """{block: instructions of its measured loop} of `code` (UNDER_CALLGRIND) under callgrind,
-    run in the source tree `root`, and '<block> in FMU' (inside_fmu)."""
+def instructions(code, timeout=3600, root=ROOT, options=(), env=None):
+    """{block: instructions of its measured loop} of `code` (UNDER_CALLGRIND) under callgrind
+    (with `options`), run in the source tree `root` with `env` added, and '<block> in FMU'
+    (inside_fmu)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         code = f"MARKS_LIB = {str(marks_library(tmp))!r}\n" + textwrap.dedent(code)
-        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
-               "-c", code]
+        cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *options,
+               sys.executable, "-c", code]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=root,
                               env={"OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin",
                                    **{k: os.environ[k] for k in ("ANTENNA_SERVO_CACHE", "HOME")
-                                      if k in os.environ}})
+                                      if k in os.environ}, **(env or {})})
         if "RESULT" not in proc.stdout:
             raise RuntimeError((proc.stderr.strip().splitlines() or ["callgrind failed"])[-1])
         counts = {}

@@ -15,7 +15,10 @@ hysteresis 0..N-1 uA, so every run has its own key).  Reported:
 Then the per-run overhead of a study run in this process (studies.worker.simulate of a 0.1 s
 run: loading the system, the supervised child, initialization, extraction), with the FMU
 instances made afresh for each run and taken from the worker's instance pool.
-Target (issue 24): runs per minute on 2 workers at least twice the 85.7 measured before.
+Target (issue 24): runs per minute on 2 workers at least twice what they were (85.7 on an
+idle machine): measured in the same run on 2 workers as they were (`--before`: each run loads
+the package, instantiates its FMUs and runs the Python loop; ANTENNA_SERVO_STUDY_REUSE=0,
+ANTENNA_SERVO_LOOP=python in the workers) against as they are.
 """
 import argparse
 import os
@@ -73,14 +76,19 @@ position_command = "step:3counts@0"
 """
 
 
-def measure(workers, runs, stop_time, folder, ssp=SSP):
+#: the workers' environment for the way study runs were made before instances were reused
+BEFORE_ENV = {"ANTENNA_SERVO_STUDY_REUSE": "0", "ANTENNA_SERVO_LOOP": "python"}
+
+
+def measure(workers, runs, stop_time, folder, ssp=SSP, env=None):
     import dask
     from distributed import Client, LocalCluster
     from antenna_servo.studies import load_study, run_study
-    folder = Path(folder)
+    folder = Path(folder) / ("before" if env else "now")
+    folder.mkdir(parents=True, exist_ok=True)
     with dask.config.set({"distributed.worker.daemon": False}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", env={"PYTHONPATH": str(ROOT)})
+                               dashboard_address=":0", env={"PYTHONPATH": str(ROOT), **(env or {})})
     try:
         with Client(cluster) as client:
             warm = folder / f"warm{workers}.toml"
@@ -118,6 +126,8 @@ def main(argv=None):
     p.add_argument("--workers", default="1,2", help="worker counts, comma separated (default 1,2)")
     p.add_argument("--stop-time", type=float, default=40.0, help="simulated s per run (default 40)")
     p.add_argument("--ssp", type=Path, default=SSP, help="the system package (default build/antenna_servo.ssp)")
+    p.add_argument("--no-before", action="store_true",
+                   help="skip the 2-worker run as studies ran before instances were reused")
     args = p.parse_args(argv)
     if not args.ssp.is_file():
         print(f"error: {args.ssp} not built; run `make ssp`", file=sys.stderr)
@@ -127,16 +137,25 @@ def main(argv=None):
           f"(3-count step), {os.cpu_count()} cores")
     print(f"{'workers':>7} {'runs/min':>9} {'run (s)':>8} {'elapsed (s)':>11} "
           f"{'overhead/run (s)':>16} {'no-op latency (ms)':>18} {'no-op /task (ms)':>16}")
+    configurations = [(w, None) for w in counts]
+    if 2 in counts and not args.no_before:
+        configurations.append((2, BEFORE_ENV))
+    results = {}
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
-        for w in counts:
-            r = measure(w, args.runs, args.stop_time, tmp, args.ssp.resolve())
-            print(f"{r['workers']:>7} {r['runs_per_min']:>9.1f} {r['run_wall']:>8.2f} "
+        for w, env in configurations:
+            r = results[w, bool(env)] = measure(w, args.runs, args.stop_time, tmp,
+                                                args.ssp.resolve(), env)
+            label = f"{w} as before" if env else str(w)
+            print(f"{label:>7} {r['runs_per_min']:>9.1f} {r['run_wall']:>8.2f} "
                   f"{r['elapsed']:>11.1f} {r['overhead']:>16.3f} {r['noop_latency'] * 1e3:>18.2f} "
                   f"{r['noop_throughput'] * 1e3:>16.2f}", flush=True)
-            if w == 2 and args.stop_time == 40.0:
-                ratio = r["runs_per_min"] / BEFORE_RUNS_PER_MIN
-                print(f"  target: runs/min on 2 workers at least doubled ({BEFORE_RUNS_PER_MIN} "
-                      f"before): {ratio:.2f}x ({'met' if ratio >= 2 else 'not met'})")
+    now, before = results.get((2, False)), results.get((2, True))
+    if now and before:
+        ratio = now["runs_per_min"] / before["runs_per_min"]
+        print(f"  target: runs/min on 2 workers at least doubled: {before['runs_per_min']:.1f} -> "
+              f"{now['runs_per_min']:.1f} in this run, {ratio:.2f}x "
+              f"({'met' if ratio >= 2 else 'not met'}; {BEFORE_RUNS_PER_MIN} before on an idle "
+              f"machine)")
     fresh, pooled = per_run_overhead(args.ssp.resolve())
     print(f"per-run overhead (a 0.1 s run, median of 5): instances made for the run "
           f"{fresh * 1e3:.0f} ms, from the worker's pool {pooled * 1e3:.0f} ms")

@@ -71,6 +71,14 @@ typedef struct {
     int64_t fail_comp, fail_call, fail_status, fail_link, fail_rec;
 } sched_t;
 
+/* built with -DCOUNT_FMU_CALLS (bench/case_cost.py), callgrind counts only inside FMU calls */
+#ifdef COUNT_FMU_CALLS
+#include <valgrind/callgrind.h>
+#define FMU_CALL_EDGE() CALLGRIND_TOGGLE_COLLECT
+#else
+#define FMU_CALL_EDGE()
+#endif
+
 static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -80,7 +88,9 @@ static double now(void) {
 #define CALL(s, n, kind, expr) do {                                          \
         (s)->where[0] = (n) + 1; (s)->where[1] = (kind);                     \
         double a0_ = (s)->fmu_time ? now() : 0.0;                            \
+        FMU_CALL_EDGE();                                                     \
         status = (expr);                                                     \
+        FMU_CALL_EDGE();                                                     \
         if ((s)->fmu_time) *(s)->fmu_time += now() - a0_;                    \
         if (status > 1) {                                                    \
             (s)->fail_comp = (n); (s)->fail_call = (kind);                   \
@@ -136,8 +146,10 @@ static int record(sched_t *s, int64_t i, int64_t k, double t, int *drain) {
         int value = 0;
         s->where[0] = rc->typed_comp[j] + 1;
         s->where[1] = CALL_GET_REAL;
+        FMU_CALL_EDGE();
         status = (rc->typed_boolean[j] ? c->get_boolean : c->get_integer)(
             c->c, &rc->typed_vr[j], 1, &value);
+        FMU_CALL_EDGE();
         if (status > 1) { s->fail_rec = i; return RECORD_AGAIN; }   /* Python says why */
         rc->typed_value[j] = (double)value;
     }

@@ -95,7 +95,9 @@ def library():
         return _LIB[0]
     cc = _compiler()
     source = SOURCE.read_text()
-    command = cc + list(CFLAGS)
+    # a benchmark's build: callgrind then counts only inside the FMU calls (bench/case_cost.py)
+    counting = ["-DCOUNT_FMU_CALLS"] if os.environ.get("ANTENNA_SERVO_LOOP_COUNT_FMU") == "1" else []
+    command = cc + list(CFLAGS) + counting
     recipe = "\0".join([source, *command, platform.machine(), platform.system()])
 
     def build(folder):
@@ -281,6 +283,7 @@ class NativeSchedule:
         k = k0
         while True:
             status = self.lib.run_ticks(ctypes.byref(self.sched), k, k1)
+            self.where[0] = 0          # out of the loop: a later call is named by its page
             self._drain()
             k = self.sched.k
             if status == DONE:

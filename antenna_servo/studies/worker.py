@@ -9,6 +9,9 @@ killed worker leaves nothing behind in the temporary directory.  Each worker ins
 the FMUs once (POOL, orchestrator.supervisor.InstancePool); every run is supervised and its
 child process initializes a copy-on-write copy of them with the run's parameters, so runs
 start from the same pristine instances and give the same bits as with fresh ones.
+`ANTENNA_SERVO_STUDY_REUSE=0` in a worker's environment makes it load the package and
+instantiate the FMUs for every run instead, and `ANTENNA_SERVO_LOOP=python` runs the ticks in
+the generated Python (the benchmark's "before"; the results are the same).
 """
 import hashlib
 import math
@@ -81,9 +84,15 @@ def one_line(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _reuse():
+    return os.environ.get("ANTENNA_SERVO_STUDY_REUSE", "1") != "0"
+
+
 def pool():
-    """This process's instance pool for supervised runs."""
+    """This process's instance pool for supervised runs (None: ANTENNA_SERVO_STUDY_REUSE=0)."""
     global POOL
+    if not _reuse():
+        return None
     if POOL is None:
         from antenna_servo.orchestrator.supervisor import InstancePool
         POOL = InstancePool()
@@ -97,7 +106,7 @@ def run_system(package, experiment, values, digest=None):
     digest = digest or hashlib.sha256(package).hexdigest()
     fixed = dict(experiment.get("fixed") or {})
     key = (digest, experiment.get("parameter_set"), repr(sorted(fixed.items())))
-    base = _SYSTEMS.get(key)
+    base = _SYSTEMS.get(key) if _reuse() else None
     if base is None:
         base = _SYSTEMS[key] = servo_system.load(package_path(package, digest),
                                                  parameter_set=experiment.get("parameter_set"),
@@ -132,7 +141,7 @@ def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_h
                             # is a single run's job (antenna-servo run), not 5 % of each
                             error_estimate=False,
                             isolate=True,   # a crashing FMU fails its run, not the worker
-                            pool=pool())
+                            pool=pool(), loop=os.environ.get("ANTENNA_SERVO_LOOP", "auto"))
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
