@@ -21,7 +21,8 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
                    help="run only this part (repeatable): steps = per-block FMU step cost, "
                         "portable = portable against lean FMUs and the child process for a "
                         "host on another Python (start-up and per step), "
-                        "case = the AZ case's instructions per ms, native and stock binary, "
+                        "case = the AZ case's instructions per ms (FMUs' and host's), compiled "
+                        "and Python loop, native and stock binary, "
                         "isolation = the AZ case in-process against supervised, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
                         "accuracy = the default, holds and error-controlled step against the reference and a converged run, "
@@ -30,7 +31,7 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
              ("portable", "Portable against lean FMUs, and the child process for another Python",
               lambda: portable_cost.main(["--fmus", args.fmus, "--portable", args.portable_fmus])),
-             ("case", "The AZ case in instructions: native layer against the stock binary",
+             ("case", "The AZ case in instructions: compiled and Python loop, native and stock binary",
               lambda: case_cost.main(["--ssp", args.ssp, "--stock-ssp", args.stock_ssp])),
              ("isolation", "The AZ case with its FMUs in-process and supervised in a child process",
               lambda: isolation.main(["--ssp", args.ssp])),

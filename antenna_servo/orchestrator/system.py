@@ -15,6 +15,7 @@ stimuli on the tick grid.  Running it is execution.py's job (`System.run` hands 
 A System can run many times in one process; each run instantiates its FMUs
 and frees them at the end (the FMU files are extracted once per process).
 """
+import copy
 import fnmatch
 import math
 from pathlib import Path
@@ -46,8 +47,10 @@ KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "paramet
 class TickStimulus:
     """A system input's values on the tick grid, computed a chunk of ticks at a time.
 
-    The generated loop reads `S[k]`; only the current chunk is held, so memory does not grow
-    with the length of the run.  The grid is start + k * base (base a Fraction, in s).
+    The generated loop reads `S[k]`, the C loop a block (`block`); only the current chunk is
+    held, so memory does not grow with the length of the run.  The grid is start + k * base
+    (base a Fraction, in s).  Chunks start at multiples of CHUNK whatever the ticks asked
+    for, so a value never depends on which loop asked for it.
     """
 
     CHUNK = 1 << 15
@@ -64,8 +67,8 @@ class TickStimulus:
         i = k - self.lo
         if 0 <= i < len(self.values):
             return self.values[i]
-        self.lo = k
-        t = self.times(k, k + self.CHUNK)
+        self.lo = k - k % self.CHUNK
+        t = self.times(self.lo, self.lo + self.CHUNK)
         total = np.zeros_like(t)
         for stim, spec in self.stimuli:
             values = np.broadcast_to(np.asarray(stim(t), dtype=float), t.shape)
@@ -73,8 +76,20 @@ class TickStimulus:
                 bad = t[~np.isfinite(values)][0]
                 raise StimulusError(f"--input {self.name}={spec}: non-finite value at t={bad:.6g} s")
             total = total + values
-        self.values = total.tolist()
-        return self.values[0]
+        self.array, self.values = total, total.tolist()
+        return self.values[k - self.lo]
+
+    def block(self, k0, k1):
+        """The values at ticks k0 .. k1-1 (a float64 array)."""
+        out = np.empty(k1 - k0)
+        k = k0
+        while k < k1:
+            self[k]
+            i = k - self.lo
+            n = min(k1 - k, len(self.values) - i)
+            out[k - k0:k - k0 + n] = self.array[i:i + n]
+            k += n
+        return out
 
 
 class System:
@@ -108,9 +123,8 @@ class System:
                 raise MismatchError(f"{what}: " + "; ".join(problems))
         self.system_inputs, self.system_outputs, self.links, self.output_aliases = {}, {}, [], {}
         self._resolve_connections()
-        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
-        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
-        self.parameters = self._resolve_parameters(extra_parameters or {})
+        self._notes_before_parameters = list(self.load_notes)
+        self._apply_parameters(extra_parameters)
         self.feedthrough = {n: dict(self.infos[n].feedthrough) for n in self.components}
         internal = [l for l in self.links if l.src is not None]
         pairs = [(l.src, l.src_var, l.dst, l.dst_var) for l in internal]
@@ -123,6 +137,24 @@ class System:
         kept = [p for i, p in enumerate(pairs) if i not in cut]
         self.order, _ = component_order(self.components, kept, self.feedthrough)
         self.constraints = {n: self._constraint(n) for n in self.components}
+
+    def _apply_parameters(self, extra):
+        self.load_notes = list(self._notes_before_parameters)
+        self.parameter_origins = {}      # 'comp.var' -> where its applied value came from
+        self.parameter_notes = {}        # 'comp.var' -> the applied binding's description
+        self.parameters = self._resolve_parameters(extra or {})
+
+    def with_parameters(self, parameters):
+        """This system with `parameters` {'comp.var': value} as its overrides: what
+        load(..., parameters=parameters) with the same other arguments gives, without reading
+        the package and its FMUs again (a study's runs).  This system is not changed."""
+        other = copy.copy(self)
+        other._apply_parameters(parameters)
+        other.constraints = {n: other._constraint(n) for n in other.components}
+        other.overrides = dict(parameters or {})
+        units = getattr(self, "_units", None)
+        other.stimulus_units = dict((units(other) if callable(units) else units) or {})
+        return other
 
     # ------------------------------------------------------------------ checks
     def unit(self, comp, name):
@@ -574,9 +606,10 @@ class System:
             input_file=None, timing=False, keep=None, timeout=None, max_memory=None,
             on_hang=None, hold=None, error_control=None, observe_steps=None,
             error_estimate=True, error_tolerance=DEFAULT_TOLERANCE, isolate=False,
-            fmu_memory=None):
+            fmu_memory=None, loop="auto", pool=None):
         """Simulate and return a Result: execution.execute with execution.RunOptions made
-        of these keywords (their meaning and units: RunOptions)."""
+        of these keywords (their meaning and units: RunOptions), and the supervised runs'
+        instance pool (supervisor.InstancePool) `pool`."""
         return execute(self, RunOptions(
             stop_time=stop_time, inputs=inputs, step=step, algorithm=algorithm,
             output_interval=output_interval, csv=csv, record=record,
@@ -585,7 +618,7 @@ class System:
             timing=timing, keep=keep, timeout=timeout, max_memory=max_memory, on_hang=on_hang,
             hold=hold, error_control=error_control, observe_steps=observe_steps,
             error_estimate=error_estimate, error_tolerance=error_tolerance,
-            isolate=isolate, fmu_memory=fmu_memory))
+            isolate=isolate, fmu_memory=fmu_memory, loop=loop), pool)
 
     TICKS_PER_BASE = 4    # error-controlled runs: the smallest step is a quarter of the base
 
@@ -701,4 +734,5 @@ def load(path, parameter_set=None, swaps=None, parameters=None, port_maps=None, 
     system = System(spec, swaps, parameters)
     system.parameter_set, system.overrides = parameter_set, dict(parameters or {})
     system.stimulus_units = dict((units(system) if callable(units) else units) or {})
+    system._units = units
     return system

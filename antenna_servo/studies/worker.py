@@ -5,8 +5,13 @@ task of the study that Dask computes again if every worker holding it dies) rath
 path, so it runs on any machine of a cluster.
 Each worker unpacks the package once into the archive cache (fmi/archive.py),
 in a folder named by the bytes' SHA-256 that all processes of the machine share, so a
-killed worker leaves nothing behind in the temporary directory; every run instantiates
-fresh FMUs.
+killed worker leaves nothing behind in the temporary directory.  Each worker instantiates
+the FMUs once (POOL, orchestrator.supervisor.InstancePool); every run is supervised and its
+child process initializes a copy-on-write copy of them with the run's parameters, so runs
+start from the same pristine instances and give the same bits as with fresh ones.
+`ANTENNA_SERVO_STUDY_REUSE=0` in a worker's environment makes it load the package and
+instantiate the FMUs for every run instead, and `ANTENNA_SERVO_LOOP=python` runs the ticks in
+the generated Python (the benchmark's "before"; the results are the same).
 """
 import hashlib
 import math
@@ -17,6 +22,8 @@ import traceback
 from pathlib import Path
 
 _PACKAGES = {}          # sha256 -> unpacked package folder in this process
+_SYSTEMS = {}           # (sha256, parameter set, fixed values) -> the loaded System
+POOL = None             # this worker's instances (InstancePool), made at its first run
 
 
 def package_path(data, digest=None):
@@ -77,6 +84,36 @@ def one_line(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _reuse():
+    return os.environ.get("ANTENNA_SERVO_STUDY_REUSE", "1") != "0"
+
+
+def pool():
+    """This process's instance pool for supervised runs (None: ANTENNA_SERVO_STUDY_REUSE=0)."""
+    global POOL
+    if not _reuse():
+        return None
+    if POOL is None:
+        from antenna_servo.orchestrator.supervisor import InstancePool
+        POOL = InstancePool()
+    return POOL
+
+
+def run_system(package, experiment, values, digest=None):
+    """The System of one run: `values` over the experiment's fixed parameters, on the package
+    and parameter set loaded once per process (System.with_parameters)."""
+    from antenna_servo.servo import system as servo_system
+    digest = digest or hashlib.sha256(package).hexdigest()
+    fixed = dict(experiment.get("fixed") or {})
+    key = (digest, experiment.get("parameter_set"), repr(sorted(fixed.items())))
+    base = _SYSTEMS.get(key) if _reuse() else None
+    if base is None:
+        base = _SYSTEMS[key] = servo_system.load(package_path(package, digest),
+                                                 parameter_set=experiment.get("parameter_set"),
+                                                 parameters=fixed)
+    return base.with_parameters(dict(fixed, **values))
+
+
 def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_hung_worker):
     """Run one simulation; returns a dict with status, message, figures, wall_time.
 
@@ -88,17 +125,12 @@ def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_h
     never raised, so one bad run does not stop a study.
     """
     from antenna_servo import orchestrator
-    from antenna_servo.servo import system as servo_system
     from . import figures as figs
     t0 = time.perf_counter()
     out = {"status": "ok", "message": "", "figures": {}, "wall_time": math.nan,
            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        path = package_path(package, digest)
-        params = dict(experiment.get("fixed") or {})
-        params.update(values)
-        system = servo_system.load(path, parameter_set=experiment.get("parameter_set"),
-                                   parameters=params)
+        system = run_system(package, experiment, values, digest)
         result = system.run(stop_time=experiment["stop_time"],
                             start_time=experiment.get("start_time"),
                             inputs=dict(experiment.get("stimulus") or {}),
@@ -108,7 +140,8 @@ def simulate(package, experiment, values, figures, digest=None, on_hang=_leave_h
                             # a study's runs share one schedule: the step's error estimate
                             # is a single run's job (antenna-servo run), not 5 % of each
                             error_estimate=False,
-                            isolate=True)   # a crashing FMU fails its run, not the worker
+                            isolate=True,   # a crashing FMU fails its run, not the worker
+                            pool=pool(), loop=os.environ.get("ANTENNA_SERVO_LOOP", "auto"))
         out["figures"] = figs.extract(result, figures)
     except orchestrator.OrchestratorError as exc:
         out.update(status="failed", message=one_line(exc))
