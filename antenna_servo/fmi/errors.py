@@ -57,6 +57,11 @@ class FmuError(HostError):
     exit_code = 10
 
 
+class UnsupportedError(HostError):
+    """A valid FMI or SSP feature the hosts here do not implement (named in the message)."""
+    exit_code = 13
+
+
 class LimitError(HostError):
     """A request beyond a documented bound (memory for the kept rows, run length, schedule
     length); the message gives the estimate and the bound."""

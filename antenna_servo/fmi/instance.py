@@ -20,8 +20,7 @@ import ctypes
 
 from .errors import FmuError
 from .model_description import read_fmu
-
-STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+from .slave import STATUS, Slave, Status  # noqa: F401  (STATUS: the binding's public name)
 
 
 class Raw:
@@ -31,6 +30,7 @@ class Raw:
         # Fresh function objects (dll[...] is not cached) without argtypes: ctypes then
         # skips per-argument conversion, so every argument must already be a ctypes
         # object of the right type (c_void_p, c_double, c_size_t, arrays).
+        self.abi = "fmi2"
         self.c = ctypes.c_void_p(fmu.component)
         self.do_step = fmu.dll["fmi2DoStep"]
         self.get_real = fmu.dll["fmi2GetReal"]
@@ -82,8 +82,9 @@ def _route(env, instance, status, category, message):
         target._log(status, message)
 
 
-class Instance:
-    """One instantiated co-simulation FMU (fmpy FMU2Slave) of a component."""
+class Instance(Slave):
+    """One instantiated FMI 2.0 co-simulation FMU (fmpy FMU2Slave) of a component: the FMI 2.0
+    binding of the slave contract (slave.py)."""
 
     def __init__(self, info, name, logging_on=True):
         from fmpy.fmi2 import FMU2Slave
@@ -110,41 +111,7 @@ class Instance:
         self.raw = Raw(self.fmu)
 
     def _log(self, status, message):
-        text = message.decode("utf-8", "replace") if message else ""
-        self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status), text))
-
-    def _reason(self, prefix):
-        """`prefix` plus the FMU's own reason: its last logged error that is not a generic
-        wrapper message (pythonfmu adds 'Fatal py exception ...' after the block's own line)."""
-        bad = [" ".join(m.split()) for s, m in self.messages if s in ("discard", "error", "fatal")]
-        specific = [m for m in bad if not m.startswith("Fatal py exception")]
-        reason = (specific or bad or [None])[-1]
-        return f"{prefix}: {reason}" if reason else prefix
-
-    def _calling(self, what):
-        """Called before each life-cycle call (`what`: 'fmi2Terminate'); a supervised child's
-        instances note it where the supervisor can read it if the call never returns."""
-
-    def call(self, what, fn, *args):
-        """Call an fmpy FMU2Slave method; FmuError with the FMU's logged reason on failure."""
-        self._calling(what)
-        try:
-            return fn(*args)
-        except Exception as exc:
-            status = getattr(exc, "status", None)
-            if status == 4:
-                self.fatal = True
-            label = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else "failed"
-            raise FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what} returned "
-                                        f"{label}")) from None
-
-    def status_error(self, what, status, time=None):
-        """FmuError for a raw call that returned `status`."""
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-        if status == 4:
-            self.fatal = True
-        at = "" if time is None else f" at t={time:.6g} s"
-        return FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what}{at} returned {label}"))
+        Slave._log(self, status, message.decode("utf-8", "replace") if message else "")
 
     # ----------------------------------------------------------- life cycle
     def setup(self, start_time, stop_time, parameters):
@@ -172,6 +139,16 @@ class Instance:
                   "Enumeration": self.fmu.getInteger, "Boolean": self.fmu.getBoolean,
                   "String": self.fmu.getString}[v.type]
         return self.call(f"getting '{name}'", getter, [v.vr])[0]
+
+    def ended(self, time):
+        """After doStep returned discard: the time the FMU ended the simulation at
+        (fmi2Terminated, at fmi2LastSuccessfulTime, else `time`), or None if it did not.
+        pythonfmu reports terminated after any refused step: one that logged an error is a
+        failure, not an end."""
+        ended, last = self.terminated()
+        if not ended or any(s in ("error", "fatal") for s, _ in self.messages):
+            return None
+        return time if last is None else last
 
     def terminated(self):
         """Whether the FMU has ended the simulation (fmi2GetBooleanStatus fmi2Terminated), and
@@ -225,13 +202,6 @@ class Instance:
             self.fmu.fmi2FreeInstance(self.fmu.component)
         except Exception:
             pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
 
 
 def open_instance(path, name, logging_on=True):

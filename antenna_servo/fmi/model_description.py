@@ -1,11 +1,16 @@
-"""What an FMU declares, read from its modelDescription.xml: variables, units, output
-dependencies, the declared step constraint.
+"""What an FMU declares, read from its modelDescription.xml (FMI 2.0 or 3.0): variables, units,
+output dependencies, the declared step constraint, the co-simulation capabilities.
 
 `read_fmu(path)` extracts the FMU safely (archive.py) and reads it once per process and
 file version, with fmpy's validating reader.  Both the master and the SSP builder read
 FMUs through it, so they see the same variables, units and constraints.  The BaseUnit
 attributes and the step-constraint annotation are also kept as written, for documents
 that copy them (the SSD).
+
+Variable types are the master's value classes whatever the version: FMI 3.0's Float64 and
+Int32 read as "Real" and "Integer" (what they are in FMI 2.0), so an FMI 2.0 and an FMI 3.0
+FMU connect; the other FMI 3.0 types (Float32, Int8 ... UInt64, Binary, Clock) keep their
+names.  `Variable.fmi_type` is the type as the FMU declares it.
 """
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -13,7 +18,7 @@ from pathlib import Path
 from typing import Optional
 
 from .archive import extract_once
-from .errors import CorruptFileError, UnknownReferenceError
+from .errors import CorruptFileError, UnknownReferenceError, UnsupportedError
 from .files import require_file
 from .names import STEP_ANNOTATION
 from .units import UnitTable, from_base_unit_attrs
@@ -36,6 +41,19 @@ class StepConstraint:
     attributes: dict = field(default_factory=dict)
 
 
+#: FMI 3.0 types that are FMI 2.0 types under another name (the master's value classes)
+FMI3_CLASSES = {"Float64": "Real", "Int32": "Integer"}
+FMI_VERSIONS = ("2.0", "3.0")
+#: value ranges of FMI 3.0's integer types other than Int32 (which reads as "Integer")
+FMI3_INTEGERS = {"Int8": (-(1 << 7), (1 << 7) - 1), "UInt8": (0, (1 << 8) - 1),
+                 "Int16": (-(1 << 15), (1 << 15) - 1), "UInt16": (0, (1 << 16) - 1),
+                 "UInt32": (0, (1 << 32) - 1), "Int64": (-(1 << 63), (1 << 63) - 1),
+                 "UInt64": (0, (1 << 64) - 1)}
+#: the FMI 3.0 variable types read (all its scalar types)
+FMI3_TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+              "Int64", "UInt64", "Boolean", "String", "Enumeration", "Binary", "Clock")
+
+
 @dataclass
 class Variable:
     name: str
@@ -49,6 +67,8 @@ class Variable:
     #: an Enumeration's items {name: value} from its declared type (None for other types)
     items: Optional[dict] = None
     declared_type: Optional[str] = None
+    #: the type as the modelDescription spells it ("Real", "Float64", "Float32", ...)
+    fmi_type: Optional[str] = None
 
     def item_value(self, item):
         """The value of the Enumeration item called `item`; None if the type has no such item."""
@@ -71,6 +91,15 @@ class FmuInfo:
     model_name: str = ""
     #: unit name -> the attributes of its <BaseUnit> as written
     unit_attributes: dict = field(default_factory=dict)
+    fmi_version: str = "2.0"
+    #: CoSimulation capabilities the master can use or must respect
+    can_handle_variable_step: bool = True
+    #: FMI 3.0 only (False for FMI 2.0): doStep may return early / call intermediateUpdate
+    might_return_early: bool = False
+    provides_intermediate_update: bool = False
+    has_event_mode: bool = False
+    #: FMI 3.0 CoSimulation/@fixedInternalStepSize (s), or None
+    fixed_internal_step: Optional[float] = None
 
     @property
     def inputs(self):
@@ -112,8 +141,9 @@ def read_fmu(path):
         reason = "; ".join(lines[1:4] if len(lines) > 1 and lines[0].endswith(":") else lines[:1]) \
             or type(exc).__name__
         raise CorruptFileError(f"{path}: invalid modelDescription.xml ({reason})") from None
-    if md.fmiVersion != "2.0":
-        raise CorruptFileError(f"{path}: FMI {md.fmiVersion} is not supported (FMI 2.0 only)")
+    if md.fmiVersion not in FMI_VERSIONS:
+        raise CorruptFileError(f"{path}: FMI {md.fmiVersion} is not supported (FMI 2.0 and 3.0)")
+    fmi3 = md.fmiVersion == "3.0"
     if md.coSimulation is None:
         raise CorruptFileError(f"{path}: the FMU has no CoSimulation interface")
     units = UnitTable()
@@ -129,9 +159,17 @@ def read_fmu(path):
         dt = v.declaredType
         items = {i.name: int(i.value) for i in dt.items} if v.type == "Enumeration" and dt \
             is not None and getattr(dt, "items", None) else None
-        variables[v.name] = Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                                     unit, v.start, v.description or "", items,
-                                     dt.name if dt is not None else None)
+        if fmi3 and v.type not in FMI3_TYPES:
+            raise CorruptFileError(f"{path}: variable '{v.name}' has FMI 3.0 type {v.type}, "
+                                   "which is not supported")
+        if fmi3 and v.dimensions:
+            raise UnsupportedError(f"{path}: variable '{v.name}' is an array; FMI 3.0 arrays "
+                                   "are not supported")
+        variables[v.name] = Variable(v.name, v.valueReference,
+                                     FMI3_CLASSES.get(v.type, v.type) if fmi3 else v.type,
+                                     v.causality, v.variability, unit, v.start,
+                                     v.description or "", items,
+                                     dt.name if dt is not None else None, v.type)
     inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
     feedthrough, declared = {}, {}
     for o in md.outputs:
@@ -142,7 +180,15 @@ def read_fmu(path):
     info = FmuInfo(path, folder, md.guid, md.coSimulation.modelIdentifier, variables, units,
                    feedthrough, declared, None, bool(md.coSimulation.canGetAndSetFMUstate),
                    md.defaultExperiment.stepSize if md.defaultExperiment else None,
-                   md.modelName or "")
+                   md.modelName or "", fmi_version=md.fmiVersion)
+    cs = md.coSimulation
+    info.can_handle_variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+    if fmi3:
+        info.might_return_early = bool(cs.mightReturnEarlyFromDoStep)
+        info.provides_intermediate_update = bool(cs.providesIntermediateUpdate)
+        info.has_event_mode = bool(cs.hasEventMode)
+        info.fixed_internal_step = None if cs.fixedInternalStepSize is None else \
+            float(cs.fixedInternalStepSize)
     _read_annotations(md_file, path, info)
     if info.default_step is not None:
         info.default_step = float(info.default_step)
@@ -160,9 +206,10 @@ def _read_annotations(md_file, fmu_path, info):
 
 
 def _read_constraint(root, fmu_path):
-    for tool in root.iterfind("VendorAnnotations/Tool"):
-        if tool.get("name") != STEP_ANNOTATION:
-            continue
+    # FMI 2.0: VendorAnnotations/Tool[@name]; FMI 3.0: Annotations/Annotation[@type]
+    tools = [t for t in root.iterfind("VendorAnnotations/Tool") if t.get("name") == STEP_ANNOTATION]
+    tools += [t for t in root.iterfind("Annotations/Annotation") if t.get("type") == STEP_ANNOTATION]
+    for tool in tools:
         c = tool.find("StepConstraint")
         if c is None:
             continue

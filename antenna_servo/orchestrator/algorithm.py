@@ -30,17 +30,19 @@ line ever becomes source text.
 import ctypes
 from dataclasses import dataclass
 
+from ..fmi.slave import Status
 from .errors import AlgebraicLoopError, FmuError, NonFiniteError
 from .holds import SOH_CURVATURE
 
 
 class SimulationEnded(Exception):
-    """An FMU ended the simulation itself (fmi2Discard from doStep, then fmi2Terminated):
-    the run stops there, successfully.  Not an error."""
+    """An FMU ended the simulation itself (FMI 2.0: fmi2Discard from doStep, then
+    fmi2Terminated; FMI 3.0: terminateSimulation from fmi3DoStep): the run stops there,
+    successfully.  Not an error.  `signal` names what the FMU set."""
 
-    def __init__(self, component, time):
+    def __init__(self, component, time, signal="fmi2Terminated"):
         super().__init__(component, time)
-        self.component, self.time = component, time
+        self.component, self.time, self.signal = component, time, signal
 
 
 @dataclass
@@ -393,23 +395,24 @@ class Engine:
     # ------------------------------------------------------------------ callbacks
     def _fail(self, n, what, status, t):
         inst = self.instances[self.names[n]]
-        if status == 2 and what == "fmi2DoStep":       # discard: did it end the simulation?
-            ended, last = inst.terminated()
-            # pythonfmu reports terminated after any refused step: one that logged an error
-            # is a failure, not an end
-            if ended and not any(s in ("error", "fatal") for s, _ in inst.messages):
-                raise SimulationEnded(inst.name, t if last is None else last)
+        if status == Status.DISCARD and what == "fmi2DoStep":   # did it end the simulation?
+            end = inst.ended(t)          # the binding's rule (FMI 2.0 and 3.0 differ)
+            if end is not None:
+                raise SimulationEnded(inst.name, end, inst.END_SIGNAL)
         raise inst.status_error(what, status, t)
 
     def _typed_exchange(self, n, t):
-        """Integer/Boolean/Enumeration inputs of component n from their sources' current
-        outputs (values as they are: SSP transformations apply to Reals only)."""
+        """Integer/Boolean/Enumeration (and FMI 3.0 Float32 and other integer) inputs of
+        component n from their sources' current outputs (values as they are, a Float32's
+        transformed: SSP transformations apply to real numbers only)."""
         dst = self.instances[self.names[n]]
         for l in self.typed_in[self.names[n]]:
             if l.src is None:
                 continue
             try:
                 value = self.instances[l.src].get_value(l.src_var)
+                if l.factor != 1.0 or l.offset != 0.0:     # Float32 (FMI 3.0) links only
+                    value = l.factor * value + l.offset
                 dst.set_value(l.dst_var, value)
             except Exception as exc:
                 raise FmuError(f"connection {l.label} at t={t:.6g} s: {exc}") from None

@@ -12,7 +12,7 @@ master's complete table of exit codes.
 """
 from ..fmi.errors import (CacheError, CorruptFileError, FileMissingError, FmuError, HostError,  # noqa: F401
                           LimitError, MismatchError, StepError, StimulusError,
-                          UnknownReferenceError, UnsafeArchiveError)
+                          UnknownReferenceError, UnsafeArchiveError, UnsupportedError)
 
 #: base class of every error the master reports (the FMI layer's included)
 OrchestratorError = HostError
@@ -26,11 +26,6 @@ class AlgebraicLoopError(OrchestratorError):
 class NonFiniteError(OrchestratorError):
     """An FMU output that became NaN or infinite during the run."""
     exit_code = 11
-
-
-class UnsupportedError(OrchestratorError):
-    """A valid SSP feature this orchestrator does not implement (named in the message)."""
-    exit_code = 13
 
 
 class OptionError(OrchestratorError):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fmi import steps
-from ..fmi.instance import Instance
+from ..fmi.slaves import instantiate as new_slave
 from ..fmi.tables import read_csv_columns
 from .algorithm import Engine, EngineConfig, Link, SimulationEnded
 from .errors import (AlgebraicLoopError, LimitError, MismatchError, OptionError,
@@ -290,8 +290,9 @@ def execute(system, o):
     return execute_here(system, o)
 
 
-def execute_here(system, o, instantiate=Instance, sinks=None, watchers=()):
-    """The run in this process.  instantiate(info, name) makes each component's instance;
+def execute_here(system, o, instantiate=new_slave, sinks=None, watchers=()):
+    """The run in this process.  instantiate(info, name) makes each component's slave (the
+    default: the binding of its FMI version, fmi/slaves.py);
     sinks(options, columns, units, capacity, start, stop) -> the observers of the recorded
     rows (default: kept rows, CSV, progress bar); watchers: more observers of the Engine.
     The supervisor's child gives its own three (supervisor.py)."""
@@ -375,7 +376,7 @@ def execute_here(system, o, instantiate=Instance, sinks=None, watchers=()):
                 result.step_stats = controller.run()
         except SimulationEnded as end:
             result.warnings.append(f"{end.component} ended the simulation at "
-                                   f"t={end.time:.6g} s (fmi2Terminated)")
+                                   f"t={end.time:.6g} s ({end.signal})")
             result.ended_by = end.component
         result.complete = True
     except OrchestratorError as exc:
@@ -442,6 +443,11 @@ def _step_controller(system, engine, recording, plan, links, error_control, ever
     frame = math.lcm(*frames) if frames else engine.n_ticks or 1
     boundary = math.gcd(frame, every)
     variable = [n for n, b in plan.blocks.items() if b.kind == "continuous"]
+    fixed = [n for n in variable if not system.infos[n].can_handle_variable_step]
+    if fixed:
+        raise UnsupportedError(f"error_control: {', '.join(fixed)} cannot take a variable "
+                               "communication step (canHandleVariableCommunicationStepSize "
+                               "is false)")
     return StepController(engine, recording, variable, tolerances, frame, boundary, min_ticks=1,
                           first_ticks=system.TICKS_PER_BASE)
 

@@ -39,6 +39,7 @@ import time
 import traceback
 from multiprocessing import Pipe
 
+from ..fmi.fmi3_instance import Instance3
 from ..fmi.instance import Instance
 from . import execution
 from .errors import (FmuCrashError, FmuExitError, FmuMemoryError, InterruptedRun,
@@ -65,6 +66,16 @@ class MarkedInstance(Instance):
 
     def _calling(self, what):
         mark(self.page, f"{self.name}\0{what}")
+
+
+class MarkedInstance3(Instance3):
+    """The FMI 3.0 binding, marked the same way."""
+    _calling = MarkedInstance._calling
+
+
+def marked_instance(info, name):
+    """The marked binding of the FMU's FMI version (the child's slave factory)."""
+    return (MarkedInstance3 if info.fmi_version == "3.0" else MarkedInstance)(info, name)
 
 
 def mark(page, text):
@@ -126,7 +137,7 @@ def _child(system, o, conn, page, ring, trace, parent):
         want = size + 2 * int(limit)
         if hard == resource.RLIM_INFINITY or want < hard:
             resource.setrlimit(resource.RLIMIT_AS, (want, hard))
-        MarkedInstance.page = page
+        MarkedInstance.page = MarkedInstance3.page = page
         sender = RingWriter(ring, lambda: conn.send_bytes(b"W"))
 
         def sinks(options, columns, units, capacity, start, stop):
@@ -136,7 +147,7 @@ def _child(system, o, conn, page, ring, trace, parent):
 
         child_options = dataclasses.replace(o, progress=False, on_hang=None, isolate=False)
         try:
-            result = execution.execute_here(system, child_options, MarkedInstance, sinks,
+            result = execution.execute_here(system, child_options, marked_instance, sinks,
                                             [CallSites(send, page)])
             send(("done", result))
         except OrchestratorError as exc:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..fmi import steps
 from ..fmi.files import require_file
-from ..fmi.model_description import read_fmu
+from ..fmi.model_description import FMI3_INTEGERS, read_fmu
 from ..fmi.tables import read_port_map
 from . import holds as holds_mod
 from . import ssp
@@ -35,8 +35,13 @@ from .error_estimate import DEFAULT_TOLERANCE
 from .graph import break_undeclared_loops, component_order, cycle_text
 from .stimuli import Converter, Stimulus, parse as parse_stimulus
 
+#: value classes of real numbers (unit-checked, transformable): FMI 2.0 Real and FMI 3.0
+#: Float64 ("Real"), FMI 3.0 Float32 (passed on the typed path, engine._typed_exchange)
+REALS = ("Real", "Float32")
+#: variable types a connection can carry (both ends of the same type)
+CONNECTABLE = REALS + ("Integer", "Boolean", "Enumeration") + tuple(FMI3_INTEGERS)
 #: variable types a run can record (Booleans as 0/1)
-RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+RECORDABLE = CONNECTABLE
 #: the values an fmi2Integer (a 32-bit C int) can hold
 INT32 = (-(1 << 31), (1 << 31) - 1)
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
@@ -238,15 +243,16 @@ class System:
             ta, tb = self._type(*a), self._type(*b)
             if ta != tb:
                 raise MismatchError(f"{where}: connection {conn.label}: type {ta} -> {tb}")
-            if ta not in ("Real", "Integer", "Boolean", "Enumeration"):
+            if ta not in CONNECTABLE:
                 raise UnsupportedError(f"{where}: connection {conn.label}: {ta} connections "
-                                       "are not supported (Real, Integer, Boolean, Enumeration)")
+                                       f"are not supported ({', '.join(CONNECTABLE)})")
             tr = conn.transformation
-            if ta != "Real" and tr is not None:
+            real = ta in REALS
+            if not real and tr is not None:
                 raise UnsupportedError(f"{where}: connection {conn.label}: a linear transformation "
-                                       f"on a {ta} connection (SSP 1.0 applies them to Reals)")
-            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if ta == "Real" else (None, None)
-            if ta == "Real" and (ua is None) != (ub is None) and tr is None:
+                                       f"on a {ta} connection (SSP applies them to real numbers)")
+            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if real else (None, None)
+            if real and (ua is None) != (ub is None) and tr is None:
                 # one end declares no unit at all (common in third-party FMUs): FMI reads
                 # that as "unknown", so it cannot be checked; say so rather than refuse
                 self.load_notes.append(f"connection {conn.label}: no unit on the "
@@ -320,8 +326,15 @@ class System:
                 value, vtype = float(value), "Real"
             elif fv.type == "Enumeration" and v.type in ("Enumeration", "String"):
                 value, vtype = _enumeration_value(v, full, fv, info), "Integer"
+            elif (fv.type, v.type) == ("Float32", "Real") or (fv.type in FMI3_INTEGERS and
+                                                              v.type == "Integer"):
+                vtype = fv.type           # an SSP 1.0 Real/Integer for an FMI 3.0 type
             else:
                 vtype = v.type
+            if fv.type in FMI3_INTEGERS and not FMI3_INTEGERS[fv.type][0] <= int(value) <= \
+                    FMI3_INTEGERS[fv.type][1]:
+                raise MismatchError(f"{v.origin}: parameter '{full}': {value} is outside the range "
+                                    f"of an FMI {fv.type}")
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
                 raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
                                     f"{fv.type} variable")
@@ -329,7 +342,7 @@ class System:
                 # fmi2Integer is a C int: a larger value would wrap to another (dac.bits=2**32+12 is 12)
                 raise MismatchError(f"{v.origin}: parameter '{full}': {value} is outside the range "
                                     f"of an FMI {fv.type} ({INT32[0]} to {INT32[1]})")
-            if vtype == "Real" and v.unit and v.unit != fv.unit:
+            if vtype in REALS and v.unit and v.unit != fv.unit:
                 us = self.spec.units.get(v.unit) or info.units.get(v.unit)
                 ut = (info.units.get(fv.unit) or self.spec.units.get(fv.unit)) if fv.unit else None
                 if us is None:
