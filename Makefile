@@ -18,6 +18,9 @@ FMUS := build/fmus/.built
 BUILT := $(shell cat $(FMUS) 2>/dev/null)
 MISSING := $(filter-out $(wildcard $(BUILT)),$(BUILT))
 SSP := build/antenna_servo.ssp
+# the same components and parameter sets as an SSP 2.0 package (FMUs of SSP2_FMUS: FMI 2.0 or 3.0)
+SSP2 := build/antenna_servo_ssp2.ssp
+SSP2_FMUS ?= build/fmus
 # the FMUs and the package to hand to others: each FMU carries its Python runtime (--portable)
 PORTABLE := build/portable/fmus/.built
 PORTABLE_SSP := build/portable/antenna_servo.ssp
@@ -46,26 +49,31 @@ $(PORTABLE): $(FMU_SOURCES) $(STAMP)
 	$(PY) -m antenna_servo.fmus.build --portable --out build/portable/fmus
 	ls build/portable/fmus/*.fmu build/portable/fmus/variants/*.fmu > $@
 
-test: fmus $(SSP) $(PORTABLE_SSP)
+test: fmus $(SSP) $(SSP2) $(PORTABLE_SSP)
 	.ci/tools.sh
 	$(PY) -m pytest -q
 
 clean:
 	rm -rf build results
 
-# ---- system package (ssp/) -------------------------------------------------
-SSP_SOURCES := $(wildcard $(PKG)/ssp/*.py $(PKG)/ssp/*.xml $(PKG)/ssp/*.ssv $(PKG)/ssp/*.ssd \
+# ---- system package (servo_package/, on the general SSP layer ssp/) ---------
+SSP_SOURCES := $(wildcard $(PKG)/servo_package/*.py $(PKG)/ssp/*.py $(PKG)/ssp/schema/*/*.xsd \
                           $(PKG)/fmi/*.py) $(PKG)/fmus/blocks.py $(PKG)/fmus/controller/controller_gains.json
 
-ssp: $(SSP) $(PORTABLE_SSP)
+ssp: $(SSP) $(SSP2) $(PORTABLE_SSP)
 
 # build/antenna_servo.ssp: the lean FMUs of build/fmus/ (this machine's venv; what the tests and
 # `make run` use); build/portable/antenna_servo.ssp: the portable FMUs (to hand to others)
 $(SSP): $(FMUS) $(SSP_SOURCES)
-	$(PY) -m antenna_servo.ssp.build --fmus build/fmus --out $(SSP)
+	$(PY) -m antenna_servo.servo_package.build --fmus build/fmus --out $(SSP)
+
+# SSP 2.0: `make build/antenna_servo_ssp2.ssp SSP2_FMUS=<folder>` takes that folder's
+# <block>.fmu (e.g. the FMI 3.0 editions); each component's types follow its FMU's version
+$(SSP2): $(FMUS) $(SSP_SOURCES) $(wildcard $(SSP2_FMUS)/*.fmu)
+	$(PY) -m antenna_servo.servo_package.build --ssp 2.0 --fmus $(SSP2_FMUS) --out $@
 
 $(PORTABLE_SSP): $(PORTABLE) $(SSP_SOURCES)
-	$(PY) -m antenna_servo.ssp.build --fmus build/portable/fmus --out $@
+	$(PY) -m antenna_servo.servo_package.build --fmus build/portable/fmus --out $@
 
 # ---- the paper's limit-cycle case (orchestrator/) ---------------------------
 run: $(SSP)
@@ -77,7 +85,7 @@ run: $(SSP)
 STOCK_SSP := build/antenna_servo_stock.ssp
 $(STOCK_SSP): $(FMU_SOURCES) $(SSP_SOURCES) $(STAMP)
 	$(PY) -m antenna_servo.fmus.build --binary stock --out build/fmus_stock
-	$(PY) -m antenna_servo.ssp.build --fmus build/fmus_stock --out $@
+	$(PY) -m antenna_servo.servo_package.build --fmus build/fmus_stock --out $@
 
 bench: $(SSP) $(STOCK_SSP)
 	$(PY) -m antenna_servo.bench

@@ -1,7 +1,7 @@
 """The `antenna-servo` command: one entry point for everything the Makefile does.
 
     antenna-servo build-fmus            # build/fmus/*.fmu          (python -m antenna_servo.fmus.build)
-    antenna-servo build-ssp             # build/antenna_servo.ssp   (python -m antenna_servo.ssp.build)
+    antenna-servo build-ssp             # build/antenna_servo.ssp   (python -m antenna_servo.servo_package.build)
     antenna-servo run build/antenna_servo.ssp --stop-time 40 --input position_command=step:3counts@0
 
 Each subcommand hands its arguments to the module that owns them (cli.py); paths are relative to

@@ -21,7 +21,7 @@ def _fmus(argv):
 
 
 def _ssp(argv):
-    from antenna_servo.ssp.build import main
+    from antenna_servo.servo_package.build import main
     return main(argv, prog=f"{PROG} build-ssp")
 
 
@@ -57,7 +57,7 @@ def _linearize(argv):
 
 
 def _ecos_tool(argv):
-    from antenna_servo.ssp.ecos_tool import main
+    from antenna_servo.servo_package.ecos_tool import main
     return main(argv)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 import jacobi_reference as jr
-from antenna_servo.ssp import build
+from antenna_servo.servo_package import build
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = 3 * 2 * math.pi / 2 ** 20          # 3 encoder counts [rad]
@@ -41,12 +41,12 @@ SCHEME = {"libcosim": ("own-step", "ns"), "ecos": ("every-step", "float")}
 
 
 def _cli(engine, package, csv, *extra):
-    return [sys.executable, "-X", "faulthandler", "-m", "antenna_servo.ssp.engines", engine, str(package), "--csv", str(csv), *extra]
+    return [sys.executable, "-X", "faulthandler", "-m", "antenna_servo.servo_package.engines", engine, str(package), "--csv", str(csv), *extra]
 
 
 def _probe_default_ssd(engine, root):
     """Load the default SystemStructure.ssd itself (expected to be refused)."""
-    code = (f"from antenna_servo.ssp import engines; engines.run_{engine}({str(root)!r}, 1, {{}}, "
+    code = (f"from antenna_servo.servo_package import engines; engines.run_{engine}({str(root)!r}, 1, {{}}, "
             "('motor.pressure',))")
     return [sys.executable, "-X", "faulthandler", "-c", code]
 

@@ -10,12 +10,17 @@ PKG = Path(__file__).resolve().parents[1] / "antenna_servo"
 
 #: package -> the antenna_servo packages it must never import
 FORBIDDEN = {
-    "fmi": {"ssp", "orchestrator", "studies", "validation", "bench", "servo", "fmus", "cli"},
-    "orchestrator": {"studies", "validation", "bench", "ssp", "servo"},
-    "ssp": {"orchestrator", "studies", "validation", "bench"},
+    "fmi": {"ssp", "servo_package", "orchestrator", "studies", "validation", "bench", "servo",
+            "fmus", "cli"},
+    "orchestrator": {"studies", "validation", "bench", "servo_package", "servo"},
+    # the general SSP reader/writer: on fmi/ only, below the master and the servo's package
+    "ssp": {"orchestrator", "studies", "validation", "bench", "servo", "servo_package", "fmus",
+            "cli"},
+    "servo_package": {"orchestrator", "studies", "validation", "bench"},
     "servo": {"studies", "validation", "bench"},
     # the blocks stand on the FMI layer only (a variant reads its tables there)
-    "fmus": {"orchestrator", "ssp", "studies", "validation", "bench", "servo", "cli"},
+    "fmus": {"orchestrator", "ssp", "servo_package", "studies", "validation", "bench", "servo",
+             "cli"},
 }
 
 

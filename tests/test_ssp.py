@@ -13,7 +13,8 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from antenna_servo.fmus.blocks import NAMES
-from antenna_servo.ssp import build, schema
+from antenna_servo.servo_package import build
+from antenna_servo.ssp import schema
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -262,7 +263,7 @@ def test_the_ssd_carries_the_base_step_the_master_negotiates(fmu_paths):
     from fractions import Fraction
     from antenna_servo.fmi.model_description import read_fmu
     from antenna_servo.fmi.steps import to_fraction
-    from antenna_servo.ssp import writer
+    from antenna_servo.servo_package import writer
     infos = {b: read_fmu(fmu_paths[b]) for b in BLOCKS}
     infos = {b: dataclasses.replace(i, constraint=dataclasses.replace(i.constraint, value=0.0007))
              if i.constraint.kind == "continuous" else i for b, i in infos.items()}

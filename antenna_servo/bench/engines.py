@@ -75,7 +75,7 @@ r = s.run(stop_time=STOP, inputs={"position_command": "step:3counts@0"}, algorit
 report(time.perf_counter() - t)
 """,
     "libcosim (libcosimpy 0.0.6)": """
-from antenna_servo.ssp.engines import extract, variant_dir
+from antenna_servo.servo_package.engines import extract, variant_dir
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 log_output_level(CosimLogLevel.ERROR)
@@ -89,7 +89,7 @@ assert ex.step(int(round(STOP / 1e-3)))
 report(time.perf_counter() - t)
 """,
     "ecos (ecospy 0.7.2)": """
-from antenna_servo.ssp.engines import extract, import_ecospy, variant_dir
+from antenna_servo.servo_package.engines import extract, import_ecospy, variant_dir
 ecospy = import_ecospy()
 EcosLib, EcosSimulation = ecospy.EcosLib, ecospy.EcosSimulation
 EcosLib.set_log_level("err")

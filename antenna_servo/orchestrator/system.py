@@ -26,7 +26,7 @@ from ..fmi.files import require_file
 from ..fmi.model_description import FMI3_INTEGERS, read_fmu
 from ..fmi.tables import read_port_map
 from . import holds as holds_mod
-from . import ssp
+from ..ssp import read as ssp
 from .algorithm import Link
 from .errors import (FileMissingError, MismatchError, StimulusError, UnknownReferenceError,
                      UnsupportedError)
@@ -294,7 +294,7 @@ class System:
                 ordered += [(f"{name}.{v.name}", v) for v in b.values]
         for b in self.spec.bindings:                         # then system level (overrides)
             ordered += [(v.name, v) for v in b.values]
-        from .model import ParameterValue
+        from ..ssp.model import ParameterValue
         for name, value in extra.items():                    # then the caller's overrides
             unit = None
             if isinstance(value, str):                       # "60 ft*lbf": a value with a unit

@@ -1,12 +1,13 @@
-"""The axis servo as one SSP 1.0 package.
+"""SSP, general: reading and writing System Structure and Parameterization files, 1.0 and 2.0.
 
-topology   the system: components, connections, system connectors (the conventions)
-parameters the az/el parameter sets (physics modules' AZIMUTH/ELEVATION + FMU defaults)
-writer     SystemStructure.ssd and .ssv XML
-schema     validation against the vendored SSP 1.0 XSDs
-build      `python -m antenna_servo.ssp.build --fmus build/fmus --out build/antenna_servo.ssp`
-engines    running the package in libcosim (libcosimpy) and ecos (ecospy)
+read    an SSP package, folder or SSD -> model.SystemSpec (SSD, SSV, SSM; one dispatch on the
+        root's version), every file validated first
+model   the system spec read: plain dataclasses (components, connectors, connections, bindings)
+write   the XML of SSD/SSV documents, deterministic, for either version (types by the
+        components' FMI version)
+schema  validation against the vendored schemas, one folder per version (schema/ssp1, ssp2)
 
-What each FMU declares, the step rule and the SSP/OSP names come from the host-side FMI
-layer underneath (antenna_servo.fmi), the same the master reads them with.
+It stands on the host-side FMI layer (antenna_servo.fmi) and knows nothing of the servo or
+the master: both the master (orchestrator) and the servo's package builder (servo_package)
+build on it.
 """

@@ -1,6 +1,6 @@
 """ecos's own command-line tool, runnable as shipped in the ecospy wheel.
 
-    python -m antenna_servo.ssp.ecos_tool simulate --path servo/resources/engines/az \\
+    python -m antenna_servo.servo_package.ecos_tool simulate --path servo/resources/engines/az \\
         --stepSize 0.001 --stopTime 10 --parameterSet az --logLevel err
     antenna-servo ecos-tool ...          (the same)
 

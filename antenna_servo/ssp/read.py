@@ -1,45 +1,52 @@
-"""Read and validate an SSP 1.0 package (.ssp), an unpacked folder, or a bare .ssd.
+"""Read and validate an SSP 1.0 or 2.0 package (.ssp), an unpacked folder, or a bare .ssd.
 
-Every SSD, SSV and SSM file is validated against the SSP 1.0 XML schemas
-that fmpy ships before it is read.  Supported: one flat system of FMU
-components, system and component connectors, connections with
-ssc:LinearTransformation, ssd:Units, ssd:DefaultExperiment, and parameter
-bindings on the system and on components (from .ssv files or inline, with
-prefix and an optional .ssm/inline parameter mapping).  Nested systems,
-SSP-in-SSP components, signal dictionaries and non-linear transformations
-are refused as unsupported (each named in the message).
+Every SSD, SSV and SSM file is validated before it is read, against the schemas of the
+version its root declares (SSP 2.0 keeps SSP 1.0's namespaces; schema.py): one reader for
+both versions, one dispatch on the root's `version`.  Supported: one flat system of FMU
+components (FMI 2.0 or 3.0), system and component connectors, connections with
+ssc:LinearTransformation, ssd:Units, ssd:DefaultExperiment, and parameter bindings on the
+system and on components (from .ssv files or inline, with prefix and an optional
+.ssm/inline parameter mapping).  Nested systems, SSP-in-SSP components, signal
+dictionaries, non-linear transformations, clocks and arrays are refused as unsupported
+(each named in the message).
+
+Types read as the master's value classes (fmi/model_description.py): SSP 2.0's Float64 and
+Int32 are "Real" and "Integer" (SSP 1.0's names); its other types keep their names.
 """
-import functools
 import urllib.parse
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..fmi.archive import extract_once, is_zip
+from ..fmi.errors import (CorruptFileError, FileMissingError, UnknownReferenceError,
+                          UnsupportedError)
 from ..fmi.files import not_regular, require_file
+from ..fmi.model_description import FMI3_CLASSES
 from ..fmi.names import FMU_TYPE, NS, OSP_NS
 from ..fmi.names import OSP_ANNOTATION as OSP_TYPE
 from ..fmi.names import STEP_ANNOTATION as STEP_TYPE
 from ..fmi.units import from_base_unit_attrs
-from .errors import (CorruptFileError, FileMissingError, UnknownReferenceError,
-                     UnsupportedError)
+from . import schema
 from .model import (Binding, ComponentSpec, Connection, Connector, ParameterValue,
                     SystemSpec, Transformation)
-SCHEMAS = {"ssd": "SystemStructureDescription.xsd", "ssv": "SystemStructureParameterValues.xsd",
-           "ssm": "SystemStructureParameterMapping.xsd"}
+
+#: connector and parameter types of SSP 1.0, and those SSP 2.0 adds (FMI 3.0's)
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+TYPES_2 = TYPES + ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                   "Int64", "UInt64", "Clock")
+#: how a parameter value's text reads, by its value class
+READ_VALUE = {"Real": float, "Float32": float, "Boolean": lambda s: s.strip() in ("true", "1"),
+              "String": str, "Enumeration": str}
 DEFAULT_SSD = "SystemStructure.ssd"
+
+
+def value_class(ssp_type):
+    """The master's value class of an SSP type name (Float64 -> Real, Int32 -> Integer)."""
+    return FMI3_CLASSES.get(ssp_type, ssp_type)
 
 
 def _q(prefix, tag):
     return f"{{{NS[prefix]}}}{tag}"
-
-
-@functools.lru_cache(maxsize=None)
-def _schema(kind):
-    import xmlschema
-    import fmpy
-    folder = Path(fmpy.__file__).parent / "ssp" / "schema"
-    return xmlschema.XMLSchema(str(folder / SCHEMAS[kind]))
 
 
 #: an SSD, SSV or SSM file may be at most this large, and an attribute this long (names,
@@ -81,14 +88,18 @@ def parse_xml(path, kind):
                 "ssm": _q("ssm", "ParameterMapping")}[kind]
     if root.tag != expected:
         raise CorruptFileError(f"{path}: root element is {root.tag}, expected {expected}")
+    version = schema.version_of(root)
+    if version is None:
+        raise CorruptFileError(f"{path}: version={root.get('version')!r}; an SSP file is version "
+                               f"{' or '.join(schema.VERSIONS)}")
     try:
-        first = next(iter(_schema(kind).iter_errors(tree)), None)
+        first = next(iter(schema.normative(kind, version).iter_errors(tree)), None)
     except RecursionError:
         raise CorruptFileError(f"{path}: elements nested too deeply for the schema check") from None
     if first is not None:
         where = first.path or ""
         reason = (first.reason or str(first)).splitlines()[0]
-        raise CorruptFileError(f"{path}: fails the SSP 1.0 schema at {where}: {reason}")
+        raise CorruptFileError(f"{path}: fails the SSP {version} schema at {where}: {reason}")
     return root
 
 
@@ -135,11 +146,12 @@ def _resolve_uri(base_file, uri, what):
 
 
 def _type_of(node, prefix="ssc"):
-    """(type name, unit) of the type child (ssc:Real etc.) of a connector, or (None, None)."""
-    for t in TYPES:
+    """(value class, unit) of the type child (ssc:Real, ssc:Float64 etc.) of a connector, or
+    (None, None)."""
+    for t in TYPES_2:
         child = node.find(_q(prefix, t))
         if child is not None:
-            return t, child.get("unit")
+            return value_class(t), child.get("unit")
     return None, None
 
 
@@ -151,12 +163,15 @@ def _read_units(node, table, where):
         table.add(from_base_unit_attrs(u.get("name"), {} if base is None else base.attrib), where)
 
 
-def _read_connectors(node):
+def _read_connectors(node, where):
     out = {}
     holder = node.find(_q("ssd", "Connectors"))
     if holder is None:
         return out
     for c in holder.findall(_q("ssd", "Connector")):
+        if c.find(_q("ssc", "Dimension")) is not None:
+            raise UnsupportedError(f"{where}: connector '{c.get('name')}': arrays (SSP 2.0 ssc:Dimension) "
+                                   "are not supported")
         t, unit = _type_of(c)
         out[c.get("name")] = Connector(c.get("name"), c.get("kind"), t, unit)
     return out
@@ -175,16 +190,19 @@ def _read_parameter_set(root, origin, units, prefix):
     params = root.find(_q("ssv", "Parameters"))
     for p in [] if params is None else params.findall(_q("ssv", "Parameter")):
         name = prefix + p.get("name")
-        for t in TYPES:
+        for t in TYPES_2:
             child = p.find(_q("ssv", t))
             if child is None:
                 continue
-            if t == "Binary":
-                raise UnsupportedError(f"{origin}: parameter '{name}': Binary values are not supported")
-            raw = child.get("value")
-            value = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip() in ("true", "1")}.get(
-                t, str)(raw)
-            values.append(ParameterValue(name, t, value, child.get("unit"), f"{origin}",
+            if t in ("Binary", "Clock"):
+                raise UnsupportedError(f"{origin}: parameter '{name}': {t} values are not supported")
+            cls = value_class(t)
+            listed = cls not in ("String", "Enumeration") and len((child.get("value") or "").split()) > 1
+            if p.find(_q("ssc", "Dimension")) is not None or listed:
+                raise UnsupportedError(f"{origin}: parameter '{name}': array values (SSP 2.0) are "
+                                       "not supported")
+            value = READ_VALUE.get(cls, int)(child.get("value"))
+            values.append(ParameterValue(name, cls, value, child.get("unit"), f"{origin}",
                                          p.get("description") or ""))
     return values
 
@@ -346,7 +364,7 @@ def read_system(path):
             spec.base_step = _seconds_attr(algo, "baseStepSize", f"{ssd_file}: osp:FixedStepAlgorithm")
     if system.find(_q("ssd", "SignalDictionaries")) is not None:
         raise UnsupportedError(f"{ssd_file}: signal dictionaries are not supported")
-    spec.connectors = _read_connectors(system)
+    spec.connectors = _read_connectors(system, ssd_file)
     elements = system.find(_q("ssd", "Elements"))
     for el in [] if elements is None else list(elements):
         tag = el.tag.split("}")[-1]
@@ -364,7 +382,7 @@ def read_system(path):
         if name in spec.components:
             raise CorruptFileError(f"{ssd_file}: component name '{name}' is not unique")
         source = _resolve_uri(ssd_file, el.get("source"), f"component '{name}' source")
-        comp = ComponentSpec(name, source, _read_connectors(el), el.get("implementation", "any"))
+        comp = ComponentSpec(name, source, _read_connectors(el, ssd_file), el.get("implementation", "any"))
         comp.bindings = _read_bindings(el, name, ssd_file, spec.units)
         comp.step_constraint = _component_step(el, f"{ssd_file}: component '{name}'")
         spec.components[name] = comp

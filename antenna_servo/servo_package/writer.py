@@ -1,55 +1,26 @@
-"""SystemStructure.ssd and .ssv documents as bytes (deterministic: same input, same bytes).
+"""The servo's SystemStructure.ssd and .ssv documents, SSP 1.0 or 2.0, as bytes (on the general
+SSP writer, antenna_servo.ssp.write).
 
-Prefixes are fixed (ssd, ssc, ssv, osp): libcosim's parser matches element
-names with their prefixes literally.
+In SSP 2.0 each component's connectors and parameters take the types of its FMU's FMI
+version (ssp.write.type_name): FMI 3.0 editions of the blocks get Float64/Int32, FMI 2.0
+ones Real/Integer, so one builder writes either from whatever FMUs it is given.
 """
 from xml.etree import ElementTree as ET
 
 from ..fmi import steps
-from ..fmi.names import FMU_TYPE, NS, OSP_ANNOTATION, STEP_ANNOTATION
+from ..fmi.names import FMU_TYPE, OSP_ANNOTATION, STEP_ANNOTATION
+from ..ssp.write import annotation as _annotation
+from ..ssp.write import num, q, serialize, sub, type_element, type_name, units as _units
 from .topology import (COMPONENTS, CONNECTIONS, DEFAULT_SET, START_TIME, STOP_TIME,
                        SYSTEM_INPUTS, SYSTEM_NAME, SYSTEM_OUTPUTS, fmu_path, ssv_path)
 
-for _prefix, _uri in NS.items():
-    ET.register_namespace(_prefix, _uri)
-
-GENERATION_TOOL = "antenna-servo ssp.build"
+GENERATION_TOOL = "antenna-servo servo_package.build"
 #: FMI causalities that become SSD connectors (others get none)
 KINDS = ("input", "output", "parameter")
 
 
-def q(tag):
-    prefix, name = tag.split(":")
-    return f"{{{NS[prefix]}}}{name}"
-
-
-def sub(parent, tag, **attrib):
-    return ET.SubElement(parent, q(tag), {k: str(v) for k, v in attrib.items()})
-
-
-def num(x):
-    """Shortest text that reads back as the same double."""
-    return repr(float(x))
-
-
-def _type_element(parent, prefix, var_type, unit, value=None):
-    attrib = {} if value is None else {"value": _value_text(var_type, value)}
-    if var_type == "Real" and unit is not None:
-        attrib["unit"] = unit
-    return sub(parent, f"{prefix}:{var_type}", **attrib)
-
-
-def _value_text(var_type, value):
-    if var_type == "Real":
-        return num(value)
-    if var_type == "Boolean":
-        return "true" if value else "false"
-    return str(int(value))
-
-
-def _annotation(parent, type_, tag, attrib):
-    ann = sub(parent, "ssc:Annotation", type=type_)
-    ET.SubElement(ann, tag, attrib)
+def _var_type(v, version):
+    return type_name(v.type, v.fmi_type, version)
 
 
 def connectors(info):
@@ -85,15 +56,9 @@ def units_used(infos):
     return dict(sorted(units.items()))
 
 
-def _units(parent, tag, units):
-    el = sub(parent, tag)
-    for name, base in units.items():
-        unit = sub(el, "ssc:Unit", name=name)
-        sub(unit, "ssc:BaseUnit", **base)
-
-
-def ssd(infos, engine_set=None):
-    """The system description for {component: fmi FmuInfo} (all six, topology order).
+def ssd(infos, engine_set=None, version="1.0"):
+    """The system description (SSP `version`) for {component: fmi FmuInfo} (all six,
+    topology order).
 
     engine_set=(name, [parameters.Parameter]) writes the engine variant instead
     (resources/engines/<name>/SystemStructure.ssd): libcosim 0.11 and ecos 0.7
@@ -107,13 +72,13 @@ def ssd(infos, engine_set=None):
     schedule = plan(infos)
     base = schedule.base_step
     root = ET.Element(q("ssd:SystemStructureDescription"),
-                      {"version": "1.0", "name": SYSTEM_NAME, "generationTool": GENERATION_TOOL})
+                      {"version": version, "name": SYSTEM_NAME, "generationTool": GENERATION_TOOL})
     description = "70-m antenna axis servo (Hill 1988, TDA 42-95), six blocks"
     if engine_set:
         description += f"; engine variant with parameter set '{engine_set[0]}'"
     system = sub(root, "ssd:System", name=SYSTEM_NAME, description=description)
     if engine_set is None:
-        _system_connectors(system, infos)
+        _system_connectors(system, infos, version)
         bindings = sub(system, "ssd:ParameterBindings")
         sub(bindings, "ssd:ParameterBinding", source=ssv_path(DEFAULT_SET))
 
@@ -124,10 +89,10 @@ def ssd(infos, engine_set=None):
         comp = sub(elements, "ssd:Component", name=component, type=FMU_TYPE, source=source)
         cons = sub(comp, "ssd:Connectors")
         for v in connectors(info):
-            _type_element(sub(cons, "ssd:Connector", name=v.name, kind=v.causality),
-                          "ssc", v.type, v.unit)
+            type_element(sub(cons, "ssd:Connector", name=v.name, kind=v.causality),
+                         "ssc", _var_type(v, version), v.unit)
         if engine_set is not None:
-            _component_binding(comp, component, *engine_set)
+            _component_binding(comp, component, *engine_set, version)
         anns = sub(comp, "ssd:Annotations")
         block = schedule.blocks[component]
         if block.kind in ("sampled", "continuous"):     # its period or largest accurate step
@@ -155,10 +120,10 @@ def ssd(infos, engine_set=None):
     algorithm = sub(osp, "osp:Algorithm")
     sub(algorithm, "osp:FixedStepAlgorithm", baseStepSize=num(base))
     _annotation(anns, STEP_ANNOTATION, "StepConstraint", {"kind": "system", "baseStepSize": num(base)})
-    return _serialize(root)
+    return serialize(root)
 
 
-def _system_connectors(system, infos):
+def _system_connectors(system, infos, version):
     connectors = sub(system, "ssd:Connectors")
     for kind, table in (("input", SYSTEM_INPUTS), ("output", SYSTEM_OUTPUTS)):
         for name, (component, var, unit) in table.items():
@@ -166,19 +131,22 @@ def _system_connectors(system, infos):
             if declared != unit:
                 raise ValueError(f"system connector '{name}': unit '{unit}' but "
                                  f"{component}.{var} is in '{declared}'")
-            _type_element(sub(connectors, "ssd:Connector", name=name, kind=kind), "ssc", "Real", unit)
+            v = infos[component].variable(var)
+            type_element(sub(connectors, "ssd:Connector", name=name, kind=kind), "ssc",
+                         _var_type(v, version), unit)
 
 
-def _component_binding(comp, component, set_name, params):
+def _component_binding(comp, component, set_name, params, version):
     """One inline binding holding this component's part of the set (unprefixed names)."""
     prefix = component + "."
     mine = [p for p in params if p.name.startswith(prefix)]
     binding = sub(sub(comp, "ssd:ParameterBindings"), "ssd:ParameterBinding")
-    pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version="1.0", name=set_name)
+    pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version=version,
+               name=set_name)
     plist = sub(pset, "ssv:Parameters")
     for p in mine:
-        _type_element(sub(plist, "ssv:Parameter", name=p.name[len(prefix):], **_described(p)),
-                      "ssv", p.type, p.unit, p.value)
+        type_element(sub(plist, "ssv:Parameter", name=p.name[len(prefix):], **_described(p)),
+                     "ssv", type_name(p.type, p.fmi_type, version), p.unit, p.value)
 
 
 def _described(p):
@@ -186,20 +154,15 @@ def _described(p):
     return {"description": p.derivation} if p.derivation else {}
 
 
-def ssv(set_name, description, params, unit_table):
-    """A SystemStructureParameterValues document for [parameters.Parameter], with
-    an ssv:Units block declaring every unit the values use (unit_table: name -> BaseUnit)."""
-    root = ET.Element(q("ssv:ParameterSet"), {"version": "1.0", "name": set_name,
+def ssv(set_name, description, params, unit_table, version="1.0"):
+    """A SystemStructureParameterValues document (SSP `version`) for [parameters.Parameter],
+    with an ssv:Units block declaring every unit the values use (unit_table: name -> BaseUnit)."""
+    root = ET.Element(q("ssv:ParameterSet"), {"version": version, "name": set_name,
                                               "description": description})
     plist = sub(root, "ssv:Parameters")
     for p in params:
-        _type_element(sub(plist, "ssv:Parameter", name=p.name, **_described(p)), "ssv", p.type,
-                      p.unit, p.value)
+        type_element(sub(plist, "ssv:Parameter", name=p.name, **_described(p)), "ssv",
+                     type_name(p.type, p.fmi_type, version), p.unit, p.value)
     names = sorted({p.unit for p in params if p.type == "Real" and p.unit is not None})
     _units(root, "ssv:Units", {n: unit_table[n] for n in names})
-    return _serialize(root)
-
-
-def _serialize(root):
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+    return serialize(root)

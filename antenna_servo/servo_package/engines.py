@@ -1,6 +1,6 @@
 """Run the package in the third-party engines libcosim (libcosimpy) and ecos (ecospy).
 
-    python -m antenna_servo.ssp.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
+    python -m antenna_servo.servo_package.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
         --input controller.position_command=1.797596e-05 --csv results/libcosim_az.csv
 
 prints where it wrote the CSV and the system outputs' last values.  ecos's own command-line

@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..fmi.instance import open_instance
+from ..fmi.slaves import open_slave
 from ..fmus.blocks import BLOCKS, CONTROLLER_GAINS as GAINS_PATH
 from .topology import PARAMETER_SETS
 
@@ -41,6 +41,8 @@ class Parameter:
     unit: str | None
     #: "[derived: how]" for a value neither read from the paper nor assumed (physics DERIVED)
     derivation: str | None = None
+    #: the type as the FMU declares it (FMI 3.0: Float64, Int32; what SSP 2.0 writes)
+    fmi_type: str | None = None
 
 
 def load_physics(component):
@@ -93,7 +95,7 @@ def axis_values(component, set_name):
 
 def fmu_defaults(fmu_path, instance="ssp_build"):
     """{parameter name: (type, value)} as the instantiated FMU reports them."""
-    with open_instance(fmu_path, instance, logging_on=False) as fmu:
+    with open_slave(fmu_path, instance, logging_on=False) as fmu:
         fmu.enter_initialization(0.0)
         return {v.name: (v.type, fmu.get_value(v.name))
                 for v in fmu.info.variables.values() if v.causality == "parameter"}
@@ -126,5 +128,5 @@ def parameter_set(set_name, infos, defaults):
             value = overrides.get(name, value)
             value = {"Real": float, "Integer": int, "Boolean": bool}[type_](value)
             params.append(Parameter(f"{component}.{name}", type_, value, var.unit,
-                                    derived.get(name)))
+                                    derived.get(name), var.fmi_type))
     return params
