@@ -51,6 +51,11 @@ MODELS = {
                   ("y0", None, "Float64", "parameter", "fixed", 0.0, "V"),
                   ("max_step", None, "Float64", "parameter", "fixed", 0.1, "s"), _COUNT],
 }
+# the source again, its outputs in deg/s: a rate command for the servo's DAC
+MODELS["rate_source"] = [(n, sl, t, c, v, st, "deg/s" if u == "V" else u)
+                         for n, sl, t, c, v, st, u in MODELS["source"]]
+#: the C model each FMU compiles (by default its own name)
+SOURCE_MODEL = {"rate_source": "source"}
 #: outputs that feed through from the model's inputs (the others depend on none)
 FEEDTHROUGH = {"gain32": {"y32": ["u32"]}}
 #: models whose doStep takes only a fixed step (the others can vary it)
@@ -125,7 +130,7 @@ def build(model, out_dir, headers):
     stub_c = out_dir / f"{model}_stubs.c"
     stub_c.write_text(stubs(headers, implemented))
     lib = out_dir / f"{model}.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-DMODEL_{model.upper()}",
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}",
                     f'-DMODEL_TOKEN="fmi3-{model}"', f"-I{headers}", str(HERE / "models.c"),
                     str(stub_c), "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
     fmu = out_dir / f"{model}.fmu"

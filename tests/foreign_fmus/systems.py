@@ -11,14 +11,16 @@ NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
 
 
 def ssd(components, connections, system_connectors=(), parameters=None, base_step=None,
-        hints=None, stop_time=1.0):
+        hints=None, stop_time=1.0, version="1.0", transformations=None):
     """components {name: (source, [(connector, kind, type)])}; connections
     [(start element or None, start connector, end element or None, end connector)];
+    version: the SSD's SSP version (2.0 for FMI 3.0 types: Float64, Float32, Int32);
+    transformations {connection index: (factor, offset)} (ssc:LinearTransformation);
     parameters {"comp.var": value} inline at system level (a str is an Enumeration item name);
     hints {comp: step s}."""
     hints = hints or {}
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<ssd:SystemStructureDescription version="1.0" name="foreign" {NS}>',
+           f'<ssd:SystemStructureDescription version="{version}" name="foreign" {NS}>',
            '  <ssd:System name="foreign">']
     if system_connectors:
         out.append("    <ssd:Connectors>")
@@ -50,10 +52,17 @@ def ssd(components, connections, system_connectors=(), parameters=None, base_ste
         out.append("      </ssd:Component>")
     out.append("    </ssd:Elements>")
     out.append("    <ssd:Connections>")
-    for sc, sv, dc, dv in connections:
+    for i, (sc, sv, dc, dv) in enumerate(connections):
         s = f' startElement="{sc}"' if sc else ""
         d = f' endElement="{dc}"' if dc else ""
-        out.append(f'      <ssd:Connection{s} startConnector="{sv}"{d} endConnector="{dv}"/>')
+        line = f'      <ssd:Connection{s} startConnector="{sv}"{d} endConnector="{dv}"'
+        if i in (transformations or {}):
+            factor, offset = transformations[i]
+            line += (f'><ssc:LinearTransformation factor="{factor!r}" offset="{offset!r}"/>'
+                     '</ssd:Connection>')
+        else:
+            line += "/>"
+        out.append(line)
     out.append("    </ssd:Connections>")
     out.append("  </ssd:System>")
     exp = f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}"'
