@@ -17,6 +17,7 @@ class Connector:
     kind: str                      # input | output | parameter | calculatedParameter | inout
     type: Optional[str] = None     # Real | Integer | Boolean | String | Enumeration | Binary; None = from FMU
     unit: Optional[str] = None     # unit name; None = from the FMU (component) or the connected ones
+    ssp_type: Optional[str] = None  # the type element as written (SSP 2.0: Float64, Int32, ...)
 
 
 @dataclass
@@ -50,6 +51,7 @@ class ParameterValue:
     unit: Optional[str] = None
     origin: str = ""               # file (and element) it came from, for messages
     description: str = ""          # the ssv:Parameter's own (e.g. "[derived: how]")
+    ssp_type: Optional[str] = None  # the type element as written (SSP 2.0: Float64, Int32, ...)
 
 
 @dataclass

@@ -146,13 +146,13 @@ def _resolve_uri(base_file, uri, what):
 
 
 def _type_of(node, prefix="ssc"):
-    """(value class, unit) of the type child (ssc:Real, ssc:Float64 etc.) of a connector, or
-    (None, None)."""
+    """(value class, unit, type as written) of the type child (ssc:Real, ssc:Float64 etc.) of
+    a connector, or (None, None, None)."""
     for t in TYPES_2:
         child = node.find(_q(prefix, t))
         if child is not None:
-            return value_class(t), child.get("unit")
-    return None, None
+            return value_class(t), child.get("unit"), t
+    return None, None, None
 
 
 def _read_units(node, table, where):
@@ -172,8 +172,8 @@ def _read_connectors(node, where):
         if c.find(_q("ssc", "Dimension")) is not None:
             raise UnsupportedError(f"{where}: connector '{c.get('name')}': arrays (SSP 2.0 ssc:Dimension) "
                                    "are not supported")
-        t, unit = _type_of(c)
-        out[c.get("name")] = Connector(c.get("name"), c.get("kind"), t, unit)
+        t, unit, written = _type_of(c)
+        out[c.get("name")] = Connector(c.get("name"), c.get("kind"), t, unit, written)
     return out
 
 
@@ -203,7 +203,7 @@ def _read_parameter_set(root, origin, units, prefix):
                                        "not supported")
             value = READ_VALUE.get(cls, int)(child.get("value"))
             values.append(ParameterValue(name, cls, value, child.get("unit"), f"{origin}",
-                                         p.get("description") or ""))
+                                         p.get("description") or "", t))
     return values
 
 

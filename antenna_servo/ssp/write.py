@@ -6,9 +6,11 @@ SSP 2.0 an FMI 3.0 variable is written with its FMI 3.0 type (Float64, Int32, ..
 2.0 one with its FMI 2.0 type (Real, Integer: SSP 2.0 keeps them); SSP 1.0 has only the
 FMI 2.0 names.
 """
+import os
 from xml.etree import ElementTree as ET
 
-from ..fmi.names import NS
+from ..fmi.names import FMU_TYPE, NS, OSP_ANNOTATION
+from ..fmi.units import BASE
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -80,3 +82,88 @@ def units(parent, tag, table):
 def serialize(root):
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def unit_attributes(unit):
+    """The <BaseUnit> attributes of a fmi.units.Unit (those that differ from the default)."""
+    attrs = {b: str(e) for b, e in zip(BASE, unit.exponents) if e}
+    if unit.factor != 1.0:
+        attrs["factor"] = num(unit.factor)
+    if unit.offset != 0.0:
+        attrs["offset"] = num(unit.offset)
+    return attrs
+
+
+def _connectors(parent, connectors, version):
+    if not connectors:
+        return
+    holder = sub(parent, "ssd:Connectors")
+    for c in connectors.values():
+        el = sub(holder, "ssd:Connector", name=c.name, kind=c.kind)
+        if c.type is not None:
+            type_element(el, "ssc", type_name(c.type, c.ssp_type, version), c.unit)
+
+
+def _bindings(parent, bindings, folder, version):
+    """Each binding as written: a source file (relative to `folder`) or an inline set."""
+    if not bindings:
+        return
+    holder = sub(parent, "ssd:ParameterBindings")
+    for b in bindings:
+        if b.source is not None:
+            sub(holder, "ssd:ParameterBinding", source=os.path.relpath(b.source, folder))
+            continue
+        binding = sub(holder, "ssd:ParameterBinding")
+        pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version=version,
+                   name="inline")
+        plist = sub(pset, "ssv:Parameters")
+        for v in b.values:
+            attrs = {"description": v.description} if v.description else {}
+            type_element(sub(plist, "ssv:Parameter", name=v.name, **attrs), "ssv",
+                         type_name(v.type, v.ssp_type, version), v.unit, v.value)
+
+
+def system_description(spec, folder, version="1.0", generation_tool="antenna-servo ssp.write"):
+    """The SSD (SSP `version`) of a model.SystemSpec, its sources relative to `folder` (where
+    the SSD is to be written): components with their connectors and inline or file parameter
+    bindings, system connectors and bindings, connections with their linear transformations,
+    units, the default experiment and its osp:FixedStepAlgorithm.  What ssp.read reads back
+    from it is `spec` again (tests/test_ssp_layer.py)."""
+    root = ET.Element(q("ssd:SystemStructureDescription"),
+                      {"version": version, "name": spec.name, "generationTool": generation_tool})
+    system = sub(root, "ssd:System", name=spec.name)
+    _connectors(system, spec.connectors, version)
+    _bindings(system, spec.bindings, folder, version)
+    elements = sub(system, "ssd:Elements")
+    for c in spec.components.values():
+        attrs = {} if c.implementation == "any" else {"implementation": c.implementation}
+        comp = sub(elements, "ssd:Component", name=c.name, type=FMU_TYPE,
+                   source=os.path.relpath(c.source, folder), **attrs)
+        _connectors(comp, c.connectors, version)
+        _bindings(comp, c.bindings, folder, version)
+        if c.step_constraint is not None and c.step_constraint[0] == "continuous":
+            annotation(sub(comp, "ssd:Annotations"), OSP_ANNOTATION, q("osp:StepSizeHint"),
+                       {"value": num(c.step_constraint[1])})
+    connections = sub(system, "ssd:Connections")
+    for c in spec.connections:
+        attrs = {"startConnector": c.start_connector, "endConnector": c.end_connector}
+        if c.start_element is not None:
+            attrs["startElement"] = c.start_element
+        if c.end_element is not None:
+            attrs["endElement"] = c.end_element
+        if c.suppress_unit_conversion:
+            attrs["suppressUnitConversion"] = "true"
+        el = sub(connections, "ssd:Connection", **attrs)
+        if c.transformation is not None:
+            sub(el, "ssc:LinearTransformation", factor=num(c.transformation.factor),
+                offset=num(c.transformation.offset))
+    if spec.units.units:
+        units(root, "ssd:Units", {n: unit_attributes(u) for n, u in sorted(spec.units.units.items())})
+    exp = {k: num(v) for k, v in (("startTime", spec.start_time), ("stopTime", spec.stop_time))
+           if v is not None}
+    if exp or spec.base_step is not None:
+        el = sub(root, "ssd:DefaultExperiment", **exp)
+        if spec.base_step is not None:
+            osp = sub(sub(el, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
+            sub(sub(osp, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=num(spec.base_step))
+    return serialize(root)
