@@ -221,7 +221,7 @@ def main(argv=None):
             wall = time.perf_counter() - start
         write_csv(args.csv, times, series)
     except (EngineError, OSError, ValueError, zipfile.BadZipFile) as exc:
-        print(f"ssp.engines: error: {exc}", file=sys.stderr)
+        print(f"servo_package.engines: error: {exc}", file=sys.stderr)
         return 1
     print(f"{args.engine}: {n} steps to t={times[-1]:.6g} s in {wall:.2f} s -> {args.csv}")
     for name, (comp, var, unit) in SYSTEM_OUTPUTS.items():     # the Fig. 9 signals at the end
