@@ -103,7 +103,7 @@ EXPECT = [
     ("make run", _make_run),
     ("antenna-servo build-fmus", _installed_tool),
     ("zipfile.ZipFile(\"build/antenna_servo.ssp\").extractall(\"servo\")", _snippet),
-    ("ssp.engines libcosim", _engines_cli),
+    ("servo_package.engines libcosim", _engines_cli),
     ("antenna-servo ecos-tool", _ecos_tool),
     ("--parameter-set el --component amplifier", _orchestrator),
     ("antenna-servo compare", _compare),
