@@ -84,7 +84,8 @@ class Raw3:
 class Instance3(Slave):
     """One instantiated FMI 3.0 co-simulation FMU of a component."""
 
-    CALL_NAMES = {"fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
+    CALL_NAMES = {"fmi2Terminate": "fmi3Terminate", "fmi2FreeInstance": "fmi3FreeInstance",
+                  "fmi2DoStep": "fmi3DoStep", "fmi2GetReal": "fmi3GetFloat64",
                   "fmi2SetReal": "fmi3SetFloat64", "fmi2GetFMUstate": "fmi3GetFMUState",
                   "fmi2SetFMUstate": "fmi3SetFMUState", "fmi2FreeFMUstate": "fmi3FreeFMUState"}
     #: what `ended` reports, for the run's warning
@@ -167,26 +168,8 @@ class Instance3(Slave):
     def free_state(self, state):
         self.call("fmi3FreeFMUState", self.fmu.freeFMUState, state)
 
-    def close(self):
-        """fmi3Terminate and fmi3FreeInstance; safe to call twice."""
-        if not self._freed and not self.fatal:
-            self._calling("fmi3Terminate")
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-        self.free()
-
-    def free(self):
-        """fmi3FreeInstance, never dlclose (see instance.py); nothing after fmi3Fatal."""
-        if self._freed:
-            return
-        self._freed = True
+    def _forget(self):
         _LIVE.pop(self.number, None)
-        if self.fatal:
-            return
-        self._calling("fmi3FreeInstance")
-        try:
-            self.fmu.fmi3FreeInstance(self.fmu.component)
-        except Exception:
-            pass
+
+    def _free_instance(self):
+        self.fmu.fmi3FreeInstance(self.fmu.component)

@@ -173,35 +173,12 @@ class Instance(Slave):
     def free_state(self, state):
         self.call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
-    def close(self):
-        """Terminate and free the instance; safe to call twice."""
-        if not self._freed and not self.fatal:
-            self._calling("fmi2Terminate")
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-        self.free()
-
-    def free(self):
-        """Free the instance (fmi2FreeInstance, without fmi2Terminate); safe to call twice."""
-        if self._freed:
-            return
-        self._freed = True
+    def _forget(self):
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
-        if self.fatal:
-            # FMI 2.0: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
-            # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
-            return
-        self._calling("fmi2FreeInstance")
-        try:
-            # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
-            # dlclose) can leave Python objects pointing into unmapped code of a Python-based
-            # FMU and crash the interpreter later; the mapped library is reused by the next load.
-            self.fmu.fmi2FreeInstance(self.fmu.component)
-        except Exception:
-            pass
+
+    def _free_instance(self):
+        self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
 def open_instance(path, name, logging_on=True):

@@ -5,7 +5,7 @@ annotation's name themselves (fmus/common/fmu_glue.py, vendored into each FMU, i
 of the host).
 """
 
-#: SSP 1.0 namespaces by their usual prefix, and OSP's annotation namespace as 'osp'
+#: SSP namespaces by their usual prefix (SSP 2.0 keeps SSP 1.0's), and OSP's annotation namespace as 'osp'
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",

@@ -84,6 +84,42 @@ class Slave:
             raise FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what} returned "
                                         f"{label}")) from None
 
+    # ---------------------------------------------------------------- the end of an instance
+    def close(self):
+        """Terminate and free the instance; safe to call twice."""
+        if not self._freed and not self.fatal:
+            self._calling(self.call_name("fmi2Terminate"))
+            try:
+                self.fmu.terminate()
+            except Exception:
+                pass
+        self.free()
+
+    def free(self):
+        """Free the instance (FreeInstance, without Terminate); safe to call twice.  Never
+        dlclose: unloading the library (fmpy's freeInstance also does) can leave Python
+        objects pointing into unmapped code of a Python-based FMU and crash the interpreter
+        later; the mapped library is reused by the next load.  After Fatal nothing is called
+        (the standard forbids even FreeInstance; pythonfmu crashes later if it is): the
+        instance is leaked."""
+        if self._freed:
+            return
+        self._freed = True
+        self._forget()
+        if self.fatal:
+            return
+        self._calling(self.call_name("fmi2FreeInstance"))
+        try:
+            self._free_instance()
+        except Exception:
+            pass
+
+    def _forget(self):
+        """Stop routing the FMU's log messages here (the binding's logger registry)."""
+
+    def _free_instance(self):
+        """The binding's FreeInstance call."""
+
     def __enter__(self):
         return self
 

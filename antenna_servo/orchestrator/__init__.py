@@ -1,4 +1,4 @@
-"""Co-simulation master for SSP systems of FMI 2.0 co-simulation FMUs.
+"""Co-simulation master for SSP 1.0 and 2.0 systems of FMI 2.0 and 3.0 co-simulation FMUs.
 
 Python API (the command line, `python -m antenna_servo.orchestrator`, is a thin layer over it):
 

@@ -87,8 +87,8 @@ def _add_system_args(p):
 def build_parser(prog="python -m antenna_servo.orchestrator"):
     parser = argparse.ArgumentParser(
         prog=prog,
-        description="Co-simulate an SSP system of FMI 2.0 co-simulation FMUs with a negotiated, "
-                    "multi-rate, fixed-step master.",
+        description="Co-simulate an SSP 1.0 or 2.0 system of FMI 2.0 and 3.0 co-simulation FMUs "
+                    "with a negotiated, multi-rate, fixed-step master.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="{run,plan,check,params,compare}")
     sub.required = True
