@@ -202,3 +202,11 @@ def test_fmi3_states_serve_the_error_controlled_step_and_a_supervised_run(tmp_pa
     with pytest.raises(orchestrator.errors.UnsupportedError, match="error_control: b cannot take a "
                        "variable communication step"):
         orchestrator.load(pkg).run(error_control={"b.u": 1e-4})
+
+
+def test_a_stimulus_on_a_single_precision_input_is_refused_by_name(tmp_path, fmus):
+    comps = {"g32": ("resources/gain32.fmu", GAIN32)}
+    pkg = _pkg(tmp_path, "stim32", comps, [(None, "cmd", "g32", "u32")], fmus,
+               system_connectors=[("cmd", "input", "Float32")], base_step=0.1)
+    code, _, err = _cli("run", pkg, "--input", "cmd=const:1", "--quiet")
+    assert code == 12 and "--input cmd: g32.u32 is a Float32 input; stimuli drive Real" in err, err

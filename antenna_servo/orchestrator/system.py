@@ -567,6 +567,12 @@ class System:
                 known = ", ".join(sorted(self.system_inputs)) or "none"
                 raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
                                             f"(system inputs: {known})")
+            targets = self.system_inputs.get(name) or [tuple(name.split(".", 1))]
+            for comp, var, *_ in targets:
+                t = self.infos[comp].variables[var].type
+                if t != "Real":         # the compiled loop writes stimuli as Float64 values
+                    raise StimulusError(f"--input {name}: {comp}.{var} is a {t} input; stimuli "
+                                        "drive Real (FMI 3.0 Float64) inputs only")
             stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
                 parse_stimulus(name, str(spec), unit, conv)
             key = name      # a system input's own name (names may hold any character)
