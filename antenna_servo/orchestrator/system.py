@@ -567,7 +567,8 @@ class System:
                 known = ", ".join(sorted(self.system_inputs)) or "none"
                 raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
                                             f"(system inputs: {known})")
-            targets = self.system_inputs.get(name) or [tuple(name.split(".", 1))]
+            targets = self.system_inputs[name] if name in self.system_inputs else \
+                [tuple(name.split(".", 1))]
             for comp, var, *_ in targets:
                 t = self.infos[comp].variables[var].type
                 if t != "Real":         # the compiled loop writes stimuli as Float64 values
