@@ -7,10 +7,10 @@ standard by name).  Value references are unique across types, as FMI 3.0 require
 from 0, Float32 from 100, Int32 from 200, Boolean from 300 (models.c uses the same bases).
 """
 import re
-import subprocess
-import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
+
+from foreign_fmus.build import compile_fmu
 
 HERE = Path(__file__).resolve().parent
 BASE = {"Float64": 0, "Float32": 100, "Int32": 200, "Boolean": 300}
@@ -129,15 +129,10 @@ def build(model, out_dir, headers):
     implemented |= {f"fmi3{op}{t}" for op in ("Get", "Set") for t in BASE}     # ACCESS(...)
     stub_c = out_dir / f"{model}_stubs.c"
     stub_c.write_text(stubs(headers, implemented))
-    lib = out_dir / f"{model}.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}",
-                    f'-DMODEL_TOKEN="fmi3-{model}"', f"-I{headers}", str(HERE / "models.c"),
-                    str(stub_c), "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
-    fmu = out_dir / f"{model}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", model_description(model))
-        z.write(lib, f"binaries/x86_64-linux/{model}.so")
-    return fmu
+    return compile_fmu(out_dir, model, [HERE / "models.c", stub_c],
+                       [f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}",
+                        f'-DMODEL_TOKEN="fmi3-{model}"', f"-I{headers}"],
+                       model_description(model), "x86_64-linux")
 
 
 def build_all(out_dir):
@@ -145,8 +140,3 @@ def build_all(out_dir):
     headers = Path(fmpy.__file__).parent / "c-code"
     return {m: build(m, out_dir, headers) for m in MODELS}
 
-
-if __name__ == "__main__":
-    import sys
-    for path in build_all(sys.argv[1] if len(sys.argv) > 1 else "build/fmi3_test_fmus").values():
-        print(path)

@@ -87,16 +87,24 @@ def _type_definitions(enum_type, items):
 
 def build(model, out_dir, headers):
     """Compile `model` and package it as out_dir/<model>.fmu; returns the path."""
+    return compile_fmu(out_dir, model, [HERE / "foreign.c"],
+                       [f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}", f"-I{headers}"],
+                       model_description(model), "linux64")
+
+
+def compile_fmu(out_dir, model, sources, flags, md_text, platform):
+    """gcc `sources` into `<model>.so` and zip it with its modelDescription as
+    out_dir/<model>.fmu (binaries/<platform>/); returns the path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     lib = out_dir / f"{model}.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror",
-                    f"-DMODEL_{SOURCE_MODEL.get(model, model).upper()}", f"-I{headers}", str(HERE / "foreign.c"),
-                    "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", *flags,
+                    *map(str, sources), "-o", str(lib), "-lm"], check=True, capture_output=True,
+                   text=True)
     fmu = out_dir / f"{model}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", model_description(model))
-        z.write(lib, f"binaries/linux64/{model}.so")
+        z.writestr("modelDescription.xml", md_text)
+        z.write(lib, f"binaries/{platform}/{model}.so")
     return fmu
 
 
