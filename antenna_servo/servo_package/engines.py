@@ -4,7 +4,7 @@
         --input controller.position_command=1.797596e-05 --csv results/libcosim_az.csv
 
 prints where it wrote the CSV and the system outputs' last values.  ecos's own command-line
-tool is ssp/ecos_tool.py.
+tool is servo_package/ecos_tool.py.
 
 Both engines (libcosim 0.11.2, ecos 0.7.2) reject the default SystemStructure.ssd
 (its system-level connections have no startElement/endElement) and ignore

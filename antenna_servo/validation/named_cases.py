@@ -1,7 +1,7 @@
 """The report's two configurations as runnable cases: Fig. 9 (linear equivalents) and DSS-14
 (Fig. 10, with the 150 psi bias torque), and the friction split across the gearbox.
 
-Each is a parameter set of the package (ssp/topology.py: fig9, dss14) and a validation case
+Each is a parameter set of the package (servo_package/topology.py: fig9, dss14) and a validation case
 here (cases.Case with axis = the set name), so the master, the engines and the validation run
 the same values.  The split moves a fraction f of the motor's Coulomb and static friction to
 the axis side of the gearbox (structure.axis_coulomb_friction = f x 44.57 ft.lbf x N): the
