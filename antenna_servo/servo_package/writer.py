@@ -5,22 +5,25 @@ In SSP 2.0 each component's connectors and parameters take the types of its FMU'
 version (ssp.write.type_name): FMI 3.0 editions of the blocks get Float64/Int32, FMI 2.0
 ones Real/Integer, so one builder writes either from whatever FMUs it is given.
 """
+from pathlib import PurePosixPath
 from xml.etree import ElementTree as ET
 
 from ..fmi import steps
-from ..fmi.names import FMU_TYPE, OSP_ANNOTATION, STEP_ANNOTATION
-from ..ssp.write import annotation as _annotation
+from ..fmi.names import OSP_ANNOTATION, STEP_ANNOTATION
+from ..ssp import write
+from ..ssp.model import Binding, ComponentSpec, Connection, Connector, ParameterValue, SystemSpec
 from ..ssp.write import num, q, serialize, sub, type_element, type_name, units as _units
-from .topology import (COMPONENTS, CONNECTIONS, DEFAULT_SET, START_TIME, STOP_TIME,
-                       SYSTEM_INPUTS, SYSTEM_NAME, SYSTEM_OUTPUTS, fmu_path, ssv_path)
+from .topology import (COMPONENTS, CONNECTIONS, DEFAULT_SET, SSD_NAME, START_TIME, STOP_TIME,
+                       SYSTEM_INPUTS, SYSTEM_NAME, SYSTEM_OUTPUTS, engine_ssd_path, fmu_path,
+                       ssv_path)
 
 GENERATION_TOOL = "antenna-servo servo_package.build"
 #: FMI causalities that become SSD connectors (others get none)
 KINDS = ("input", "output", "parameter")
 
 
-def _var_type(v, version):
-    return type_name(v.type, v.fmi_type, version)
+#: where the package's files are, for the relative URIs of its SSDs (never on disk)
+PACKAGE = PurePosixPath("/package")
 
 
 def connectors(info):
@@ -58,7 +61,7 @@ def units_used(infos):
 
 def ssd(infos, engine_set=None, version="1.0"):
     """The system description (SSP `version`) for {component: fmi FmuInfo} (all six,
-    topology order).
+    topology order): the servo's system spec, written by the general SSP writer.
 
     engine_set=(name, [parameters.Parameter]) writes the engine variant instead
     (resources/engines/<name>/SystemStructure.ssd): libcosim 0.11 and ecos 0.7
@@ -71,82 +74,60 @@ def ssd(infos, engine_set=None, version="1.0"):
         raise ValueError(f"no FMU for components {missing}")
     schedule = plan(infos)
     base = schedule.base_step
-    root = ET.Element(q("ssd:SystemStructureDescription"),
-                      {"version": version, "name": SYSTEM_NAME, "generationTool": GENERATION_TOOL})
+    folder = PACKAGE if engine_set is None else (PACKAGE / engine_ssd_path(engine_set[0])).parent
     description = "70-m antenna axis servo (Hill 1988, TDA 42-95), six blocks"
     if engine_set:
         description += f"; engine variant with parameter set '{engine_set[0]}'"
-    system = sub(root, "ssd:System", name=SYSTEM_NAME, description=description)
+    spec = SystemSpec(SYSTEM_NAME, folder / SSD_NAME, start_time=START_TIME, stop_time=STOP_TIME,
+                      base_step=base, description=description)
+    spec.annotations = [(STEP_ANNOTATION, "StepConstraint",
+                         {"kind": "system", "baseStepSize": num(base)})]
     if engine_set is None:
-        _system_connectors(system, infos, version)
-        bindings = sub(system, "ssd:ParameterBindings")
-        sub(bindings, "ssd:ParameterBinding", source=ssv_path(DEFAULT_SET))
-
-    elements = sub(system, "ssd:Elements")
+        spec.connectors = _system_connectors(infos)
+        spec.bindings = [Binding(None, PACKAGE / ssv_path(DEFAULT_SET))]
     for component in COMPONENTS:
         info = infos[component]
-        source = fmu_path(component) if engine_set is None else f"../../{component}.fmu"
-        comp = sub(elements, "ssd:Component", name=component, type=FMU_TYPE, source=source)
-        cons = sub(comp, "ssd:Connectors")
-        for v in connectors(info):
-            type_element(sub(cons, "ssd:Connector", name=v.name, kind=v.causality),
-                         "ssc", _var_type(v, version), v.unit)
+        comp = ComponentSpec(component, PACKAGE / fmu_path(component),
+                             {v.name: Connector(v.name, v.causality, v.type, v.unit, v.fmi_type)
+                              for v in connectors(info)})
         if engine_set is not None:
-            _component_binding(comp, component, *engine_set, version)
-        anns = sub(comp, "ssd:Annotations")
+            comp.bindings = [_component_binding(component, *engine_set)]
         block = schedule.blocks[component]
         if block.kind in ("sampled", "continuous"):     # its period or largest accurate step
-            _annotation(anns, OSP_ANNOTATION, q("osp:StepSizeHint"), {"value": num(block.value)})
-        _annotation(anns, STEP_ANNOTATION, "StepConstraint", info.constraint.attributes)
-
-    connections = sub(system, "ssd:Connections")
+            comp.annotations.append((OSP_ANNOTATION, q("osp:StepSizeHint"),
+                                     {"value": num(block.value)}))
+        comp.annotations.append((STEP_ANNOTATION, "StepConstraint", info.constraint.attributes))
+        spec.components[component] = comp
     for start, start_con, end, end_con in CONNECTIONS:
         for component, var in ((start, start_con), (end, end_con)):
             infos[component].variable(var)          # fails with the FMU and name
-        sub(connections, "ssd:Connection", startElement=start, startConnector=start_con,
-            endElement=end, endConnector=end_con)
+        spec.connections.append(Connection(start, start_con, end, end_con))
     if engine_set is None:
         for name, (component, var, _) in SYSTEM_INPUTS.items():
-            sub(connections, "ssd:Connection", startConnector=name, endElement=component,
-                endConnector=var)
+            spec.connections.append(Connection(None, name, component, var))
         for name, (component, var, _) in SYSTEM_OUTPUTS.items():
-            sub(connections, "ssd:Connection", startElement=component, startConnector=var,
-                endConnector=name)
-
-    _units(root, "ssd:Units", units_used(infos))
-    exp = sub(root, "ssd:DefaultExperiment", startTime=num(START_TIME), stopTime=num(STOP_TIME))
-    anns = sub(exp, "ssd:Annotations")
-    osp = sub(anns, "ssc:Annotation", type=OSP_ANNOTATION)
-    algorithm = sub(osp, "osp:Algorithm")
-    sub(algorithm, "osp:FixedStepAlgorithm", baseStepSize=num(base))
-    _annotation(anns, STEP_ANNOTATION, "StepConstraint", {"kind": "system", "baseStepSize": num(base)})
-    return serialize(root)
+            spec.connections.append(Connection(component, var, None, name))
+    return write.system_description(spec, folder, version, GENERATION_TOOL, units_used(infos))
 
 
-def _system_connectors(system, infos, version):
-    connectors = sub(system, "ssd:Connectors")
+def _system_connectors(infos):
+    out = {}
     for kind, table in (("input", SYSTEM_INPUTS), ("output", SYSTEM_OUTPUTS)):
         for name, (component, var, unit) in table.items():
-            declared = infos[component].variable(var).unit
-            if declared != unit:
-                raise ValueError(f"system connector '{name}': unit '{unit}' but "
-                                 f"{component}.{var} is in '{declared}'")
             v = infos[component].variable(var)
-            type_element(sub(connectors, "ssd:Connector", name=name, kind=kind), "ssc",
-                         _var_type(v, version), unit)
+            if v.unit != unit:
+                raise ValueError(f"system connector '{name}': unit '{unit}' but "
+                                 f"{component}.{var} is in '{v.unit}'")
+            out[name] = Connector(name, kind, v.type, unit, v.fmi_type)
+    return out
 
 
-def _component_binding(comp, component, set_name, params, version):
+def _component_binding(component, set_name, params):
     """One inline binding holding this component's part of the set (unprefixed names)."""
     prefix = component + "."
-    mine = [p for p in params if p.name.startswith(prefix)]
-    binding = sub(sub(comp, "ssd:ParameterBindings"), "ssd:ParameterBinding")
-    pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version=version,
-               name=set_name)
-    plist = sub(pset, "ssv:Parameters")
-    for p in mine:
-        type_element(sub(plist, "ssv:Parameter", name=p.name[len(prefix):], **_described(p)),
-                     "ssv", type_name(p.type, p.fmi_type, version), p.unit, p.value)
+    return Binding(component, None, [
+        ParameterValue(p.name[len(prefix):], p.type, p.value, p.unit, "", p.derivation or "",
+                       p.fmi_type) for p in params if p.name.startswith(prefix)], set_name)
 
 
 def _described(p):

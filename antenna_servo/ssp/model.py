@@ -60,6 +60,7 @@ class Binding:
     element: Optional[str]         # None = system level
     source: Optional[Path]         # .ssv file, None when inline
     values: list = field(default_factory=list)
+    name: Optional[str] = None     # an inline set's ssv:ParameterSet name (as written)
 
 
 @dataclass
@@ -71,6 +72,8 @@ class ComponentSpec:
     bindings: list = field(default_factory=list)
     #: the step constraint the SSD's annotations give it: (kind, value s, where), or None
     step_constraint: Optional[tuple] = None
+    #: annotations a writer adds as they are: [(ssc:Annotation type, element tag, attributes)]
+    annotations: list = field(default_factory=list)
 
 
 @dataclass
@@ -87,3 +90,6 @@ class SystemSpec:
     base_step: Optional[float] = None   # osp:FixedStepAlgorithm baseStepSize (s), if given
     parameter_sets: dict = field(default_factory=dict)  # name -> .ssv path found in the package
     source: Optional[Path] = None  # what the user gave: .ssp, folder or .ssd
+    description: str = ""          # the ssd:System's description
+    #: the DefaultExperiment's annotations a writer adds besides osp:FixedStepAlgorithm
+    annotations: list = field(default_factory=list)

@@ -115,7 +115,7 @@ def _bindings(parent, bindings, folder, version):
             continue
         binding = sub(holder, "ssd:ParameterBinding")
         pset = sub(sub(binding, "ssd:ParameterValues"), "ssv:ParameterSet", version=version,
-                   name="inline")
+                   name=b.name or "inline")
         plist = sub(pset, "ssv:Parameters")
         for v in b.values:
             attrs = {"description": v.description} if v.description else {}
@@ -123,15 +123,18 @@ def _bindings(parent, bindings, folder, version):
                          type_name(v.type, v.ssp_type, version), v.unit, v.value)
 
 
-def system_description(spec, folder, version="1.0", generation_tool="antenna-servo ssp.write"):
+def system_description(spec, folder, version="1.0", generation_tool="antenna-servo ssp.write",
+                       unit_table=None):
     """The SSD (SSP `version`) of a model.SystemSpec, its sources relative to `folder` (where
-    the SSD is to be written): components with their connectors and inline or file parameter
-    bindings, system connectors and bindings, connections with their linear transformations,
-    units, the default experiment and its osp:FixedStepAlgorithm.  What ssp.read reads back
-    from it is `spec` again (tests/test_ssp_layer.py)."""
+    the SSD is to be written): components with their connectors, inline or file parameter
+    bindings and annotations, system connectors and bindings, connections with their linear
+    transformations, units (`unit_table` {name: BaseUnit attributes as written}, else from
+    spec.units), the default experiment and its osp:FixedStepAlgorithm.  What ssp.read reads
+    back from it is `spec` again (tests/test_ssp_layer.py)."""
     root = ET.Element(q("ssd:SystemStructureDescription"),
                       {"version": version, "name": spec.name, "generationTool": generation_tool})
-    system = sub(root, "ssd:System", name=spec.name)
+    system = sub(root, "ssd:System", name=spec.name,
+                 **({"description": spec.description} if spec.description else {}))
     _connectors(system, spec.connectors, version)
     _bindings(system, spec.bindings, folder, version)
     elements = sub(system, "ssd:Elements")
@@ -141,29 +144,42 @@ def system_description(spec, folder, version="1.0", generation_tool="antenna-ser
                    source=os.path.relpath(c.source, folder), **attrs)
         _connectors(comp, c.connectors, version)
         _bindings(comp, c.bindings, folder, version)
+        notes = list(c.annotations)
         if c.step_constraint is not None and c.step_constraint[0] == "continuous":
-            annotation(sub(comp, "ssd:Annotations"), OSP_ANNOTATION, q("osp:StepSizeHint"),
-                       {"value": num(c.step_constraint[1])})
+            notes.insert(0, (OSP_ANNOTATION, q("osp:StepSizeHint"),
+                             {"value": num(c.step_constraint[1])}))
+        if notes:
+            anns = sub(comp, "ssd:Annotations")
+            for note in notes:
+                annotation(anns, *note)
     connections = sub(system, "ssd:Connections")
     for c in spec.connections:
-        attrs = {"startConnector": c.start_connector, "endConnector": c.end_connector}
+        attrs = {}
         if c.start_element is not None:
             attrs["startElement"] = c.start_element
+        attrs["startConnector"] = c.start_connector
         if c.end_element is not None:
             attrs["endElement"] = c.end_element
+        attrs["endConnector"] = c.end_connector
         if c.suppress_unit_conversion:
             attrs["suppressUnitConversion"] = "true"
         el = sub(connections, "ssd:Connection", **attrs)
         if c.transformation is not None:
             sub(el, "ssc:LinearTransformation", factor=num(c.transformation.factor),
                 offset=num(c.transformation.offset))
-    if spec.units.units:
-        units(root, "ssd:Units", {n: unit_attributes(u) for n, u in sorted(spec.units.units.items())})
+    table = unit_table if unit_table is not None else \
+        {n: unit_attributes(u) for n, u in sorted(spec.units.units.items())}
+    if table:
+        units(root, "ssd:Units", table)
     exp = {k: num(v) for k, v in (("startTime", spec.start_time), ("stopTime", spec.stop_time))
            if v is not None}
-    if exp or spec.base_step is not None:
+    if exp or spec.base_step is not None or spec.annotations:
         el = sub(root, "ssd:DefaultExperiment", **exp)
+        anns = sub(el, "ssd:Annotations") if spec.base_step is not None or spec.annotations \
+            else None
         if spec.base_step is not None:
-            osp = sub(sub(el, "ssd:Annotations"), "ssc:Annotation", type=OSP_ANNOTATION)
+            osp = sub(anns, "ssc:Annotation", type=OSP_ANNOTATION)
             sub(sub(osp, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=num(spec.base_step))
+        for note in spec.annotations:
+            annotation(anns, *note)
     return serialize(root)
