@@ -107,6 +107,9 @@ def test_fmi3_and_fmi2_fmus_mixed_with_the_projects_dac(tmp_path, fmus):
                parameters={"src.offset": c, "src.amplitude": 0.0, "lag.T": T})
     system = orchestrator.load(pkg)
     assert {i.fmi_version for i in system.infos.values()} == {"2.0", "3.0"}
+    code, out, err = _cli("check", pkg)
+    assert code == 0 and "  src: rate_source.fmu (FMI 3.0)" in out and \
+        "  dac: dac.fmu (FMI 2.0)" in out, out + err
     r = system.run(output_interval=h)
     lsb = 20.0 / 4096
     volts = math.floor(c * 19.48 / lsb + 0.5) * lsb

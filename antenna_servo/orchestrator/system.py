@@ -499,7 +499,8 @@ class System:
         lines = [f"system '{self.name}' ({self.spec.source or self.spec.ssd_file})"]
         for n in self.components:
             swapped = " [swapped]" if n in self.swaps else ""
-            lines.append(f"  {n}: {self.spec.components[n].source.name}{swapped}")
+            lines.append(f"  {n}: {self.spec.components[n].source.name} "
+                         f"(FMI {self.infos[n].fmi_version}){swapped}")
         return "\n".join(lines)
 
     def default_columns(self):
