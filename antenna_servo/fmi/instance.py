@@ -20,8 +20,7 @@ import ctypes
 
 from .errors import FmuError
 from .model_description import read_fmu
-
-STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+from .slave import STATUS, Slave, Status  # noqa: F401  (STATUS: the binding's public name)
 
 
 class Raw:
@@ -31,6 +30,7 @@ class Raw:
         # Fresh function objects (dll[...] is not cached) without argtypes: ctypes then
         # skips per-argument conversion, so every argument must already be a ctypes
         # object of the right type (c_void_p, c_double, c_size_t, arrays).
+        self.abi = "fmi2"
         self.c = ctypes.c_void_p(fmu.component)
         self.do_step = fmu.dll["fmi2DoStep"]
         self.get_real = fmu.dll["fmi2GetReal"]
@@ -91,8 +91,9 @@ def _route(env, instance, status, category, message):
         target._log(status, message)
 
 
-class Instance:
-    """One instantiated co-simulation FMU (fmpy FMU2Slave) of a component."""
+class Instance(Slave):
+    """One instantiated FMI 2.0 co-simulation FMU (fmpy FMU2Slave) of a component: the FMI 2.0
+    binding of the slave contract (slave.py)."""
 
     def __init__(self, info, name, logging_on=True):
         from fmpy.fmi2 import FMU2Slave
@@ -124,41 +125,7 @@ class Instance:
         _LIVE[self.name] = self
 
     def _log(self, status, message):
-        text = message.decode("utf-8", "replace") if message else ""
-        self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status), text))
-
-    def _reason(self, prefix):
-        """`prefix` plus the FMU's own reason: its last logged error that is not a generic
-        wrapper message (pythonfmu adds 'Fatal py exception ...' after the block's own line)."""
-        bad = [" ".join(m.split()) for s, m in self.messages if s in ("discard", "error", "fatal")]
-        specific = [m for m in bad if not m.startswith("Fatal py exception")]
-        reason = (specific or bad or [None])[-1]
-        return f"{prefix}: {reason}" if reason else prefix
-
-    def _calling(self, what):
-        """Called before each life-cycle call (`what`: 'fmi2Terminate'); a supervised child's
-        instances note it where the supervisor can read it if the call never returns."""
-
-    def call(self, what, fn, *args):
-        """Call an fmpy FMU2Slave method; FmuError with the FMU's logged reason on failure."""
-        self._calling(what)
-        try:
-            return fn(*args)
-        except Exception as exc:
-            status = getattr(exc, "status", None)
-            if status == 4:
-                self.fatal = True
-            label = STATUS[status] if isinstance(status, int) and 0 <= status < len(STATUS) else "failed"
-            raise FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what} returned "
-                                        f"{label}")) from None
-
-    def status_error(self, what, status, time=None):
-        """FmuError for a raw call that returned `status`."""
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
-        if status == 4:
-            self.fatal = True
-        at = "" if time is None else f" at t={time:.6g} s"
-        return FmuError(self._reason(f"{self.name} ({self.info.path.name}): {what}{at} returned {label}"))
+        Slave._log(self, status, message.decode("utf-8", "replace") if message else "")
 
     # ----------------------------------------------------------- life cycle
     def setup(self, start_time, stop_time, parameters):
@@ -187,6 +154,16 @@ class Instance:
                   "String": self.fmu.getString}[v.type]
         return self.call(f"getting '{name}'", getter, [v.vr])[0]
 
+    def ended(self, time):
+        """After doStep returned discard: the time the FMU ended the simulation at
+        (fmi2Terminated, at fmi2LastSuccessfulTime, else `time`), or None if it did not.
+        pythonfmu reports terminated after any refused step: one that logged an error is a
+        failure, not an end."""
+        ended, last = self.terminated()
+        if not ended or any(s in ("error", "fatal") for s, _ in self.messages):
+            return None
+        return time if last is None else last
+
     def terminated(self):
         """Whether the FMU has ended the simulation (fmi2GetBooleanStatus fmi2Terminated), and
         its last successful time (s, or None): asked after a doStep returned discard."""
@@ -210,42 +187,12 @@ class Instance:
     def free_state(self, state):
         self.call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
-    def close(self):
-        """Terminate and free the instance; safe to call twice."""
-        if not self._freed and not self.fatal:
-            self._calling("fmi2Terminate")
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-        self.free()
-
-    def free(self):
-        """Free the instance (fmi2FreeInstance, without fmi2Terminate); safe to call twice."""
-        if self._freed:
-            return
-        self._freed = True
+    def _forget(self):
         if _LIVE.get(self.name) is self:
             del _LIVE[self.name]
-        if self.fatal:
-            # FMI 2.0: after fmi2Fatal no further call is allowed, not even fmi2FreeInstance
-            # (pythonfmu crashes the interpreter later if it is called); the instance is leaked.
-            return
-        self._calling("fmi2FreeInstance")
-        try:
-            # fmi2FreeInstance only: unloading the library (fmpy's freeInstance also calls
-            # dlclose) can leave Python objects pointing into unmapped code of a Python-based
-            # FMU and crash the interpreter later; the mapped library is reused by the next load.
-            self.fmu.fmi2FreeInstance(self.fmu.component)
-        except Exception:
-            pass
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
+    def _free_instance(self):
+        self.fmu.fmi2FreeInstance(self.fmu.component)
 
 
 def open_instance(path, name, logging_on=True):

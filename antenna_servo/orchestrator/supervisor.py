@@ -43,6 +43,7 @@ import time
 import traceback
 from multiprocessing import Pipe
 
+from ..fmi.fmi3_instance import Instance3
 from ..fmi.instance import Instance
 from . import execution
 from .errors import (FmuCrashError, FmuExitError, FmuMemoryError, InterruptedRun,
@@ -89,9 +90,19 @@ class InstancePool:
             info = system.infos[n]
             key = (n, info.guid, str(info.folder))
             if key not in self._made:
-                self._made[key] = MarkedInstance(info, n)
+                self._made[key] = marked_instance(info, n)
             out[n] = self._made[key]
         return out
+
+
+class MarkedInstance3(Instance3):
+    """The FMI 3.0 binding, marked the same way."""
+    _calling = MarkedInstance._calling
+
+
+def marked_instance(info, name):
+    """The marked binding of the FMU's FMI version (the child's slave factory)."""
+    return (MarkedInstance3 if info.fmi_version == "3.0" else MarkedInstance)(info, name)
 
 
 def mark(page, text):
@@ -163,7 +174,7 @@ def _child(system, o, conn, page, ring, trace, parent, made=None):
         want = size + 2 * int(limit)
         if hard == resource.RLIM_INFINITY or want < hard:
             resource.setrlimit(resource.RLIMIT_AS, (want, hard))
-        MarkedInstance.page = page
+        MarkedInstance.page = MarkedInstance3.page = page
         sender = RingWriter(ring, lambda: conn.send_bytes(b"W"))
 
         def sinks(options, columns, units, capacity, start, stop):
@@ -176,7 +187,7 @@ def _child(system, o, conn, page, ring, trace, parent, made=None):
             def instantiate(info, name):        # the pool's copy, else a new one
                 inst = (made or {}).get(name)
                 if inst is None or inst.info is not info:
-                    return MarkedInstance(info, name)
+                    return marked_instance(info, name)
                 inst.route_messages()
                 return inst
             result = execution.execute_here(system, child_options, instantiate, sinks,

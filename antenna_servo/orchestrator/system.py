@@ -24,10 +24,10 @@ import numpy as np
 
 from ..fmi import steps
 from ..fmi.files import require_file
-from ..fmi.model_description import read_fmu
+from ..fmi.model_description import FMI3_INTEGERS, read_fmu
 from ..fmi.tables import read_port_map
 from . import holds as holds_mod
-from . import ssp
+from ..ssp import read as ssp
 from .algorithm import Link
 from .errors import (FileMissingError, MismatchError, StimulusError, UnknownReferenceError,
                      UnsupportedError)
@@ -36,8 +36,13 @@ from .error_estimate import DEFAULT_TOLERANCE
 from .graph import break_undeclared_loops, component_order, cycle_text
 from .stimuli import Converter, Stimulus, parse as parse_stimulus
 
+#: value classes of real numbers (unit-checked, transformable): FMI 2.0 Real and FMI 3.0
+#: Float64 ("Real"), FMI 3.0 Float32 (passed on the typed path, engine._typed_exchange)
+REALS = ("Real", "Float32")
+#: variable types a connection can carry (both ends of the same type)
+CONNECTABLE = REALS + ("Integer", "Boolean", "Enumeration") + tuple(FMI3_INTEGERS)
 #: variable types a run can record (Booleans as 0/1)
-RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+RECORDABLE = CONNECTABLE
 #: the values an fmi2Integer (a 32-bit C int) can hold
 INT32 = (-(1 << 31), (1 << 31) - 1)
 KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
@@ -270,15 +275,16 @@ class System:
             ta, tb = self._type(*a), self._type(*b)
             if ta != tb:
                 raise MismatchError(f"{where}: connection {conn.label}: type {ta} -> {tb}")
-            if ta not in ("Real", "Integer", "Boolean", "Enumeration"):
+            if ta not in CONNECTABLE:
                 raise UnsupportedError(f"{where}: connection {conn.label}: {ta} connections "
-                                       "are not supported (Real, Integer, Boolean, Enumeration)")
+                                       f"are not supported ({', '.join(CONNECTABLE)})")
             tr = conn.transformation
-            if ta != "Real" and tr is not None:
+            real = ta in REALS
+            if not real and tr is not None:
                 raise UnsupportedError(f"{where}: connection {conn.label}: a linear transformation "
-                                       f"on a {ta} connection (SSP 1.0 applies them to Reals)")
-            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if ta == "Real" else (None, None)
-            if ta == "Real" and (ua is None) != (ub is None) and tr is None:
+                                       f"on a {ta} connection (SSP applies them to real numbers)")
+            ua, ub = (self._effective_unit(*a), self._effective_unit(*b)) if real else (None, None)
+            if real and (ua is None) != (ub is None) and tr is None:
                 # one end declares no unit at all (common in third-party FMUs): FMI reads
                 # that as "unknown", so it cannot be checked; say so rather than refuse
                 self.load_notes.append(f"connection {conn.label}: no unit on the "
@@ -320,7 +326,7 @@ class System:
                 ordered += [(f"{name}.{v.name}", v) for v in b.values]
         for b in self.spec.bindings:                         # then system level (overrides)
             ordered += [(v.name, v) for v in b.values]
-        from .model import ParameterValue
+        from ..ssp.model import ParameterValue
         for name, value in extra.items():                    # then the caller's overrides
             unit = None
             if isinstance(value, str):                       # "60 ft*lbf": a value with a unit
@@ -352,8 +358,15 @@ class System:
                 value, vtype = float(value), "Real"
             elif fv.type == "Enumeration" and v.type in ("Enumeration", "String"):
                 value, vtype = _enumeration_value(v, full, fv, info), "Integer"
+            elif (fv.type, v.type) == ("Float32", "Real") or (fv.type in FMI3_INTEGERS and
+                                                              v.type == "Integer"):
+                vtype = fv.type           # an SSP 1.0 Real/Integer for an FMI 3.0 type
             else:
                 vtype = v.type
+            if fv.type in FMI3_INTEGERS and not FMI3_INTEGERS[fv.type][0] <= int(value) <= \
+                    FMI3_INTEGERS[fv.type][1]:
+                raise MismatchError(f"{v.origin}: parameter '{full}': {value} is outside the range "
+                                    f"of an FMI {fv.type}")
             if fv.type != vtype and not (fv.type == "Enumeration" and vtype == "Integer"):
                 raise MismatchError(f"{v.origin}: parameter '{full}': value of type {vtype} for a "
                                     f"{fv.type} variable")
@@ -361,7 +374,7 @@ class System:
                 # fmi2Integer is a C int: a larger value would wrap to another (dac.bits=2**32+12 is 12)
                 raise MismatchError(f"{v.origin}: parameter '{full}': {value} is outside the range "
                                     f"of an FMI {fv.type} ({INT32[0]} to {INT32[1]})")
-            if vtype == "Real" and v.unit and v.unit != fv.unit:
+            if vtype in REALS and v.unit and v.unit != fv.unit:
                 us = self.spec.units.get(v.unit) or info.units.get(v.unit)
                 ut = (info.units.get(fv.unit) or self.spec.units.get(fv.unit)) if fv.unit else None
                 if us is None:
@@ -518,7 +531,8 @@ class System:
         lines = [f"system '{self.name}' ({self.spec.source or self.spec.ssd_file})"]
         for n in self.components:
             swapped = " [swapped]" if n in self.swaps else ""
-            lines.append(f"  {n}: {self.spec.components[n].source.name}{swapped}")
+            lines.append(f"  {n}: {self.spec.components[n].source.name} "
+                         f"(FMI {self.infos[n].fmi_version}){swapped}")
         return "\n".join(lines)
 
     def default_columns(self):
@@ -586,6 +600,13 @@ class System:
                 known = ", ".join(sorted(self.system_inputs)) or "none"
                 raise UnknownReferenceError(f"--input {name}: no system input '{name}' "
                                             f"(system inputs: {known})")
+            targets = self.system_inputs[name] if name in self.system_inputs else \
+                [tuple(name.split(".", 1))]
+            for comp, var, *_ in targets:
+                t = self.infos[comp].variables[var].type
+                if t != "Real":         # the compiled loop writes stimuli as Float64 values
+                    raise StimulusError(f"--input {name}: {comp}.{var} is a {t} input; stimuli "
+                                        "drive Real (FMI 3.0 Float64) inputs only")
             stim = spec if isinstance(spec, Stimulus) or callable(spec) else \
                 parse_stimulus(name, str(spec), unit, conv)
             key = name      # a system input's own name (names may hold any character)

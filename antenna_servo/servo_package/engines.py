@@ -1,10 +1,10 @@
 """Run the package in the third-party engines libcosim (libcosimpy) and ecos (ecospy).
 
-    python -m antenna_servo.ssp.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
+    python -m antenna_servo.servo_package.engines libcosim build/antenna_servo.ssp --set az --stop-time 10 \\
         --input controller.position_command=1.797596e-05 --csv results/libcosim_az.csv
 
 prints where it wrote the CSV and the system outputs' last values.  ecos's own command-line
-tool is ssp/ecos_tool.py.
+tool is servo_package/ecos_tool.py.
 
 Both engines (libcosim 0.11.2, ecos 0.7.2) reject the default SystemStructure.ssd
 (its system-level connections have no startElement/endElement) and ignore
@@ -221,7 +221,7 @@ def main(argv=None):
             wall = time.perf_counter() - start
         write_csv(args.csv, times, series)
     except (EngineError, OSError, ValueError, zipfile.BadZipFile) as exc:
-        print(f"ssp.engines: error: {exc}", file=sys.stderr)
+        print(f"servo_package.engines: error: {exc}", file=sys.stderr)
         return 1
     print(f"{args.engine}: {n} steps to t={times[-1]:.6g} s in {wall:.2f} s -> {args.csv}")
     for name, (comp, var, unit) in SYSTEM_OUTPUTS.items():     # the Fig. 9 signals at the end

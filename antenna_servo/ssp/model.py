@@ -17,6 +17,7 @@ class Connector:
     kind: str                      # input | output | parameter | calculatedParameter | inout
     type: Optional[str] = None     # Real | Integer | Boolean | String | Enumeration | Binary; None = from FMU
     unit: Optional[str] = None     # unit name; None = from the FMU (component) or the connected ones
+    ssp_type: Optional[str] = None  # the type element as written (SSP 2.0: Float64, Int32, ...)
 
 
 @dataclass
@@ -50,6 +51,7 @@ class ParameterValue:
     unit: Optional[str] = None
     origin: str = ""               # file (and element) it came from, for messages
     description: str = ""          # the ssv:Parameter's own (e.g. "[derived: how]")
+    ssp_type: Optional[str] = None  # the type element as written (SSP 2.0: Float64, Int32, ...)
 
 
 @dataclass
@@ -58,6 +60,7 @@ class Binding:
     element: Optional[str]         # None = system level
     source: Optional[Path]         # .ssv file, None when inline
     values: list = field(default_factory=list)
+    name: Optional[str] = None     # an inline set's ssv:ParameterSet name (as written)
 
 
 @dataclass
@@ -69,6 +72,8 @@ class ComponentSpec:
     bindings: list = field(default_factory=list)
     #: the step constraint the SSD's annotations give it: (kind, value s, where), or None
     step_constraint: Optional[tuple] = None
+    #: annotations a writer adds as they are: [(ssc:Annotation type, element tag, attributes)]
+    annotations: list = field(default_factory=list)
 
 
 @dataclass
@@ -85,3 +90,6 @@ class SystemSpec:
     base_step: Optional[float] = None   # osp:FixedStepAlgorithm baseStepSize (s), if given
     parameter_sets: dict = field(default_factory=dict)  # name -> .ssv path found in the package
     source: Optional[Path] = None  # what the user gave: .ssp, folder or .ssd
+    description: str = ""          # the ssd:System's description
+    #: the DefaultExperiment's annotations a writer adds besides osp:FixedStepAlgorithm
+    annotations: list = field(default_factory=list)
