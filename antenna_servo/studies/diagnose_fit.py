@@ -40,33 +40,44 @@ from pathlib import Path
 
 import numpy as np
 
+from . import diagnose_identify, diagnose_surrogate
 from . import signature as sig
 
 STIMULUS = {"position_command": "step:3counts@0"}
 V12 = 1.528 / 12.0                       # ft.lbf per psi at the motor shaft [paper]
 PAIR_CORRELATION = 0.9
 TRANSIENT = 5.0                          # s: the step's transient, left out of every fit run
+MODEL_CYCLES = 6                         # cycles in a fit run's window: its features' scatter
+FINE_STEP = 1 / 800                      # s: the step-error run's step (the fit's: negotiated)
+SURROGATE_ROUNDS = 3
+BOOTSTRAP = 200                          # cycle-bootstrap replicates of the trace's signature
+# sigma's calibration on the coverage benchmark (bench/diagnosis_coverage.py): the factor that
+# brings 90 % of the drawn truths within 2 sigma
+SIGMA_CALIBRATION = 1.0
 
 # name: (nominal, lower, upper, tolerance, unit) -- tolerances are the diagnosis's own choice:
-# 10 % on friction and flow gain, 20 psi on the bias, 0.01 mA on valve hysteresis and deadband.
+# 10 % on friction and flow gain, 20 psi on the bias, 0.01 mA on valve hysteresis and deadband;
+# the box holds +-30 % of friction and flow gain, +-314 psi of bias and 0..0.12 mA of lost motion
 PARAMETERS = {
-    "motor.static_friction": (53.48, 45.0, 75.0, 5.348, "ft.lbf"),
-    "motor.coulomb_friction": (44.57, 30.0, 53.0, 4.457, "ft.lbf"),
+    "motor.static_friction": (53.48, 37.0, 75.0, 5.348, "ft.lbf"),
+    "motor.coulomb_friction": (44.57, 30.0, 58.0, 4.457, "ft.lbf"),
     "motor.bias_torque": (0.0, -40.0, 40.0, 20 * V12, "ft.lbf"),
-    "valve.hysteresis": (0.0, 0.0, 0.1, 0.01, "mA"),
-    "valve.deadband": (0.0, 0.0, 0.1, 0.01, "mA"),
-    "valve.flow_gain": (38.3, 30.0, 46.0, 3.83, "in3/s/mA"),
+    "valve.hysteresis": (0.0, 0.0, 0.12, 0.01, "mA"),
+    "valve.deadband": (0.0, 0.0, 0.12, 0.01, "mA"),
+    "valve.flow_gain": (38.3, 26.0, 50.0, 3.83, "in3/s/mA"),
 }
 DEFAULT = tuple(PARAMETERS)
 
 
 def simulate_trace(package_path, set_name, values, stop_time, output_interval=0.002,
-                   start=0.0):
-    """{signal: (t, y)} of one co-simulation of the 3-count step (the diagnosis's model run)."""
+                   start=0.0, step=None):
+    """{signal: (t, y)} of one co-simulation of the 3-count step (the diagnosis's model run;
+    the one place a run is made, where a worker's reused instances would plug in).  step:
+    the communication step [s] (None: the package's negotiated one)."""
     from antenna_servo.servo import system as servo_system     # the stimulus is in counts
     system = servo_system.load(package_path, parameter_set=set_name, parameters=dict(values))
     res = system.run(stop_time=stop_time, inputs=dict(STIMULUS), output_interval=output_interval,
-                     error_estimate=False)
+                     error_estimate=False, step=step)
     t = np.asarray(res.time)
     keep = t >= start
     return {"pressure": (t[keep], np.asarray(res["motor.pressure"])[keep]),
@@ -75,21 +86,23 @@ def simulate_trace(package_path, set_name, values, stop_time, output_interval=0.
             "encoder_counts": (t[keep], np.asarray(res["structure.encoder_counts"])[keep])}
 
 
-def trace_task(package, digest, set_name, values, stop_time, start, output_interval):
+def trace_task(package, digest, set_name, values, stop_time, start, output_interval, step=None):
     """Worker task: one run's trace (to make test or benchmark traces on the cluster)."""
     from .worker import package_path
     return simulate_trace(package_path(package, digest), set_name, values, stop_time,
-                          output_interval, start)
+                          output_interval, start, step)
 
 
-def run_task(package, digest, set_name, values, stop_time, start, signals, output_interval):
-    """Worker task: the signature of one run over [start, stop] on the trace's signals."""
+def run_task(package, digest, set_name, values, stop_time, start, output_interval, step=None):
+    """Worker task: the signature of one run over [start, stop], on every signal (the fit
+    uses the trace's; the identifiability report the others)."""
     from .worker import one_line, package_path
     t0 = time.perf_counter()
     try:
         tr = simulate_trace(package_path(package, digest), set_name, values, stop_time,
-                            output_interval, start)
-        s = sig.signature({k: v for k, v in tr.items() if k in signals})
+                            output_interval, start, step)
+        s = sig.signature(tr)
+        s.pop("cycle_data")                      # only the trace's own is resampled
         return {"status": "ok", "signature": s, "wall_time": time.perf_counter() - t0}
     except Exception as exc:        # one failed run is a row, never a crash of the diagnosis
         return {"status": "failed", "message": one_line(exc), "wall_time": time.perf_counter() - t0}
@@ -111,17 +124,29 @@ class Diagnosis:
     scale: float = 1.0                            # s: the factor on the sigmas
     jitter: float = 0.0                           # Q: the runs' jitter power in the residual
     window: tuple = (0.0, 0.0)                    # the fit runs' [start, stop] [s]
+    local_worse: tuple = None                     # (local stage's cost, a better run's) or None
+    sigma_parts: dict = field(default_factory=dict)   # {parameter: {part: sigma}}
+    identifiability: dict = field(default_factory=dict)
+
+
+@dataclass
+class Run:
+    """One evaluated run: unit point, cost (inf if failed), residual vector, signature."""
+    u: np.ndarray
+    cost: float
+    r: np.ndarray = None
+    signature: dict = None
 
 
 class Diagnoser:
     """Fits parameters of the package's co-simulation to trace signatures on a Dask client.
 
-    Runs are cached by their parameter values and window, so diagnosing several traces with the
-    same settings reuses the global search's runs."""
+    Runs are cached by their parameter values, window and step, so diagnosing several traces
+    with the same settings reuses the global search's runs."""
 
     def __init__(self, package, names=DEFAULT, set_name="az", client=None, workers=2,
                  stop_time=None, start=TRANSIENT, samples=None, iterations=4, seed=1,
-                 output_interval=0.005):
+                 output_interval=0.005, surrogate_rounds=SURROGATE_ROUNDS):
         from .execute import start_client
         unknown = [n for n in names if n not in PARAMETERS]
         if unknown:
@@ -136,6 +161,7 @@ class Diagnoser:
         self.output_interval = output_interval
         self.samples = 4 * len(self.names) + 4 if samples is None else samples
         self.iterations = iterations
+        self.surrogate_rounds = surrogate_rounds
         self.seed = seed
         self._own = client is None
         self.client, self.cluster = (client, None) if client else start_client(workers=workers)
@@ -172,7 +198,7 @@ class Diagnoser:
         return np.clip([PARAMETERS[n][3] / (PARAMETERS[n][2] - PARAMETERS[n][1])
                         for n in self.names], 0.02, 0.1)
 
-    # --- runs
+    # --- runs: the fit asks for batches of runs; each batch is one set of tasks on the cluster
     def _package(self):
         if self._shared is None:
             from .execute import share_package
@@ -180,138 +206,181 @@ class Diagnoser:
         return self._shared
 
     def traces(self, cases):
-        """Traces of runs [(values, stop [s], start [s], output interval [s])] on the cluster."""
+        """Traces of runs [(values, stop [s], start [s], output interval [s][, step [s]])] on
+        the cluster."""
         shared = self._package()
         futures = [self.client.submit(trace_task, shared, self.digest, self.set_name, dict(v),
-                                      stop, start, dt, pure=False)
-                   for v, stop, start, dt in cases]
+                                      *case, pure=False)
+                   for v, *case in cases]
         return [f.result() for f in futures]
 
-    def signatures(self, points, signals, stop, stage, log):
-        """Signatures of the runs at unit points (cached), computed in parallel."""
+    def signatures(self, points, stop, stage, log, step=None, values=None):
+        """Signatures of the runs at unit points (cached), computed in parallel; `values`
+        instead of points: runs at those parameter values."""
         shared = self._package()
-        keys = [(tuple(round(x, 12) for x in self.values(u).values()), tuple(sorted(signals)),
-                 stop, self.start) for u in points]
+        vals = [self.values(u) for u in points] if values is None else [dict(v) for v in values]
+        keys = [(tuple(sorted((k, round(x, 12)) for k, x in v.items())), stop, self.start, step)
+                for v in vals]
         todo = {}
-        for k, u in zip(keys, points):
+        for k, v in zip(keys, vals):
             if k not in self.cache and k not in todo:
-                todo[k] = u
-        futures = {k: self.client.submit(run_task, shared, self.digest, self.set_name,
-                                         self.values(u), stop, self.start, sorted(signals),
-                                         self.output_interval, pure=False)
-                   for k, u in todo.items()}
+                todo[k] = v
+        futures = {k: self.client.submit(run_task, shared, self.digest, self.set_name, v,
+                                         stop, self.start, self.output_interval, step,
+                                         pure=False)
+                   for k, v in todo.items()}
         for k, fut in futures.items():
             self.cache[k] = o = fut.result()
-            log.append({"stage": stage, **self.values(todo[k]), "status": o["status"],
+            log.append({"stage": stage, **todo[k], "status": o["status"],
                         "wall_time": o["wall_time"], "message": o.get("message", "")})
         return [self.cache[k] for k in keys]
 
     def window(self, measured):
-        """[start, stop] of the fit runs: MIN_CYCLES + 1 measured periods, +10 %, whole seconds
-        (so that traces of similar periods share runs)."""
+        """[start, stop] of the fit runs: MODEL_CYCLES + 1 measured periods, +10 %, whole
+        seconds (so that traces of similar periods share runs)."""
         if self.stop_time is not None:
             return self.start, float(self.stop_time)
-        return self.start, float(math.ceil(self.start + 1.1 * (sig.MIN_CYCLES + 1)
+        return self.start, float(math.ceil(self.start + 1.1 * (MODEL_CYCLES + 1)
                                            * measured["period"]))
 
     # --- the fit
     def diagnose(self, trace):
         """A Diagnosis of `trace` ({signal: (t, y)}); raises signature.SignatureError."""
-        from scipy.optimize import lsq_linear
-        from scipy.stats import qmc
         t0 = time.perf_counter()
         measured = sig.signature(trace)
-        signals = set(trace)
         start, stop = self.window(measured)
-        log = []
+        log, seen = [], []
         p = len(self.names)
 
-        def evaluate(points, stage):
+        def evaluate(points, stage, step=None):
             n0 = len(log)
-            outs = self.signatures(points, signals, stop, stage, log)
-            res = []
-            for o in outs:
+            outs = self.signatures(points, stop, stage, log, step)
+            runs = []
+            for u, o in zip(points, outs):
                 if o["status"] != "ok":
-                    res.append((math.inf, None))
+                    runs.append(Run(np.asarray(u, float), math.inf))
                     continue
                 r = sig.residuals(o["signature"], measured)
-                res.append((float(r @ r), r))
+                c = float(r @ r)
+                runs.append(Run(np.asarray(u, float), c if math.isfinite(c) else math.inf,
+                                r, o["signature"]))
             for row in log[n0:]:
                 u = self.unit_point(row)
-                row["cost"] = next((c for q, (c, _) in zip(points, res)
-                                    if np.allclose(q, u, atol=1e-9)), math.nan)
-            return res
+                row["cost"] = next((q.cost for q in runs if np.allclose(q.u, u, atol=1e-9)),
+                                   math.nan)
+            if step is None:                 # the runs the estimate is chosen from
+                seen.extend(runs)
+            return runs
 
-        # 1. global search
+        best = self._global(measured, evaluate, seen, p, stop, log)
+        if best.r is None:
+            raise sig.SignatureError("no run of the global search gave a limit cycle: "
+                                     + next((row["message"] for row in log if row["message"]), ""))
+        best, jac = self._local(best, measured, evaluate, p)
+        # the estimate is the best of every run the fit made
+        local_worse = None
+        top = min(seen, key=lambda q: q.cost)
+        if top.cost < best.cost:
+            local_worse = (best.cost, top.cost)
+            best = top
+        h = self.steps()
+        if np.any(np.abs(best.u - jac["at"]) >= h / 2):
+            jac = self._jacobian(best, h, evaluate)
+        # uncertainty
+        s2 = self._scale2(best.cost, jac["q"], measured, p)
+        cov = self._covariance(jac["j"], jac["q"], jac["spans"], s2)
+        cov, parts = self._systematic(cov, best, jac, measured, evaluate)
+        u, c, cov = self._profile(best.u, best.cost, cov, s2, jac["q"], evaluate)
+        if c < best.cost:
+            best = next(q for q in seen if q.cost == c)
+        cov = cov * SIGMA_CALIBRATION ** 2
+        sd = np.sqrt(np.abs(np.diag(cov)))
+        parts = {n: dict({k: float(v[i]) for k, v in parts.items()}, total=float(sd[i]))
+                 for i, n in enumerate(self.names)}
+        corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(p)
+        est = self.values(best.u)
+        verdicts = {n: verdict(n, est[n], sd[i]) for i, n in enumerate(self.names)}
+        pairs = [(self.names[i], self.names[j], float(corr[i, j]))
+                 for i in range(p) for j in range(i + 1, p) if abs(corr[i, j]) > PAIR_CORRELATION]
+        ident = diagnose_identify.identifiability(
+            self.names, jac["triples"], measured, best.signature, s2, self.span(),
+            [PARAMETERS[n][3] for n in self.names], [PARAMETERS[n][4] for n in self.names])
+        return Diagnosis(self.names, est, dict(zip(self.names, sd.tolist())), corr, verdicts,
+                         pairs, best.cost, log, measured, best.signature,
+                         time.perf_counter() - t0, math.sqrt(s2), float(jac["q"]), (start, stop),
+                         local_worse, parts, ident)
+
+    def _global(self, measured, evaluate, seen, p, stop, log):
+        """The global stage (module doc, 1.); returns the best run."""
+        from scipy.optimize import lsq_linear
+        from scipy.stats import qmc
         nominal = self.unit_point({n: PARAMETERS[n][0] for n in self.names})
         with warnings.catch_warnings():     # any sample size: the balance of 2^m is not needed
             warnings.simplefilter("ignore", UserWarning)
             sobol = qmc.Sobol(p, scramble=True, seed=self.seed).random(self.samples)
-        pts = [nominal] + list(sobol)
-        res = evaluate(pts, "global")
-        friction = self._friction_candidate(measured, signals, stop, log)
+        runs = evaluate([nominal] + list(sobol), "global")
+        friction = self._friction_candidate(measured, runs[0])
         if friction is not None:
-            pts.append(friction)
-            res += evaluate([friction], "global-friction")
-        ok = [(u, r) for u, (c, r) in zip(pts, res) if r is not None]
-        if len(ok) >= p + 1:       # the linear model's candidate
-            a = np.column_stack([np.ones(len(ok)), np.array([u for u, _ in ok])])
-            coef, *_ = np.linalg.lstsq(a, np.array([r for _, r in ok]), rcond=None)
-            lin = lsq_linear(coef[1:].T, -coef[0], bounds=(0, 1)).x
-            pts.append(lin)
-            res += evaluate([lin], "global-linear")
-        k = int(np.argmin([c for c, _ in res]))
-        u, (c, r) = np.asarray(pts[k], float), res[k]
-        if r is None:
-            raise sig.SignatureError("no run of the global search gave a limit cycle: "
-                                     + next((row["message"] for row in log if row["message"]), ""))
-        # 2. local refinement
+            evaluate([friction], "global-friction")
+        ok = [q for q in seen if q.r is not None]
+        if len(ok) >= p + 1:       # the linear model's candidate over the whole box
+            a = np.column_stack([np.ones(len(ok)), np.array([q.u for q in ok])])
+            coef, *_ = np.linalg.lstsq(a, np.array([q.r for q in ok]), rcond=None)
+            evaluate([lsq_linear(coef[1:].T, -coef[0], bounds=(0, 1)).x], "global-linear")
+        for _ in range(self.surrogate_rounds):      # surrogate steps around the best run
+            ok = [q for q in seen if q.r is not None]
+            k = int(np.argmin([q.cost for q in ok]))
+            cands = diagnose_surrogate.candidates([q.u for q in ok], [q.r for q in ok], k)
+            if not cands or min(q.cost for q in evaluate(cands, "global-surrogate")) >= ok[k].cost:
+                break
+        return min(seen, key=lambda q: q.cost)
+
+    def _local(self, best, measured, evaluate, p):
+        """Levenberg-Marquardt from the best run (module doc, 2.), stopped early when the
+        verdicts at two consecutive Jacobians agree; (best run, last Jacobian)."""
         h = self.steps()
         lam = 1e-2
-        jac = jitter = spans = None
-        jac_at = None
+        jac, said = None, None
         for _ in range(self.iterations):
-            jac, jitter, spans = self._jacobian(u, r, h, evaluate)
-            jac_at = u.copy()
-            a = jac.T @ jac
-            g = jac.T @ r
+            jac = self._jacobian(best, h, evaluate)
+            s2 = self._scale2(best.cost, jac["q"], measured, p)
+            sd = np.sqrt(np.abs(np.diag(self._covariance(jac["j"], jac["q"], jac["spans"], s2))))
+            est = self.values(best.u)
+            now = [verdict(n, est[n], sd[i]).split(":")[0].split(" by")[0]
+                   for i, n in enumerate(self.names)]
+            if now == said:
+                break
+            said = now
+            a = jac["j"].T @ jac["j"]
+            g = jac["j"].T @ best.r
             trials = []
             for lm in (lam, 30 * lam):
                 du = -np.linalg.solve(a + lm * np.diag(np.diag(a) + 1e-12), g)
-                trials.append(np.clip(u + du, 0, 1))
+                trials.append(np.clip(best.u + du, 0, 1))
             tres = evaluate(trials, "refine")
-            j = int(np.argmin([tc for tc, _ in tres]))
-            if tres[j][0] >= c:          # no better point: damp harder, or stop
+            j = int(np.argmin([q.cost for q in tres]))
+            if tres[j].cost >= best.cost:          # no better point: damp harder, or stop
                 lam *= 30
                 if lam > 1e3:
                     break
                 continue
-            step = trials[j] - u
-            u, (c, r) = trials[j], tres[j]
+            step = tres[j].u - best.u
+            best = tres[j]
             lam = lam / 3 if j == 0 else lam * 3
             if np.all(np.abs(step) < h / 2):
                 break
-        if jac is None or np.any(np.abs(u - jac_at) >= h / 2):
-            jac, jitter, spans = self._jacobian(u, r, h, evaluate)
-        # 3. uncertainty
+        if jac is None:
+            jac = self._jacobian(best, h, evaluate)
+        return best, jac
+
+    @staticmethod
+    def _scale2(cost, jitter, measured, p):
+        """s^2 = max(1, chi^2/dof + Q/n) (module doc, 3.)."""
         n_eff = len(sig.residual_names(measured, measured)) + sig.WAVE_WEIGHT * sum(
             1 for k in measured if k.endswith("_wave"))
-        dof = max(n_eff - p, 1)
-        s2 = max(1.0, c / dof + jitter / n_eff)
-        cov = self._covariance(jac, jitter, spans, s2)
-        u, c, cov = self._profile(u, c, cov, s2, jitter, evaluate)
-        sd = np.sqrt(np.abs(np.diag(cov)))
-        corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(p)
-        est = self.values(u)
-        verdicts = {n: verdict(n, est[n], sd[i]) for i, n in enumerate(self.names)}
-        pairs = [(self.names[i], self.names[j], float(corr[i, j]))
-                 for i in range(p) for j in range(i + 1, p) if abs(corr[i, j]) > PAIR_CORRELATION]
-        [best] = self.signatures([u], signals, stop, "estimate", log)
-        return Diagnosis(self.names, est, dict(zip(self.names, sd.tolist())), corr, verdicts,
-                         pairs, c, log, measured, best.get("signature"),
-                         time.perf_counter() - t0, math.sqrt(s2), float(jitter), (start, stop))
+        return max(1.0, cost / max(n_eff - p, 1) + jitter / n_eff)
 
-    def _friction_candidate(self, measured, signals, stop, log):
+    def _friction_candidate(self, measured, nominal_run):
         """One more start (unit point): the nominal run moved by what the pressure levels say
         (Hill 1988, Sec. II.E): static friction by the change of the peaks' half difference,
         Coulomb friction by that of the plateaus', the bias by the change of their mean, each
@@ -319,11 +388,9 @@ class Diagnoser:
         if not {"motor.static_friction", "motor.coulomb_friction",
                 "motor.bias_torque"} & set(self.names):
             return None
-        nominal = {n: PARAMETERS[n][0] for n in self.names}
-        [o] = self.signatures([self.unit_point(nominal)], signals, stop, "global", log)
-        if o["status"] != "ok":
+        if nominal_run.signature is None:
             return None
-        m, n = measured, o["signature"]
+        m, n = measured, nominal_run.signature
 
         def half(sgn, kind):
             return (m[f"pressure_{kind}_hi"] + sgn * m[f"pressure_{kind}_lo"]
@@ -331,19 +398,53 @@ class Diagnoser:
         shift = {"motor.static_friction": half(-1, "peak"),
                  "motor.coulomb_friction": half(-1, "level"),
                  "motor.bias_torque": (half(1, "peak") + half(1, "level")) / 2}
+        nominal = {n: PARAMETERS[n][0] for n in self.names}
         v = {k: x + V12 * shift.get(k, 0.0) for k, x in nominal.items()}
         return np.clip(self.unit_point(v), 0, 1)
 
-    def _covariance(self, jac, jitter, spans, s2):
-        """s^2 (J^T J - D)^-1 in parameter units (module doc, 3.): D = diag(2 Q / step_i^2) is
-        what the jitter Q adds to J^T J through the difference quotients; eigenvalues are kept
-        at least 12 s^2 (sigma at most the box's span / sqrt(12))."""
+    def _normal(self, jac, jitter, spans, s2):
+        """(eigenvalues, eigenvectors) of J^T J - D in unit coordinates, the eigenvalues kept
+        at least 12 s^2 (module doc, 3.)."""
         a = jac.T @ jac - np.diag(2.0 * jitter / np.asarray(spans) ** 2)
         w, v = np.linalg.eigh((a + a.T) / 2)
-        w = np.maximum(w, 12.0 * s2)
-        cov_u = (v / w) @ v.T * s2
+        return np.maximum(w, 12.0 * s2), v
+
+    def _covariance(self, jac, jitter, spans, s2):
+        """s^2 (J^T J - D)^-1 in parameter units (module doc, 3.)."""
+        w, v = self._normal(jac, jitter, spans, s2)
         span = self.span()
-        return cov_u * np.outer(span, span)
+        return (v / w) @ v.T * s2 * np.outer(span, span)
+
+    def _systematic(self, cov, best, jac, measured, evaluate):
+        """The covariance with what the Jacobian's does not see (module doc, 3.): the fit's
+        own step error (the estimate run again at FINE_STEP; the parameter shift that change
+        would make, as a variance) and the trace's cycle-to-cycle scatter (a cycle bootstrap
+        of the trace's signature mapped through the Jacobian; where its variance is larger,
+        it replaces the Jacobian's).  ({parameter: ...} parts as sigmas per source.)"""
+        span = self.span()
+        w, v = self._normal(jac["j"], jac["q"], jac["spans"], 1.0)
+        gain = (v / w) @ v.T @ jac["j"].T            # residual -> unit-parameter shift
+        parts = {"jacobian": np.sqrt(np.abs(np.diag(cov)))}
+        [fine] = evaluate([best.u], "step-error", step=FINE_STEP)
+        step_cov = np.zeros_like(cov)
+        if fine.r is not None and len(fine.r) == len(best.r):
+            d = -(gain @ (fine.r - best.r)) * span
+            step_cov = np.outer(d, d)
+        parts["step_error"] = np.sqrt(np.diag(step_cov))
+        rng = np.random.default_rng(self.seed)
+        shifts = []
+        for _ in range(BOOTSTRAP):
+            r = sig.residuals(best.signature, sig.replicate(measured, rng))
+            if len(r) == len(best.r) and np.all(np.isfinite(r)):
+                shifts.append(-(gain @ (r - best.r)) * span)
+        boot = np.cov(np.array(shifts).T) if len(shifts) > 2 else np.zeros_like(cov)
+        boot = np.atleast_2d(boot)
+        parts["cycle_bootstrap"] = np.sqrt(np.abs(np.diag(boot)))
+        total = cov + step_cov
+        old = np.sqrt(np.abs(np.diag(total)))
+        new = np.sqrt(np.maximum(np.diag(total), np.diag(boot) + np.diag(step_cov)))
+        f = np.where(old > 0, new / np.where(old > 0, old, 1), 1.0)
+        return total * np.outer(f, f), parts
 
     def _profile(self, u, c, cov, s2, jitter, evaluate):
         """Check the covariance along its principal axes: runs at +-2 sigma on each axis; where
@@ -365,55 +466,59 @@ class Diagnoser:
             return u, c, cov
         res = evaluate(pts, "profile")
         ratio = {}
-        for (k, t), (cq, _) in zip(axes, res):
-            if math.isfinite(cq) and t > 0.2:
-                ratio.setdefault(k, []).append(max(cq - c - jitter, 0.0) / (t * t * s2))
+        for (k, t), q in zip(axes, res):
+            if math.isfinite(q.cost) and t > 0.2:
+                ratio.setdefault(k, []).append(max(q.cost - c - jitter, 0.0) / (t * t * s2))
         for k, rs in ratio.items():
             r = max(float(np.mean(rs)), 0.01)
             if r < 1:
                 w[k] /= r
-        best = int(np.argmin([cq for cq, _ in res]))
-        if res[best][0] < c:
-            u, c = pts[best], res[best][0]
+        b = int(np.argmin([q.cost for q in res]))
+        if res[b].cost < c:
+            u, c = res[b].u, res[b].cost
         return u, c, (v * w) @ v.T
 
-    def _jacobian(self, u, r, h, evaluate):
-        """(d r / d u by differences, Q, the differences' spans in unit coordinates).
+    def _jacobian(self, best, h, evaluate):
+        """{"j": d r / d u by differences, "q": Q, "spans": the differences' spans in unit
+        coordinates, "triples": per parameter its three runs ((u, signature) x 3), "at": u}.
 
         Central differences u +- h; at a bound of the box, the two runs one and two steps
         inside it instead (the same number of runs, and a middle run).  Q, the jitter's power
         (summed over the residual) at one run: the middle run's departure m from the line
         through the ends has E|m|^2 = 1.5 Q when each run jitters independently; Q is the median
         over the parameters (a curvature adds to one parameter's m: the median keeps it out)."""
+        u, r = best.u, best.r
         p = len(u)
-        pts, triples = [], []
+        pts, plans = [], []
         for i in range(p):
             e = np.eye(p)[i] * h[i]
             if u[i] + e[i] > 1:               # at the upper bound: u - 2h, u - h, u
-                trip = (u - 2 * e, u - e, None)
+                plan = (u - 2 * e, u - e, None)
             elif u[i] - e[i] < 0:             # at the lower bound: u, u + h, u + 2h
-                trip = (None, u + e, u + 2 * e)
+                plan = (None, u + e, u + 2 * e)
             else:
-                trip = (u - e, None, u + e)
-            triples.append(trip)
-            pts += [q for q in trip if q is not None]
+                plan = (u - e, None, u + e)
+            plans.append(plan)
+            pts += [q for q in plan if q is not None]
         res = iter(evaluate(pts, "jacobian"))
-        cols, dev, spans = [], [], []
-        for i, trip in enumerate(triples):
-            rs = [(q, r) if q is None else (q, next(res)[1]) for q in trip]
-            rs = [(u if q is None else q, rr) for q, rr in rs]
-            (ql, rl), (qm, rm), (qh, rh) = rs
-            if rl is None or rm is None or rh is None:
+        cols, dev, spans, triples = [], [], [], []
+        for i, plan in enumerate(plans):
+            (ql, rl), (qm, rm), (qh, rh) = trip = [(best.u, best) if q is None else (q, next(res))
+                                                   for q in plan]
+            if rl.r is None or rm.r is None or rh.r is None:
                 cols.append(np.zeros_like(r))
                 spans.append(math.inf)
+                triples.append(None)
                 continue
+            triples.append([(q, run.signature) for q, run in trip])
             d = qh[i] - ql[i]
-            cols.append((rh - rl) / d)
+            cols.append((rh.r - rl.r) / d)
             spans.append(d)
             w = (qh[i] - qm[i]) / d              # the line through the ends, at the middle
-            dev.append(float(np.sum((rm - (w * rl + (1 - w) * rh)) ** 2)))
+            dev.append(float(np.sum((rm.r - (w * rl.r + (1 - w) * rh.r)) ** 2)))
         q = float(np.median(dev)) / 1.5 if dev else 0.0
-        return np.array(cols).T, q, np.array(spans)
+        return {"j": np.array(cols).T, "q": q, "spans": np.array(spans), "triples": triples,
+                "at": u.copy()}
 
 
 def verdict(name, estimate, sigma):

@@ -77,31 +77,31 @@ def noise_level(t, y):
     return float(np.std(r[n:len(r) - n])) if len(r) > 40 else 0.0
 
 
-def _cycles(t, y, tc):
-    """The samples of each cycle [(t, y)] between consecutive crossings."""
+def _per_cycle(t, y, tc):
+    """Index arrays of the samples of each cycle between consecutive crossings (None where a
+    cycle has too few samples to measure)."""
     out = []
     for a, b in zip(tc[:-1], tc[1:]):
-        k = (t >= a) & (t < b)
-        if np.count_nonzero(k) > 4:
-            out.append((t[k], y[k]))
+        k = np.nonzero((t >= a) & (t < b))[0]
+        out.append(k if len(k) > 4 else None)
     return out
+
+
+def cycle_shapes(t, y, tc):
+    """The signal folded on the crossings tc: one row of PHASES values per cycle."""
+    return np.array([np.interp(a + (b - a) * np.arange(PHASES) / PHASES, t, y)
+                     for a, b in zip(tc[:-1], tc[1:])])
 
 
 def mean_cycle(t, y, tc):
     """The signal folded on the crossings tc and averaged: PHASES values over one cycle."""
-    shapes = [np.interp(a + (b - a) * np.arange(PHASES) / PHASES, t, y)
-              for a, b in zip(tc[:-1], tc[1:])]
-    return np.mean(shapes, axis=0)
+    return np.mean(cycle_shapes(t, y, tc), axis=0)
 
 
-def _put(out, name, per_cycle):
-    v = np.asarray(per_cycle, float)
-    out[name] = float(np.mean(v))
-    out[name + "_se"] = float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
-
-
-def signature(trace):
-    """{feature: value, feature_se: its standard error, <signal>_wave: mean cycle, ...}."""
+def cycle_features(trace):
+    """(whole-trace figures, {feature: one value per cycle, NaN where a cycle cannot give it},
+    {signal: per-cycle shapes}): what `signature` averages, kept per cycle so that a cycle
+    bootstrap (`replicate`) can resample the trace's own cycle-to-cycle scatter."""
     if "pressure" not in trace:
         raise SignatureError("the trace has no pressure column: it times the cycles")
     t, p = (np.asarray(x, float) for x in trace["pressure"])
@@ -120,41 +120,90 @@ def signature(trace):
     n = len(tc) - 1
     if noise / math.sqrt(n) > NOISE_FRACTION * (hi - lo):
         raise SignatureError(too_noisy + f" over {n} cycles")
-    out = {"cycles": n, "pressure_p2p": float(hi - lo), "pressure_noise": noise}
-    _put(out, "period", np.diff(tc))
+    whole = {"cycles": n, "pressure_p2p": float(hi - lo), "pressure_noise": noise}
+    feats = {k: np.full(n, np.nan) for k in PRESSURE_FEATURES}
+    feats["period"] = np.diff(tc)
     band = BAND * (hi - lo)
     mid = (lo + hi) / 2
-    feats = {k: [] for k in PRESSURE_FEATURES[1:]}
-    for tt, y in _cycles(t, _smooth(t, p, SMOOTH_PEAK), tc):
+    ps = _smooth(t, p, SMOOTH_PEAK)
+    for c, k in enumerate(_per_cycle(t, ps, tc)):
+        if k is None:
+            continue
+        y = ps[k]
         up, dn = y[y >= mid], y[y < mid]
         if not len(up) or not len(dn):
             continue
         lh, ll = float(np.median(up)), float(np.median(dn))
-        feats["pressure_peak_hi"].append(y.max())
-        feats["pressure_peak_lo"].append(y.min())
-        feats["pressure_level_hi"].append(lh)
-        feats["pressure_level_lo"].append(ll)
-        feats["pressure_dwell_hi"].append(np.mean(np.abs(y - lh) < band))
-        feats["pressure_dwell_lo"].append(np.mean(np.abs(y - ll) < band))
-    for k, v in feats.items():
-        _put(out, k, v)
-    out["pressure_wave"] = mean_cycle(t, _smooth(t, p, SMOOTH_PEAK), tc)
+        feats["pressure_peak_hi"][c] = y.max()
+        feats["pressure_peak_lo"][c] = y.min()
+        feats["pressure_level_hi"][c] = lh
+        feats["pressure_level_lo"][c] = ll
+        feats["pressure_dwell_hi"][c] = np.mean(np.abs(y - lh) < band)
+        feats["pressure_dwell_lo"][c] = np.mean(np.abs(y - ll) < band)
+    shapes = {"pressure": cycle_shapes(t, ps, tc)}
     for name, (ts, y) in trace.items():
         if name == "pressure":
             continue
         ts, y = np.asarray(ts, float), np.asarray(y, float)
         ys = y if name == "encoder_counts" else _smooth(ts, y, SMOOTH_PEAK)
-        cyc = _cycles(ts, ys, tc)
-        if len(cyc) < 2:
+        idx = _per_cycle(ts, ys, tc)
+        if sum(k is not None for k in idx) < 2:
             continue
-        _put(out, f"{name}_max", [c.max() for _, c in cyc])
-        _put(out, f"{name}_min", [c.min() for _, c in cyc])
-        out[f"{name}_p2p"] = float(np.ptp(ys))
-        out[f"{name}_wave"] = mean_cycle(ts, ys, tc)
-        if name == "axis_rate":
-            peak = max(abs(out["axis_rate_max"]), abs(out["axis_rate_min"]), 1e-12)
-            _put(out, "dwell", [np.mean(np.abs(c) < 0.1 * peak) for _, c in cyc])
+        hi_c = np.array([ys[k].max() if k is not None else np.nan for k in idx])
+        lo_c = np.array([ys[k].min() if k is not None else np.nan for k in idx])
+        feats[f"{name}_max"], feats[f"{name}_min"] = hi_c, lo_c
+        whole[f"{name}_p2p"] = float(np.ptp(ys))
+        shapes[name] = cycle_shapes(ts, ys, tc)
+        if name == "axis_rate":      # at rest: below 10 % of the typical peak rate
+            peak = max(abs(float(np.nanmedian(hi_c))), abs(float(np.nanmedian(lo_c))), 1e-12)
+            feats["dwell"] = np.array([np.mean(np.abs(ys[k]) < 0.1 * peak) if k is not None
+                                       else np.nan for k in idx])
+    return whole, feats, shapes
+
+
+def _put(out, name, per_cycle):
+    v = np.asarray(per_cycle, float)
+    v = v[np.isfinite(v)]
+    out[name] = float(np.mean(v)) if len(v) else math.nan
+    out[name + "_se"] = float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
+def aggregate(whole, feats, shapes, cycles=None):
+    """The signature of the cycles `cycles` (indices, repeats allowed; default all): each
+    feature's mean and standard error, the period's spread (the cycle's irregularity: valve
+    hysteresis makes it large) with its own standard error, and each signal's mean cycle."""
+    k = np.arange(whole["cycles"]) if cycles is None else np.asarray(cycles)
+    out = dict(whole)
+    for name, v in feats.items():
+        _put(out, name, v[k])
+    per = feats["period"][k]
+    if len(per) > 1:
+        sd = float(np.std(per, ddof=1))
+        out["period_spread"], out["period_spread_se"] = sd, sd / math.sqrt(2 * (len(per) - 1))
+    for name, s in shapes.items():
+        out[f"{name}_wave"] = np.mean(s[k], axis=0)
     return out
+
+
+def signature(trace):
+    """{feature: value, feature_se: its standard error, <signal>_wave: mean cycle, ...,
+    "cycle_data": what `replicate` resamples}."""
+    whole, feats, shapes = cycle_features(trace)
+    out = aggregate(whole, feats, shapes)
+    out["cycle_data"] = (whole, feats, shapes)
+    return out
+
+
+def replicate(measured, rng):
+    """A cycle-bootstrap replicate of a signature: its cycles drawn with replacement, the
+    features averaged again; the standard errors stay the original's (the residuals' weights
+    do not move with the replicate)."""
+    whole, feats, shapes = measured["cycle_data"]
+    rep = aggregate(whole, feats, shapes, rng.integers(0, whole["cycles"], whole["cycles"]))
+    for k in measured:
+        if k.endswith("_se"):
+            rep[k] = measured[k]
+    return rep
 
 
 # residual floors: how far the signature of one parameter set moves from one window of the
@@ -164,19 +213,44 @@ FLOOR = {"period": 0.0075, "peak": 0.015, "dwell": 0.015, "wave": 0.04}
 WAVE_WEIGHT = 4            # the waveform weighs like this many scalar features
 
 
+def feature_signal(name):
+    """The signal a feature is measured on (the period and its spread: the pressure's)."""
+    if name.startswith("period"):
+        return "pressure"
+    if name == "dwell":
+        return "axis_rate"
+    return next(n for n in SIGNALS if name.startswith(n))
+
+
 def _floor(name, measured):
-    if name == "period":
+    if name.startswith("period"):
         return FLOOR["period"] * measured["period"]
     if "dwell" in name:
         return FLOOR["dwell"]
-    signal = name.rsplit("_", 2)[0] if name.startswith("pressure") else name.rsplit("_", 1)[0]
-    return FLOOR["peak"] * max(measured.get(f"{signal}_p2p", 0.0), 1e-12)
+    return FLOOR["peak"] * max(measured.get(f"{feature_signal(name)}_p2p", 0.0), 1e-12)
 
 
 def residual_names(model, measured):
     """The scalar features both signatures have, in a fixed order."""
     names = [k[:-3] for k in measured if k.endswith("_se")]
-    return [k for k in names if k in model]
+    return [k for k in names if k in model and math.isfinite(measured[k])]
+
+
+def keyed_residuals(model, measured):
+    """[(signal, row key, weighted residual)]: residuals() in order, each row named."""
+    rows = []
+    for k in residual_names(model, measured):
+        s = math.sqrt(measured[k + "_se"] ** 2 + model[k + "_se"] ** 2 + _floor(k, measured) ** 2)
+        rows.append((feature_signal(k), k, (model[k] - measured[k]) / s))
+    for name in SIGNALS:
+        key = f"{name}_wave"
+        if key not in measured or key not in model:
+            continue
+        s = max(FLOOR["wave"] * measured[f"{name}_p2p"], 1e-12)
+        d = (np.asarray(model[key]) - np.asarray(measured[key])) / s
+        rows += [(name, f"{key}[{j}]", float(x))
+                 for j, x in enumerate(d * math.sqrt(WAVE_WEIGHT / PHASES))]
+    return rows
 
 
 def residuals(model, measured):
@@ -185,18 +259,7 @@ def residuals(model, measured):
     se_model^2 + floor^2); each signal's mean-cycle points over the same for the waveform
     (floor: 4 % of the measured peak-to-peak), weighted so the waveform counts like
     WAVE_WEIGHT features."""
-    r = []
-    for k in residual_names(model, measured):
-        s = math.sqrt(measured[k + "_se"] ** 2 + model[k + "_se"] ** 2 + _floor(k, measured) ** 2)
-        r.append((model[k] - measured[k]) / s)
-    for name in SIGNALS:
-        key = f"{name}_wave"
-        if key not in measured or key not in model:
-            continue
-        s = max(FLOOR["wave"] * measured[f"{name}_p2p"], 1e-12)
-        d = (np.asarray(model[key]) - np.asarray(measured[key])) / s
-        r.extend((d * math.sqrt(WAVE_WEIGHT / PHASES)).tolist())
-    return np.array(r)
+    return np.array([x for _, _, x in keyed_residuals(model, measured)])
 
 
 def waveform_distance(model, measured, name="pressure"):
