@@ -164,7 +164,7 @@ def test_diagnosis_of_friction_and_bias(traces, friction_fit, name):
         for n in ("motor.static_friction", "motor.bias_torque"):
             assert d.verdicts[n] == "in tolerance", (n, d.verdicts[n])
     assert not d.pairs                      # peaks and asymmetry separate the two
-    assert {r["stage"] for r in d.runs} >= {"global-friction", "profile"}
+    assert {r["stage"] for r in d.runs} >= {"global-physics", "profile"}
 
 
 def test_diagnosis_of_the_valve_deadband(traces, valve_fit):

@@ -2,10 +2,10 @@
 import argparse
 import sys
 
-from antenna_servo.bench import (accuracy, case_cost, diagnosis, engines, fmu_step_cost, isolation,
-                                 sweep)
+from antenna_servo.bench import (accuracy, case_cost, diagnosis, diagnosis_coverage, engines,
+                                 fmu_step_cost, isolation, sweep)
 
-PARTS = ("steps", "case", "isolation", "engines", "studies", "accuracy", "diagnosis")
+PARTS = ("steps", "case", "isolation", "engines", "studies", "accuracy", "diagnosis", "coverage")
 
 
 def main(argv=None, prog="python -m antenna_servo.bench"):
@@ -21,7 +21,8 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
                         "isolation = the AZ case in-process against supervised, "
                         "engines = orchestrator against libcosim, ecos and fmpy, studies = Dask, "
                         "accuracy = the default, holds and error-controlled step against the reference and a converged run, "
-                        "diagnosis = one six-parameter diagnosis on 2 workers")
+                        "diagnosis = one six-parameter diagnosis on 2 workers, "
+                        "coverage = 30 random fault cases diagnosed (seed 1)")
     args = p.parse_args(argv)
     parts = (("steps", "Per-block FMU step cost", lambda: fmu_step_cost.main(["--fmus", args.fmus])),
              ("case", "The AZ case in instructions: native layer against the stock binary",
@@ -34,7 +35,10 @@ def main(argv=None, prog="python -m antenna_servo.bench"):
              ("accuracy", "Accuracy per cost: the default, holds and error-controlled step",
               lambda: accuracy.main(["--ssp", args.ssp])),
              ("diagnosis", "Diagnosis from a trace: six parameters, 2 workers",
-              lambda: diagnosis.main(["--ssp", args.ssp, "--workers", "2"])))
+              lambda: diagnosis.main(["--ssp", args.ssp, "--workers", "2"])),
+             ("coverage", "Diagnosis coverage: 30 random fault cases, six parameters, 2 workers",
+              lambda: diagnosis_coverage.main(["--ssp", args.ssp, "--workers", "2",
+                                               "--cases", "30", "--seed", "1"])))
     for key, title, run in parts:
         if args.only and key not in args.only:
             continue

@@ -69,8 +69,13 @@ def main(argv=None):
                             f"{r['sigma']:.2g} (truth {r['truth']:.4g}, "
                             f"{abs(r['estimate'] - r['truth']) / max(r['sigma'], 1e-300):.1f} sigma)"
                             f" {r['verdict']}" for r, m in zip(sc, miss)), flush=True)
+            t = cases_.table(rows, done)
+            print(f"    so far: {t['within_2sigma'] * 100:.0f} % within 2 sigma, "
+                  f"{t['clear_named_out'] * 100:.0f} % of {t['clear_faults']} clear faults out, "
+                  f"{t['false_out']} false out, load {os.getloadavg()[0]:.1f}", flush=True)
     finally:
         d.close()
+    undecided = len(drawn) - len(done)
     if not done:
         print("no case could be diagnosed")
         return 1
@@ -86,7 +91,8 @@ def main(argv=None):
           f"| runs per diagnosis (median) | {t['median_runs']:.0f} | |\n"
           f"| wall per diagnosis (median / max) | {t['median_wall_s']:.0f} / {t['max_wall_s']:.0f} s"
           f" | <= 120 s (six parameters, idle) |\n\n"
-          f"{t['cases']} cases diagnosed in {time.perf_counter() - t_all:.0f} s; load average "
+          f"{t['cases']} cases diagnosed ({undecided} refused: too short or too irregular to "
+          f"decide) in {time.perf_counter() - t_all:.0f} s; load average "
           f"{load0[0]:.1f} at the start, {load1[0]:.1f} at the end (1 min), "
           f"{os.cpu_count()} cores", flush=True)
     return 0

@@ -153,12 +153,18 @@ def report(d, out_dir, trace, package, set_name="az"):
                      f"{PARAMETERS[n][0]:g} | {d.verdicts[n]} |")
     lines += ["", f"Cannot tell apart (|correlation| > {PAIR_CORRELATION}): " +
               (", ".join(f"{a} / {b} ({c:+.2f})" for a, b, c in d.pairs) or "none") + ".", ""]
+    if d.local_worse:
+        lines += [f"The local stage ended at cost {d.local_worse[0]:.2f}; a run of the fit had "
+                  f"{d.local_worse[1]:.2f}: that run is the estimate.", ""]
+    lines += _identifiability_lines(d)
     (out / "diagnosis.md").write_text("\n".join(lines) + "\n")
     (out / "diagnosis.json").write_text(json.dumps(
         {"estimate": d.estimate, "sigma": d.sigma, "verdicts": d.verdicts,
          "not_separable": d.pairs, "cost": d.cost, "runs": len(d.runs), "scale": d.scale, "jitter": d.jitter,
          "correlation": d.correlation.tolist(), "elapsed_s": d.elapsed,
-         "window_s": list(d.window)}, indent=1))
+         "window_s": list(d.window), "sigma_parts": d.sigma_parts,
+         "identifiability": d.identifiability,
+         "local_stage_worse": list(d.local_worse) if d.local_worse else None}, indent=1))
     keys = sorted({k for row in d.runs for k in row})
     with open(out / "runs.csv", "w", newline="") as f:
         w = csv.DictWriter(f, keys)
@@ -166,6 +172,23 @@ def report(d, out_dir, trace, package, set_name="az"):
         w.writerows(d.runs)
     _plot(d, out / "diagnosis.png", trace, package, set_name)
     return out / "diagnosis.md"
+
+
+def _identifiability_lines(d):
+    """Per parameter: the sigma each signal of the trace gives alone, the signals that resolve
+    its tolerance, and for one it does not, the measurement that would."""
+    have = [n for n in sig.SIGNALS if n in next(iter(d.identifiability.values()), {}).get(
+        "sigma_alone", {})]
+    lines = ["| parameter | sigma from " + " | ".join(have) + " alone | identifiable from | "
+             "to settle it |", "|---|" + "---|" * (len(have) + 2)]
+    for n in d.names:
+        e = d.identifiability.get(n)
+        if e is None:
+            continue
+        lines.append(f"| {n} | " + " | ".join(f"{e['sigma_alone'][s]:.2g}" for s in have)
+                     + f" | {', '.join(e['identifiable_from']) or 'none alone'} | "
+                     f"{e['suggest'] or '-'} |")
+    return lines + [""]
 
 
 def _plot(d, path, trace, package, set_name):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .diagnose_fit import PARAMETERS, V12
+from .diagnose_fit import MODE, MODE_NOMINAL, PARAMETERS, V12
 
 NOMINAL = {n: v[0] for n, v in PARAMETERS.items()}
 RANGES = {
@@ -40,8 +40,6 @@ SAMPLING_S = (0.001, 0.010)
 TRACE_STEPS = (1 / 800, 1 / 1000, 1 / 2000)
 SIGNAL_SETS = (("pressure",), ("pressure", "valve_current"),
                ("pressure", "axis_rate", "valve_current"), ("pressure", "encoder_counts"))
-MODE = "structure.mode_frequency_squared[1]"
-MODE_NOMINAL = 63.47                     # (rad/s)^2 [paper, AZ]
 MISMATCH_SHARE = 1 / 3
 CLEAR = 1.5                              # a clear fault: this many tolerances outside the band
 

@@ -1,16 +1,23 @@
 """The diagnosis's fit: hardware parameters of the co-simulation from a trace's limit-cycle
 signature (studies/signature.py), on the study engine's Dask cluster (studies/execute.py).
+The fit asks for runs in batches (Diagnoser.signatures: one task per run, all of a batch in
+parallel); simulate_trace is the one place a run is made.
 
 1. Global search: the nominal point and a scrambled Sobol sample of the parameter box, every run
-   a task; one run at the frictions and bias the pressure levels point to (Hill 1988, Sec.
-   II.E: peaks at static friction, plateaus at Coulomb friction, both shifted by the bias); a
+   a task; physics starts: one run at the frictions and bias the pressure levels point to
+   (Hill 1988, Sec. II.E: peaks at static friction, plateaus at Coulomb friction, both shifted
+   by the bias), and with them the period's change read as a flow gain, or as a deadband; a
    linear model of the residuals fitted to these runs gives one more candidate (its bounded
-   least-squares minimum).
+   least-squares minimum); then up to SURROGATE_ROUNDS surrogate steps (studies/
+   diagnose_surrogate.py: a linear model fitted to the 2p + 2 runs nearest the best, its
+   minimum within their spread and half that step, a batch of two), while they improve.
 2. Local refinement: Levenberg-Marquardt from the best run.  The Jacobian is taken by central
    differences with a step of one tolerance (the scale the verdict is about; a smaller step
    would measure the roughness that the encoder's counts and the 5 ms friction sampling give
    the cost surface; at a bound of the box the two runs one and two steps inside it), its 2p
-   runs and two trial steps (two damping values) in parallel.
+   runs and two trial steps (two damping values) in parallel.  It stops when the verdicts at
+   two consecutive Jacobians agree and the cost fell by less than the jitter Q between them.  The estimate is then the best of every run the fit made
+   (Diagnosis.local_worse says when that was not where the local stage ended).
 3. Uncertainty: cov = s^2 (J^T J - D)^-1 in parameter units, with the Jacobian at (or within
    half a step of) the estimate.  The runs' signatures jitter from one parameter point to the
    next (the encoder's counts, DAC steps and the 5 ms friction sampling make the cycle not
@@ -21,15 +28,23 @@ signature (studies/signature.py), on the study engine's Dask cluster (studies/ex
    errors-in-variables correction); a direction whose corrected curvature is not above the
    jitter gets the box's own spread (span / sqrt(12)).  s^2 = max(1, chi^2/dof + q): the misfit
    left at the estimate (the trace's own noise and the model's mismatch, as the residual shows
-   them) and q = Q per residual.  Then a profile of the misfit: runs at +-2 sigma along each
+   them) and q = Q per residual.  Two parts the Jacobian does not see: the model's own errors
+   (the estimate run again at FINE_STEP, and with each NUISANCE change -- what the model
+   assumes and the fit does not estimate; the parameter shift each change of the model would
+   make, added as a variance), and the trace's cycle-to-cycle scatter by a cycle
+   bootstrap (BOOTSTRAP replicates of the trace's signature, its cycles drawn with
+   replacement, mapped to parameters through the Jacobian; a parameter whose bootstrap
+   variance is larger takes it).  Then a profile of the misfit: runs at +-2 sigma along each
    principal axis of the covariance (so the correlated parameters move with it, as a re-fit
    would move them); where the cost rises by less than the 4 s^2 the linear model predicts,
    after the jitter's own rise Q is taken off, that axis's variance is stretched by the ratio.
+   Finally the sigmas are multiplied by SIGMA_CALIBRATION (the coverage benchmark's).
 4. Verdict per parameter (tol its tolerance): undetermined when sigma > tol (the trace cannot
    resolve that tolerance); out of tolerance by the deviation when |estimate - nominal| > tol +
    2 sigma (outside the band by more than 2 sigma); in tolerance when |estimate - nominal| <=
    tol; otherwise undetermined (outside the band by less than 2 sigma).  Pairs with
-   |correlation| > PAIR_CORRELATION cannot be told apart.
+   |correlation| > PAIR_CORRELATION cannot be told apart.  Per parameter, which signals make
+   it identifiable and which measurement would settle it: studies/diagnose_identify.py.
 """
 import hashlib
 import math
@@ -50,6 +65,17 @@ TRANSIENT = 5.0                          # s: the step's transient, left out of 
 MODEL_CYCLES = 6                         # cycles in a fit run's window: its features' scatter
 FINE_STEP = 1 / 800                      # s: the step-error run's step (the fit's: negotiated)
 SURROGATE_ROUNDS = 3
+# (deadband [mA], the period's lengthening [s]) of the nominal AZ cycle, measured (45 s runs from
+# 5 s: 4.644 s nominal; 4.896, 5.319, 6.136 s)
+DEADBAND_DELAY = ((0.0, 0.01, 0.05, 0.1), (0.0, 0.252, 0.675, 1.492))
+# what the model assumes and the fit does not estimate, each at its own uncertainty: the first
+# structural mode's frequency (+-5 %) and the DAC's resolution (+-1 bit; model-spec: assumed)
+MODE = "structure.mode_frequency_squared[1]"
+MODE_NOMINAL = 63.47                     # (rad/s)^2 [paper, AZ]
+NUISANCE = ({MODE: MODE_NOMINAL * 1.05 ** 2}, {"dac.bits": 11}, {"dac.bits": 13})
+# each assumed value taken as one of three equally likely (nominal, one step down, one up):
+# the mode's variance is 2/3 of its +5 % shift squared, the DAC's the mean of its two over 3
+NUISANCE_WEIGHT = (2 / 3, 1 / 3, 1 / 3)
 BOOTSTRAP = 200                          # cycle-bootstrap replicates of the trace's signature
 # sigma's calibration on the coverage benchmark (bench/diagnosis_coverage.py): the factor that
 # brings 90 % of the drawn truths within 2 sigma
@@ -289,7 +315,7 @@ class Diagnoser:
         # uncertainty
         s2 = self._scale2(best.cost, jac["q"], measured, p)
         cov = self._covariance(jac["j"], jac["q"], jac["spans"], s2)
-        cov, parts = self._systematic(cov, best, jac, measured, evaluate)
+        cov, parts = self._systematic(cov, best, jac, measured, evaluate, stop, log)
         u, c, cov = self._profile(best.u, best.cost, cov, s2, jac["q"], evaluate)
         if c < best.cost:
             best = next(q for q in seen if q.cost == c)
@@ -319,9 +345,9 @@ class Diagnoser:
             warnings.simplefilter("ignore", UserWarning)
             sobol = qmc.Sobol(p, scramble=True, seed=self.seed).random(self.samples)
         runs = evaluate([nominal] + list(sobol), "global")
-        friction = self._friction_candidate(measured, runs[0])
-        if friction is not None:
-            evaluate([friction], "global-friction")
+        starts = self._physics_starts(measured, runs[0])
+        if starts:
+            evaluate(starts, "global-physics")
         ok = [q for q in seen if q.r is not None]
         if len(ok) >= p + 1:       # the linear model's candidate over the whole box
             a = np.column_stack([np.ones(len(ok)), np.array([q.u for q in ok])])
@@ -337,10 +363,11 @@ class Diagnoser:
 
     def _local(self, best, measured, evaluate, p):
         """Levenberg-Marquardt from the best run (module doc, 2.), stopped early when the
-        verdicts at two consecutive Jacobians agree; (best run, last Jacobian)."""
+        verdicts at two consecutive Jacobians agree and the cost fell by less than the jitter
+        Q between them; (best run, last Jacobian)."""
         h = self.steps()
         lam = 1e-2
-        jac, said = None, None
+        jac, said, before = None, None, math.inf
         for _ in range(self.iterations):
             jac = self._jacobian(best, h, evaluate)
             s2 = self._scale2(best.cost, jac["q"], measured, p)
@@ -348,9 +375,9 @@ class Diagnoser:
             est = self.values(best.u)
             now = [verdict(n, est[n], sd[i]).split(":")[0].split(" by")[0]
                    for i, n in enumerate(self.names)]
-            if now == said:
-                break
-            said = now
+            if now == said and before - best.cost < max(jac["q"], 1.0):
+                break                  # the verdicts stand and the cost moves within jitter
+            said, before = now, best.cost
             a = jac["j"].T @ jac["j"]
             g = jac["j"].T @ best.r
             trials = []
@@ -380,16 +407,15 @@ class Diagnoser:
             1 for k in measured if k.endswith("_wave"))
         return max(1.0, cost / max(n_eff - p, 1) + jitter / n_eff)
 
-    def _friction_candidate(self, measured, nominal_run):
-        """One more start (unit point): the nominal run moved by what the pressure levels say
+    def _physics_starts(self, measured, nominal_run):
+        """More starts (unit points): the nominal run moved by what the pressure levels say
         (Hill 1988, Sec. II.E): static friction by the change of the peaks' half difference,
         Coulomb friction by that of the plateaus', the bias by the change of their mean, each
-        psi times V12 ft.lbf/psi.  None when none of the three is fitted."""
-        if not {"motor.static_friction", "motor.coulomb_friction",
-                "motor.bias_torque"} & set(self.names):
-            return None
+        psi times V12 ft.lbf/psi; and with that, the period's change read as a flow gain (the
+        ramps' speed scales with it) or as a deadband (each ramp waits for the current to
+        cross it: DEADBAND_DELAY).  [] when none of these parameters is fitted."""
         if nominal_run.signature is None:
-            return None
+            return []
         m, n = measured, nominal_run.signature
 
         def half(sgn, kind):
@@ -398,9 +424,15 @@ class Diagnoser:
         shift = {"motor.static_friction": half(-1, "peak"),
                  "motor.coulomb_friction": half(-1, "level"),
                  "motor.bias_torque": (half(1, "peak") + half(1, "level")) / 2}
-        nominal = {n: PARAMETERS[n][0] for n in self.names}
-        v = {k: x + V12 * shift.get(k, 0.0) for k, x in nominal.items()}
-        return np.clip(self.unit_point(v), 0, 1)
+        base = {k: PARAMETERS[k][0] + V12 * shift.get(k, 0.0) for k in self.names}
+        starts = [base] if set(shift) & set(self.names) else []
+        if "valve.flow_gain" in self.names:
+            starts.append(dict(base, **{"valve.flow_gain": PARAMETERS["valve.flow_gain"][0]
+                                        * n["period"] / m["period"]}))
+        if "valve.deadband" in self.names and m["period"] > n["period"]:
+            starts.append(dict(base, **{"valve.deadband": float(np.interp(
+                m["period"] - n["period"], DEADBAND_DELAY[1], DEADBAND_DELAY[0]))}))
+        return [np.clip(self.unit_point(v), 0, 1) for v in starts]
 
     def _normal(self, jac, jitter, spans, s2):
         """(eigenvalues, eigenvectors) of J^T J - D in unit coordinates, the eigenvalues kept
@@ -415,34 +447,46 @@ class Diagnoser:
         span = self.span()
         return (v / w) @ v.T * s2 * np.outer(span, span)
 
-    def _systematic(self, cov, best, jac, measured, evaluate):
-        """The covariance with what the Jacobian's does not see (module doc, 3.): the fit's
-        own step error (the estimate run again at FINE_STEP; the parameter shift that change
-        would make, as a variance) and the trace's cycle-to-cycle scatter (a cycle bootstrap
-        of the trace's signature mapped through the Jacobian; where its variance is larger,
-        it replaces the Jacobian's).  ({parameter: ...} parts as sigmas per source.)"""
+    def _systematic(self, cov, best, jac, measured, evaluate, stop, log):
+        """The covariance with what the Jacobian's does not see (module doc, 3.): the model's
+        own errors (the estimate run again at FINE_STEP, and with each NUISANCE change; the
+        parameter shift each change would make, added as a variance) and the trace's
+        cycle-to-cycle scatter (a cycle bootstrap of the trace's signature mapped through the
+        Jacobian; where its variance is larger, it replaces the Jacobian's).  ({part: sigma
+        per parameter}.)"""
         span = self.span()
         w, v = self._normal(jac["j"], jac["q"], jac["spans"], 1.0)
         gain = (v / w) @ v.T @ jac["j"].T            # residual -> unit-parameter shift
+
+        def shift(r):
+            return -(gain @ (r - best.r)) * span if r is not None and len(r) == len(best.r) \
+                else np.zeros(len(span))
         parts = {"jacobian": np.sqrt(np.abs(np.diag(cov)))}
         [fine] = evaluate([best.u], "step-error", step=FINE_STEP)
-        step_cov = np.zeros_like(cov)
-        if fine.r is not None and len(fine.r) == len(best.r):
-            d = -(gain @ (fine.r - best.r)) * span
-            step_cov = np.outer(d, d)
-        parts["step_error"] = np.sqrt(np.diag(step_cov))
+        d = shift(fine.r)
+        model_cov = np.outer(d, d)
+        parts["step_error"] = np.abs(d)
+        est = self.values(best.u)
+        outs = self.signatures(None, stop, "model-error", log,
+                               values=[{**est, **nz} for nz in NUISANCE])
+        nuisance = np.zeros(len(span))
+        for o, weight in zip(outs, NUISANCE_WEIGHT):
+            if o["status"] == "ok":
+                d = shift(sig.residuals(o["signature"], measured))
+                model_cov += weight * np.outer(d, d)
+                nuisance += weight * d * d
+        parts["model_error"] = np.sqrt(nuisance)
         rng = np.random.default_rng(self.seed)
         shifts = []
         for _ in range(BOOTSTRAP):
             r = sig.residuals(best.signature, sig.replicate(measured, rng))
             if len(r) == len(best.r) and np.all(np.isfinite(r)):
-                shifts.append(-(gain @ (r - best.r)) * span)
-        boot = np.cov(np.array(shifts).T) if len(shifts) > 2 else np.zeros_like(cov)
-        boot = np.atleast_2d(boot)
+                shifts.append(shift(r))
+        boot = np.atleast_2d(np.cov(np.array(shifts).T)) if len(shifts) > 2 else np.zeros_like(cov)
         parts["cycle_bootstrap"] = np.sqrt(np.abs(np.diag(boot)))
-        total = cov + step_cov
+        total = cov + model_cov
         old = np.sqrt(np.abs(np.diag(total)))
-        new = np.sqrt(np.maximum(np.diag(total), np.diag(boot) + np.diag(step_cov)))
+        new = np.sqrt(np.maximum(np.diag(total), np.diag(boot) + np.diag(model_cov)))
         f = np.where(old > 0, new / np.where(old > 0, old, 1), 1.0)
         return total * np.outer(f, f), parts
 

@@ -9,6 +9,9 @@ length drop out and noise averages down.  Pressure features (Hill 1988, Fig. 10;
 said):
 
   period                 the cycle's length [s]
+  period_spread          the standard deviation of the cycles' lengths [s]: the cycle's
+                         irregularity (a valve hysteresis makes it large: 0.03 s nominal,
+                         0.3 s with 0.095 mA), with its own standard error sd/sqrt(2(n-1))
   pressure_peak_hi/lo    the break-away peaks (max/min of the 50 ms moving average): the static
                          friction level, shifted by the bias
   pressure_level_hi/lo   the friction plateaus (median of the upper/lower half of the cycle):
@@ -21,8 +24,10 @@ said):
   pressure_wave          the mean cycle, phase-aligned at the crossing, at PHASES points (the
                          waveform distance)
 
-Each other signal gives <signal>_max/min (its mean cycle's extremes) and <signal>_wave; the axis
-rate also `dwell` (the fraction of the cycle at rest, |rate| < 10 % of its peak).
+Each other signal gives <signal>_max/min (its cycles' extremes) and <signal>_wave; the axis
+rate also `dwell` (the fraction of the cycle at rest, |rate| < 10 % of its typical peak).  The
+per-cycle values stay with the signature ("cycle_data"), so that `replicate` can draw its cycles
+with replacement: a cycle bootstrap of the trace's own cycle-to-cycle scatter.
 
 Refused (SignatureError): fewer than MIN_CYCLES cycles; pressure noise (about its moving
 average) above a quarter of the cycle's peak-to-peak, or above NOISE_FRACTION of it once

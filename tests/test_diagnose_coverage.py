@@ -1,0 +1,72 @@
+"""The diagnosis on fault cases it has not seen (studies/diagnose_cases.py): a few cases drawn
+from a seed (the truth is drawn, never chosen), short traces made at a finer step than the fit's
+with random noise, start phase, length and sampling, each diagnosed for its faulty parameters
+and the valve hysteresis (the confounder a pressure trace sees worst).  The full benchmark, 30
+cases and six parameters, is `make bench` (bench/diagnosis_coverage.py).
+
+Asserted: no "out of tolerance" verdict for a parameter within its tolerance or on the wrong side
+of nominal (the property above all); every truth within 2 sigma of its estimate; the estimate
+is the best run the fit made; the identifiability report's signals.  (The share of clear
+faults named out is a benchmark figure: with so few cases one miss is not a measurement.)"""
+import math
+from pathlib import Path
+
+import pytest
+
+from antenna_servo.studies import diagnose_cases as dc
+from antenna_servo.studies import diagnose_fit as fit
+from antenna_servo.studies import signature as sig
+
+SSP = Path(__file__).resolve().parents[1] / "build" / "antenna_servo.ssp"
+SEED, COUNT = 23, 2
+HYSTERESIS = "valve.hysteresis"
+
+
+@pytest.fixture(scope="module")
+def diagnosed(fmu_paths):
+    from antenna_servo.studies.execute import close_client, start_client
+    client, cluster = start_client(workers=2)
+    cases = dc.draw(SEED, COUNT, length=(24.0, 28.0), steps=(1 / 1000,))
+    out = []
+    try:
+        maker = fit.Diagnoser(SSP, [HYSTERESIS], client=client)
+        traces = dc.traces(maker, cases)
+        for case, trace in zip(cases, traces):
+            names = list(case.faults) + ([HYSTERESIS] if HYSTERESIS not in case.faults else [])
+            d = fit.Diagnoser(SSP, names, client=client, samples=2, iterations=4,
+                              surrogate_rounds=2, stop_time=30.0)
+            out.append((case, d.diagnose(trace)))
+    finally:
+        close_client(client, cluster)
+    return out
+
+
+def test_no_false_out_and_the_truth_within_two_sigma(diagnosed):
+    for case, d in diagnosed:
+        for row in dc.score(case, d):
+            where = (case.describe(), row["parameter"], row["estimate"], row["sigma"],
+                     row["truth"], row["verdict"])
+            assert not row["false_out"], where
+            assert row["within_2sigma"], where
+
+
+def test_the_estimate_is_the_best_run_the_fit_made(diagnosed):
+    for case, d in diagnosed:
+        costs = [r["cost"] for r in d.runs if r["stage"] != "step-error"
+                 and math.isfinite(r["cost"])]
+        assert d.cost == pytest.approx(min(costs)), case.describe()
+
+
+def test_identifiability_names_the_signals(diagnosed):
+    """Per parameter: sigma from each signal of the trace alone (identifiable from those whose
+    sigma is within the tolerance), sigma with each signal the trace lacks, and a suggestion
+    for an undetermined parameter."""
+    for case, d in diagnosed:
+        for n in d.names:
+            ident = d.identifiability[n]
+            assert set(ident["sigma_alone"]) == set(case.signals), (n, ident)
+            assert set(ident["sigma_with"]) == set(sig.SIGNALS) - set(case.signals), (n, ident)
+            assert ident["identifiable_from"] == [
+                s for s in case.signals if ident["sigma_alone"][s] <= fit.PARAMETERS[n][3]]
+            if d.verdicts[n].startswith("undetermined: +-"):
+                assert ident["suggest"], (n, ident)
