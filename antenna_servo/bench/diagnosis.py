@@ -31,21 +31,39 @@ def _fault(text):
     return out
 
 
+def common_arguments(p):
+    """--ssp, --workers and --parameters, as the diagnosis benchmarks take them."""
+    p.add_argument("--ssp", default="build/antenna_servo.ssp", help="the system package")
+    p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
+    p.add_argument("--parameters", default=",".join(fit.DEFAULT), help="parameters to fit")
+
+
+def parameter_names(args):
+    """The fitted parameters' names, or None with the error printed (no package, a name not
+    known)."""
+    if not Path(args.ssp).is_file():
+        print(f"error: {args.ssp} not built; run `make ssp`", file=sys.stderr)
+        return None
+    names = [n for n in args.parameters.split(",") if n]
+    unknown = [n for n in names if n not in fit.PARAMETERS]
+    if unknown:
+        print(f"error: --parameters: unknown {', '.join(unknown)}", file=sys.stderr)
+        return None
+    return names
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m antenna_servo.bench.diagnosis",
                                 description=__doc__.splitlines()[0])
-    p.add_argument("--ssp", default="build/antenna_servo.ssp", help="the system package")
-    p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
+    common_arguments(p)
     p.add_argument("--signals", default="pressure",
                    help="the trace's signals (default pressure; add axis_rate,valve_current)")
     p.add_argument("--fault", type=_fault, default=FAULT,
                    help="injected values name=value,... (default static +20 %%, 150 psi bias)")
-    p.add_argument("--parameters", default=",".join(fit.DEFAULT), help="parameters to fit")
     args = p.parse_args(argv)
-    if not Path(args.ssp).is_file():
-        print(f"error: {args.ssp} not built; run `make ssp`", file=sys.stderr)
+    names = parameter_names(args)
+    if names is None:
         return 2
-    names = [n for n in args.parameters.split(",") if n]
     signals = [s for s in args.signals.split(",") if s]
     d = fit.Diagnoser(args.ssp, names, workers=args.workers)
     try:

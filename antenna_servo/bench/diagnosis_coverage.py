@@ -13,8 +13,8 @@ import argparse
 import os
 import sys
 import time
-from pathlib import Path
 
+from antenna_servo.bench.diagnosis import common_arguments, parameter_names
 from antenna_servo.studies import diagnose_cases as cases_
 from antenna_servo.studies import diagnose_fit as fit
 
@@ -22,19 +22,12 @@ from antenna_servo.studies import diagnose_fit as fit
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m antenna_servo.bench.diagnosis_coverage",
                                 description=__doc__.splitlines()[0])
-    p.add_argument("--ssp", default="build/antenna_servo.ssp", help="the system package")
+    common_arguments(p)
     p.add_argument("--cases", type=int, default=30, help="fault cases (default 30)")
     p.add_argument("--seed", type=int, default=1, help="the cases' seed (default 1)")
-    p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
-    p.add_argument("--parameters", default=",".join(fit.DEFAULT), help="parameters to fit")
     args = p.parse_args(argv)
-    if not Path(args.ssp).is_file():
-        print(f"error: {args.ssp} not built; run `make ssp`", file=sys.stderr)
-        return 2
-    names = [n for n in args.parameters.split(",") if n]
-    unknown = [n for n in names if n not in fit.PARAMETERS]
-    if unknown:
-        print(f"error: --parameters: unknown {', '.join(unknown)}", file=sys.stderr)
+    names = parameter_names(args)
+    if names is None:
         return 2
     drawn = cases_.draw(args.seed, args.cases, names)
     load0 = os.getloadavg()

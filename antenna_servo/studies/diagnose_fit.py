@@ -31,7 +31,7 @@ parallel); simulate_trace is the one place a run is made.
    them) and q = Q per residual.  Two parts the Jacobian does not see: the model's own errors
    (the estimate run again at FINE_STEP, and with each NUISANCE change -- what the model
    assumes and the fit does not estimate; the parameter shift each change of the model would
-   make, added as a variance), and the trace's cycle-to-cycle scatter by a cycle
+   make, added as a variance, less the square the two runs' jitter alone would give it), and the trace's cycle-to-cycle scatter by a cycle
    bootstrap (BOOTSTRAP replicates of the trace's signature, its cycles drawn with
    replacement, mapped to parameters through the Jacobian; a parameter whose bootstrap
    variance is larger takes it).  Then a profile of the misfit: runs at +-2 sigma along each
@@ -450,7 +450,8 @@ class Diagnoser:
     def _systematic(self, cov, best, jac, measured, evaluate, stop, log):
         """The covariance with what the Jacobian's does not see (module doc, 3.): the model's
         own errors (the estimate run again at FINE_STEP, and with each NUISANCE change; the
-        parameter shift each change would make, added as a variance) and the trace's
+        parameter shift each change would make, added as a variance, less what the two runs'
+        jitter adds to a shift's square) and the trace's
         cycle-to-cycle scatter (a cycle bootstrap of the trace's signature mapped through the
         Jacobian; where its variance is larger, it replaces the Jacobian's).  ({part: sigma
         per parameter}.)"""
@@ -461,21 +462,29 @@ class Diagnoser:
         def shift(r):
             return -(gain @ (r - best.r)) * span if r is not None and len(r) == len(best.r) \
                 else np.zeros(len(span))
+        # a shift measured between two runs carries both runs' jitter, 2 Q over the residual:
+        # its expected square, 2 Q / n gain gain^T, is taken off (jitter is in s^2 already)
+        noise = 2.0 * jac["q"] / max(len(best.r), 1) * (gain @ gain.T) * np.outer(span, span)
+
+        def psd(m):
+            w_, v_ = np.linalg.eigh((m + m.T) / 2)
+            return (v_ * np.maximum(w_, 0.0)) @ v_.T
         parts = {"jacobian": np.sqrt(np.abs(np.diag(cov)))}
         [fine] = evaluate([best.u], "step-error", step=FINE_STEP)
         d = shift(fine.r)
-        model_cov = np.outer(d, d)
-        parts["step_error"] = np.abs(d)
+        step_cov = psd(np.outer(d, d) - noise)
+        parts["step_error"] = np.sqrt(np.diag(step_cov))
         est = self.values(best.u)
         outs = self.signatures(None, stop, "model-error", log,
                                values=[{**est, **nz} for nz in NUISANCE])
-        nuisance = np.zeros(len(span))
+        nuisance = np.zeros_like(cov)
         for o, weight in zip(outs, NUISANCE_WEIGHT):
             if o["status"] == "ok":
                 d = shift(sig.residuals(o["signature"], measured))
-                model_cov += weight * np.outer(d, d)
-                nuisance += weight * d * d
-        parts["model_error"] = np.sqrt(nuisance)
+                nuisance += weight * (np.outer(d, d) - noise)
+        nuisance = psd(nuisance)
+        parts["model_error"] = np.sqrt(np.diag(nuisance))
+        model_cov = step_cov + nuisance
         rng = np.random.default_rng(self.seed)
         shifts = []
         for _ in range(BOOTSTRAP):
