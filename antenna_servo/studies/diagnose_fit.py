@@ -29,8 +29,8 @@ parallel); simulate_trace is the one place a run is made.
    jitter gets the box's own spread (span / sqrt(12)).  s^2 = max(1, chi^2/dof + q): the misfit
    left at the estimate (the trace's own noise and the model's mismatch, as the residual shows
    them) and q = Q per residual.  Two parts the Jacobian does not see: the model's own errors
-   (the estimate run again at FINE_STEP, and with each NUISANCE change -- what the model
-   assumes and the fit does not estimate; the parameter shift each change of the model would
+   (the estimate run again at FINE_STEP, and with the NUISANCE change -- what the model
+   assumes and the fit does not estimate, the first structural mode's frequency; the parameter shift each change of the model would
    make, added as a variance, less the square the two runs' jitter alone would give it), and the trace's cycle-to-cycle scatter by a cycle
    bootstrap (BOOTSTRAP replicates of the trace's signature, its cycles drawn with
    replacement, mapped to parameters through the Jacobian; a parameter whose bootstrap
@@ -68,14 +68,16 @@ SURROGATE_ROUNDS = 3
 # (deadband [mA], the period's lengthening [s]) of the nominal AZ cycle, measured (45 s runs from
 # 5 s: 4.644 s nominal; 4.896, 5.319, 6.136 s)
 DEADBAND_DELAY = ((0.0, 0.01, 0.05, 0.1), (0.0, 0.252, 0.675, 1.492))
-# what the model assumes and the fit does not estimate, each at its own uncertainty: the first
-# structural mode's frequency (+-5 %) and the DAC's resolution (+-1 bit; model-spec: assumed)
+# what the model assumes and the fit does not estimate, at its own uncertainty: the first
+# structural mode's frequency (+-5 %), taken as one of three equally likely values (nominal,
+# 5 % down, 5 % up), so its variance is 2/3 of the +5 % shift squared.  (A DAC resolution
+# +-1 bit was tried as well: its 4 % on the period and 17 psi on the plateaus, pushed through
+# a six-parameter gain, made sigma of the flow gain 26 in3/s/mA on a trace the fit matched to
+# its noise; a mismatch that large shows in the misfit, s^2, instead.)
 MODE = "structure.mode_frequency_squared[1]"
 MODE_NOMINAL = 63.47                     # (rad/s)^2 [paper, AZ]
-NUISANCE = ({MODE: MODE_NOMINAL * 1.05 ** 2}, {"dac.bits": 11}, {"dac.bits": 13})
-# each assumed value taken as one of three equally likely (nominal, one step down, one up):
-# the mode's variance is 2/3 of its +5 % shift squared, the DAC's the mean of its two over 3
-NUISANCE_WEIGHT = (2 / 3, 1 / 3, 1 / 3)
+NUISANCE = ({MODE: MODE_NOMINAL * 1.05 ** 2},)
+NUISANCE_WEIGHT = (2 / 3,)
 BOOTSTRAP = 200                          # cycle-bootstrap replicates of the trace's signature
 # sigma's calibration on the coverage benchmark (bench/diagnosis_coverage.py): the factor that
 # brings 90 % of the drawn truths within 2 sigma
@@ -485,6 +487,9 @@ class Diagnoser:
         nuisance = psd(nuisance)
         parts["model_error"] = np.sqrt(np.diag(nuisance))
         model_cov = step_cov + nuisance
+        # no more than the box's own spread, span / sqrt(12) (the Jacobian's bound too)
+        f = np.minimum(1.0, span / math.sqrt(12) / np.sqrt(np.maximum(np.diag(model_cov), 1e-300)))
+        model_cov = model_cov * np.outer(f, f)
         rng = np.random.default_rng(self.seed)
         shifts = []
         for _ in range(BOOTSTRAP):
