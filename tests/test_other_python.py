@@ -124,8 +124,8 @@ def test_the_child_dies_with_its_host(other_python):
 
 
 def libcosim_csv(python, ssp, out):
-    """Run the package's AZ engine variant in libcosim (ssp.engines) on `python`; the CSV."""
-    proc = subprocess.run([str(python), "-m", "antenna_servo.ssp.engines", "libcosim", str(ssp),
+    """Run the package's AZ engine variant in libcosim (servo_package.engines) on `python`; the CSV."""
+    proc = subprocess.run([str(python), "-m", "antenna_servo.servo_package.engines", "libcosim", str(ssp),
                            "--set", "az", "--stop-time", "1", "--input",
                            "controller.position_command=1.797596e-05", "--csv", str(out)],
                           capture_output=True, text=True, timeout=300, cwd=ROOT,

@@ -21,8 +21,8 @@ from host_reference import FMUS, H, describe, fmpy_replay, parse_lines
 from test_portable_fmus import PORTABLE
 from test_third_party_host import fmi4j_host  # noqa: F401  (the compiled FMI4j host fixture)
 
-from antenna_servo.ssp import ecos_tool
-from antenna_servo.ssp.engines import tbb_library
+from antenna_servo.servo_package import ecos_tool
+from antenna_servo.servo_package.engines import tbb_library
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 200

@@ -50,7 +50,7 @@ _AXIS_MODULES = {"amplifier": "amplifier_circuit", "valve": "valve_flow",
 
 def axis_parameters(block, axis="az"):
     """A fresh copy of one block's parameter dict in a parameter set: 'az', 'el' or any name
-    of ssp.topology.PARAMETER_SETS ('az_appendix', 'fig9', 'dss14'), as the package has it."""
+    of servo_package.topology.PARAMETER_SETS ('az_appendix', 'fig9', 'dss14'), as the package has it."""
     from antenna_servo.servo_package.topology import PARAMETER_SETS
     if axis not in PARAMETER_SETS:
         raise ValueError(f"unknown parameter set '{axis}' (known: {', '.join(PARAMETER_SETS)})")
