@@ -1,6 +1,7 @@
 """The `antenna-servo` command: one entry point for everything the Makefile does.
 
     antenna-servo build-fmus            # build/fmus/*.fmu          (python -m antenna_servo.fmus.build)
+    antenna-servo build-fmus --fmi 3    # build/fmus3/*.fmu         (the FMI 3.0 edition)
     antenna-servo build-ssp             # build/antenna_servo.ssp   (python -m antenna_servo.ssp.build)
     antenna-servo run build/antenna_servo.ssp --stop-time 40 --input position_command=step:3counts@0
 

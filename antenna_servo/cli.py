@@ -68,7 +68,8 @@ def _bench(argv):
 
 # command -> (what it does, function(argv) -> exit code)
 COMMANDS = {
-    "build-fmus": ("build the six block FMUs and the variants into build/fmus", _fmus),
+    "build-fmus": ("build the six block FMUs and the variants into build/fmus "
+                   "(--fmi 3: the FMI 3.0 edition, build/fmus3)", _fmus),
     "build-ssp": ("package the FMUs as build/antenna_servo.ssp", _ssp),
     "plan": ("print the negotiated schedule of a system", _orchestrator("plan")),
     "check": ("read and check a system without running it", _orchestrator("check")),

@@ -15,7 +15,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from conftest import BLOCKS
+from conftest import BLOCKS, FMU3_DIR, FMU_DIR
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 # amplitude of each input's test signal (in its unit), so every block moves
 AMPLITUDE = {"encoder_counts": 3.0, "position_command": 2e-5, "rate_command": 0.2,
@@ -82,15 +82,17 @@ def test_same_interface_as_the_fmi2_edition(fmu_paths, fmu3_paths, block):
         constraint(fmu_paths[block], "VendorAnnotations/Tool/StepConstraint")
 
 
-@pytest.mark.parametrize("block", BLOCKS)
+@pytest.mark.parametrize("block", [*BLOCKS, "variants/valve_measured"])
 def test_results_bit_identical_to_the_fmi2_edition_in_fmpy(fmu_paths, fmu3_paths, block):
     h, stop = 1e-3, 0.3
-    md3 = read_model_description(str(fmu3_paths[block]))
+    fmu2, fmu3 = FMU_DIR / f"{block}.fmu", FMU3_DIR / f"{block}.fmu"
+    assert validate_fmu(str(fmu3)) == []
+    md3 = read_model_description(str(fmu3))
     inputs = signals(md3, stop, h)
     outputs = [v.name for v in md3.modelVariables if v.causality == "output"]
     runs = [simulate_fmu(str(path), stop_time=stop, step_size=h, output_interval=h,
                          input=inputs, output=outputs)
-            for path in (fmu_paths[block], fmu3_paths[block])]
+            for path in (fmu2, fmu3)]
     assert len(runs[0]) == len(runs[1]) == len(inputs)
     moved = 0
     for name in outputs:

@@ -17,6 +17,7 @@ import re
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -45,6 +46,8 @@ def _make_run(out, folder):
 
 def _installed_tool(out, folder):
     assert (folder / "build" / "fmus" / "structure.fmu").is_file()
+    with zipfile.ZipFile(folder / "build" / "fmus3" / "structure.fmu") as z:    # --fmi 3
+        assert b'fmiVersion="3.0"' in z.read("modelDescription.xml")
     assert "built build/antenna_servo.ssp" in out
     # the paper's AZ friction limit cycle: ~870 psi peak-to-peak, period ~4.6 s
     assert 600 < _number(r"pressure\s+peak-to-peak ([\d.]+) psi", out) < 1200
