@@ -72,7 +72,8 @@ $(PORTABLE): $(FMU_SOURCES) $(STAMP)
 
 test: fmus fmus3 $(SSP) $(PORTABLE_SSP)
 	.ci/tools.sh
-	$(MAKE) --no-print-directory fmi-sim
+	$(MAKE) --no-print-directory fmi-sim || echo "make test: fmi-sim was not built;" \
+	    "tests/test_fmi_sim.py will fail" >&2
 	$(PY) -m pytest -q
 
 clean:

@@ -16,6 +16,10 @@ if [ ! -x "${FMI_SIM_BIN:-}" ] && \
         ! ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1; then
     need+=(libclang-dev)
 fi
+if [ ! -x "${FMI_SIM_BIN:-}" ] && ! command -v "${CARGO:-cargo}" >/dev/null 2>&1; then
+    echo ".ci/tools.sh: fmi-sim is built with cargo, which is missing (rustup's, 1.85 or newer:" \
+         "Debian's is too old for its edition 2024)" >&2
+fi
 [ ${#need[@]} -eq 0 ] && exit 0
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     apt-get update -qq >/dev/null
