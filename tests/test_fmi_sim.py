@@ -10,6 +10,7 @@ everything else are the FMU's own.  (fmpy validates the unedited one: test_fmi3_
 """
 import csv
 import glob
+import math
 import os
 import re
 import shutil
@@ -126,3 +127,25 @@ def test_a_portable_fmi3_fmu_runs_in_fmi_sim_where_no_python_exists(fmi_sim, fmu
     for name in lean:
         assert np.array_equal(alone[name], lean[name]), name
     assert np.any(lean["encoder_angle"] != 0.0)
+
+
+def test_the_fmi3_layer_under_valgrind_in_fmi_sim_has_no_memory_error(fmi_sim, fmu3_paths,
+                                                                       tmp_path):
+    """fmi-sim, a host without Python, runs the FMI 3.0 valve under valgrind: the FMU starts
+    its own interpreter (Python's debug allocator, as the C host's valgrind test does)."""
+    if shutil.which("valgrind") is None:
+        pytest.fail("valgrind is needed (Debian package valgrind)")
+    supp = ROOT / "tests" / "native_host" / "valgrind.supp"
+    fmu = for_fmi_sim(fmu3_paths["valve"], tmp_path / "valve.fmu")
+    proc = subprocess.run(["env", "-i", "PYTHONMALLOC=malloc_debug", "valgrind", "-q",
+                           f"--suppressions={supp}", "--error-exitcode=99", "--num-callers=30",
+                           fmi_sim, "--model", str(fmu), "-o", str(tmp_path / "v.csv"),
+                           "co-simulation", "--init-values", "valve_current=2.0",
+                           "--output-interval", "0.001", "-f", "0.02"],
+                          capture_output=True, text=True, timeout=900)
+    report = "\n".join(line for line in proc.stderr.splitlines() if line.startswith("=="))
+    assert proc.returncode == 0, report[-4000:] or proc.stderr[-3000:]
+    rows = read_csv(tmp_path / "v.csv")
+    # the valve's first-order response to 2 mA after 20 ms (K_V 38.3 in3/(s.mA), 5 ms lag)
+    assert len(rows["flow"]) == 21
+    assert rows["flow"][-1] == pytest.approx(38.3 * 2.0 * (1 - math.exp(-4.0)), rel=1e-12)
