@@ -8,7 +8,7 @@ against the block it replaces.
         (second-order roll-off, hysteresis, deadband, piecewise-linear flow);
     python -m antenna_servo.fmus.variant class my_valve.py [--module my_valve_physics.py ...] --like valve \\
         --out build/fmus/variants/my_valve.fmu
-        a block written as a Python class (a ServoSlave, see fmus/common/fmu_glue.py and
+        a block written as a Python class (a ServoSlave, see fmus/common/servo_block.py and
         fmus/variants/valve_measured.py) with modules of its own names.
 
 Either way the FMU is built like the shipped blocks and its interface is checked against the
