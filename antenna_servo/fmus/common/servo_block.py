@@ -4,9 +4,9 @@ Each block's FMU class derives from ServoSlave (the edition's glue: fmu_glue.py 
 fmi3_glue.py for FMI 3.0, both over ServoBlock here) and only declares its variables and calls
 its physics module.  This module knows no FMI version; it supplies:
 
-* a unit on every Real variable, and the UnitDefinitions they refer to;
+* a unit on every Real variable, with its SI definition (each edition's UnitDefinitions);
 * output dependencies (which outputs feed through from which inputs);
-* the block's step constraint as a vendor annotation (and DefaultExperiment);
+* the block's step constraint (each edition's annotation and DefaultExperiment);
 * parameter checks at exitInitializationMode with a one-line logged reason;
 * a doStep guard: the start time must be the block's current time, h > 0,
   and outputs must stay finite;
