@@ -23,9 +23,10 @@ FMUS3 := build/fmus3/.built
 BUILT3 := $(shell cat $(FMUS3) 2>/dev/null)
 MISSING3 := $(filter-out $(wildcard $(BUILT3)),$(BUILT3))
 SSP := build/antenna_servo.ssp
-# the same components and parameter sets as an SSP 2.0 package (FMUs of SSP2_FMUS: FMI 2.0 or 3.0)
+# the same components and parameter sets as an SSP 2.0 package, by default of the FMI 3.0
+# edition (SSP2_FMUS: any folder of the six blocks' FMUs, FMI 2.0 or 3.0 or mixed)
 SSP2 := build/antenna_servo_ssp2.ssp
-SSP2_FMUS ?= build/fmus
+SSP2_FMUS ?= build/fmus3
 # the FMUs and the package to hand to others: each FMU carries its Python runtime (--portable)
 PORTABLE := build/portable/fmus/.built
 PORTABLE_SSP := build/portable/antenna_servo.ssp
@@ -95,7 +96,7 @@ $(SSP): $(FMUS) $(SSP_SOURCES)
 
 # SSP 2.0: `make build/antenna_servo_ssp2.ssp SSP2_FMUS=<folder>` takes that folder's
 # <block>.fmu (e.g. the FMI 3.0 editions); each component's types follow its FMU's version
-$(SSP2): $(FMUS) $(SSP_SOURCES) $(wildcard $(SSP2_FMUS)/*.fmu)
+$(SSP2): $(FMUS3) $(SSP_SOURCES) $(wildcard $(SSP2_FMUS)/*.fmu)
 	$(PY) -m antenna_servo.servo_package.build --ssp 2.0 --fmus $(SSP2_FMUS) --out $@
 
 $(PORTABLE_SSP): $(PORTABLE) $(SSP_SOURCES)

@@ -93,6 +93,26 @@ def test_the_master_runs_the_ssp2_package_as_the_ssp1_one(ssp2):
         assert len(runs[0].time) == 201 and np.array_equal(runs[0].data, runs[1].data), pset
 
 
+def test_the_ssp2_package_of_the_fmi3_edition_runs_as_the_fmi2_one(tmp_path):
+    """What `make ssp` builds as build/antenna_servo_ssp2.ssp: the FMI 3.0 editions (build/fmus3)
+    in SSP 2.0, their connectors typed Float64/Int32/Boolean, giving the SSP 1.0 package's
+    numbers bit for bit."""
+    out = tmp_path / "antenna_servo_ssp2.ssp"
+    assert build.main(["--ssp", "2.0", "--fmus", str(ROOT / "build" / "fmus3"), "--out", str(out)]) == 0
+    spec = read.read_system(out)
+    types = set()
+    for name in COMPONENTS:
+        info = read_fmu(spec.components[name].source)
+        assert info.fmi_version == "3.0", name
+        types |= {c.ssp_type for c in spec.components[name].connectors.values()}
+    assert {"Float64", "Int32", "Boolean"} <= types and not types & {"Real", "Integer"}, types
+    runs = [servo.load(p, parameter_set="az").run(
+        stop_time=2.0, inputs={"position_command": "step:3counts@0"}, output_interval=0.01)
+        for p in (SSP1, out)]
+    assert runs[0].columns == runs[1].columns
+    assert len(runs[0].time) == 201 and np.array_equal(runs[0].data, runs[1].data)
+
+
 def test_ssp1_takes_only_fmi2_components(tmp_path):
     folder = tmp_path / "fmus"
     shutil.copytree(ROOT / "build" / "fmus", folder)

@@ -1,7 +1,7 @@
 """The names hosts and documents share: SSP 1.0 and OSP namespaces, annotation types, MIME type.
 
 The SSP builder writes them and the master reads them, from here.  The FMUs write the step
-annotation's name themselves (fmus/common/fmu_glue.py, vendored into each FMU, imports nothing
+annotation's name themselves (fmus/common/servo_block.py, vendored into each FMU, imports nothing
 of the host).
 """
 

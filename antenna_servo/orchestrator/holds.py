@@ -50,7 +50,7 @@ WEIGHTS = {0: (1.0, 0.0, 0.0), 1: (1.5, -0.5, 0.0), 2: (23 / 12, -16 / 12, 5 / 1
 #: of x (x + 1) / 2, x in steps)
 SOH_CURVATURE = 5 / 12
 
-#: the coupling-error budget the blocks' max_step is documented with (fmus/common/fmu_glue.py,
+#: the coupling-error budget the blocks' max_step is documented with (fmus/common/servo_block.py,
 #: max_step_parameter): a zero-order-hold phase lag of 1.1 deg at the fastest coupled mode
 PHASE_BUDGET_DEG = 1.1
 
