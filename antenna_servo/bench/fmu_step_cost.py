@@ -228,14 +228,20 @@ def inside_fmu(part):
     return float("nan")
 
 
+def add_measure_options(parser, callgrind_steps):
+    """--steps, --repeats, --callgrind-steps and --no-callgrind (this module's and
+    portable_cost's)."""
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--callgrind-steps", type=int, default=callgrind_steps)
+    parser.add_argument("--no-callgrind", action="store_true")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description="Per-block step cost: native, stock, physics")
     parser.add_argument("--fmus", default="build/fmus", help="FMUs with our native layer")
     parser.add_argument("--stock", default="build/fmus_stock", help="FMUs with pythonfmu's binary")
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--callgrind-steps", type=int, default=2000)
-    parser.add_argument("--no-callgrind", action="store_true")
+    add_measure_options(parser, 2000)
     args = parser.parse_args(argv)
     use_cg = not args.no_callgrind and callgrind_available()
     cases = (("physics", PHYSICS_CASE, args.fmus), ("native", FMI_CASE, args.fmus),

@@ -198,10 +198,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description="Portable against lean FMUs, and the child path")
     parser.add_argument("--fmus", default="build/fmus", help="the lean FMUs")
     parser.add_argument("--portable", default="build/portable/fmus", help="the portable FMUs")
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--callgrind-steps", type=int, default=1000)
-    parser.add_argument("--no-callgrind", action="store_true")
+    steps.add_measure_options(parser, 1000)
     parser.add_argument("--no-startup", action="store_true")
     args = parser.parse_args(argv)
     kinds = {"lean": args.fmus, "portable": args.portable}
