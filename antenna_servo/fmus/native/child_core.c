@@ -61,14 +61,18 @@ static void set_timeout(int fd, int seconds)
     setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
 }
 
-/* Wait up to `ms` for the child to end; its wait status, or -1 if it did not (or is not ours). */
+enum { GONE = -2 };      /* reaped by someone else (a host's SIGCHLD handler): never kill it */
+
+/* Wait up to `ms` for the child to end; its wait status, -1 if it did not, or GONE. */
 static int reap(pid_t pid, int ms)
 {
     int st;
     for (int waited = 0;; waited++) {
         pid_t r = waitpid(pid, &st, WNOHANG);
         if (r == pid) return st;
-        if (r < 0 || waited >= ms) return -1;
+        if (r < 0 && errno == EINTR) continue;
+        if (r < 0) return GONE;
+        if (waited >= ms) return -1;
         nanosleep(&(struct timespec){0, 1000000}, NULL);
     }
 }
@@ -83,6 +87,7 @@ static int lost(FmuCore *core, const char *fn, int hung)
         kill(link->pid, SIGKILL);
         st = reap(link->pid, 5000);
     }
+    if (st == GONE) st = -1;
     if (hung)
         snprintf(what, sizeof what, "did not answer within %d s and was killed", link->timeout_s);
     else if (st != -1 && WIFEXITED(st))

@@ -371,7 +371,8 @@ int runtime_start(char *why, size_t size)
 {
     pthread_mutex_lock(&start_lock);
     if (!started && !start_error[0]) {
-        int fd = lock_runtime();
+        /* a child serving one instance (child_serve.c) has no other library to wait for */
+        int fd = serving ? -1 : lock_runtime();
         if (start_locked(start_error, sizeof start_error) == 0) started = 1;
         if (fd >= 0) close(fd);         /* releases the flock */
         else if (!start_error[0]) snprintf(start_error, sizeof start_error, "no Python runtime");
