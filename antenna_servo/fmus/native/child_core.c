@@ -11,7 +11,8 @@
  * forked, so a worker thread's child relies on the socket alone).  Every wait is bounded
  * (SO_RCVTIMEO: FMU_PYTHON_CHILD_TIMEOUT seconds, default 60; starting the child may take
  * up to 120 s): a child that died or does not answer gives one logged line and fmi2Fatal, and
- * is killed.
+ * is killed.  Freeing closes the socket: the child exits by itself (it gets 10 s, then it is
+ * killed).
  */
 #define _GNU_SOURCE
 #include "fmu_python.h"
