@@ -144,3 +144,37 @@ def test_libcosim_on_python_313_runs_the_packages_as_on_311(other_python, tmp_pa
     assert len(rows) == 1001 and np.ptp(pressure) > 100, "the command step did not move the axis"
     for kind, ssp in ssps.items():
         assert libcosim_csv(other_python, ssp, tmp_path / f"{kind}.csv") == ref, kind
+
+
+SIMULATE = r'''
+import json, sys
+import numpy as np
+from fmpy import read_model_description, simulate_fmu
+path = sys.argv[1]
+md = read_model_description(path)
+ins = [v.name for v in md.modelVariables if v.causality == "input" and v.type == "Float64"]
+t = np.linspace(0.0, 0.5, 51)
+signal = np.zeros(len(t), dtype=[("time", np.float64)] + [(n, np.float64) for n in ins])
+signal["time"] = t
+for i, n in enumerate(ins):
+    signal[n] = np.sin(7.0 * t + i)
+r = simulate_fmu(path, stop_time=0.5, step_size=1e-3, output_interval=1e-3, input=signal)
+print(json.dumps({"python": sys.version.split()[0], "inputs": ins,
+                  "rows": [[float(x) for x in row] for row in r]}))
+'''
+
+
+def test_a_python_313_host_runs_the_fmi3_edition_bit_for_bit(other_python):
+    """The FMI 3.0 edition takes the same child path (fmu_calls.c over the core's operations):
+    fmpy's simulate_fmu on 3.13 gives each FMI 3.0 FMU's rows as on 3.11, in process."""
+    for fmu in sorted((ROOT / "build" / "fmus3").glob("*.fmu")):
+        runs = []
+        for python in (sys.executable, other_python):
+            proc = subprocess.run([str(python), "-c", SIMULATE, str(fmu)], capture_output=True,
+                                  text=True, timeout=300, cwd=ROOT)
+            assert proc.returncode == 0, (fmu.name, proc.stderr[-2000:])
+            runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        assert [r["python"][:4] for r in runs] == ["3.11", "3.13"]
+        rows = [np.array(r["rows"]) for r in runs]
+        assert runs[0]["inputs"] and np.any(rows[0][:, 1:] != rows[0][0, 1:]), fmu.name
+        assert np.array_equal(rows[0], rows[1]), f"{fmu.name}: FMI 3.0 on 3.13 differs from 3.11"
