@@ -5,7 +5,8 @@ and the valve hysteresis (the confounder a pressure trace sees worst).  The full
 cases and six parameters, is `make bench` (bench/diagnosis_coverage.py).
 
 Asserted: no "out of tolerance" verdict for a parameter within its tolerance or on the wrong side
-of nominal (the property above all); every truth within 2 sigma of its estimate; the estimate
+of nominal (the property above all); the truths within 2 sigma of their estimates (at most one
+miss of the four, every truth within 3 sigma); the estimate
 is the best run the fit made; the identifiability report's signals.  (The share of clear
 faults named out is a benchmark figure: with so few cases one miss is not a measurement.)"""
 import math
@@ -42,12 +43,21 @@ def diagnosed(fmu_paths):
 
 
 def test_no_false_out_and_the_truth_within_two_sigma(diagnosed):
+    """No false out, ever; every truth within 3 sigma; at most one of the fitted parameters'
+    truths outside 2 sigma (with 90 % coverage, two or more misses among four happen in 5 %
+    of draws: a test of the benchmark's target at that level)."""
+    misses, rows = [], []
     for case, d in diagnosed:
         for row in dc.score(case, d):
             where = (case.describe(), row["parameter"], row["estimate"], row["sigma"],
                      row["truth"], row["verdict"])
+            rows.append(row)
             assert not row["false_out"], where
-            assert row["within_2sigma"], where
+            assert abs(row["estimate"] - row["truth"]) <= 3 * row["sigma"], where
+            if not row["within_2sigma"]:
+                misses.append(where)
+    assert len(rows) == 4
+    assert len(misses) <= 1, misses
 
 
 def test_the_estimate_is_the_best_run_the_fit_made(diagnosed):
