@@ -36,7 +36,7 @@ def diagnosed(fmu_paths):
             names = list(case.faults) + ([HYSTERESIS] if HYSTERESIS not in case.faults else [])
             d = fit.Diagnoser(SSP, names, client=client, samples=2, iterations=4,
                               surrogate_rounds=2, stop_time=30.0)
-            out.append((case, d.diagnose(trace)))
+            out.append((case, d.diagnose(trace), trace))
     finally:
         close_client(client, cluster)
     return out
@@ -47,7 +47,7 @@ def test_no_false_out_and_the_truth_within_two_sigma(diagnosed):
     truths outside 2 sigma (with 90 % coverage, two or more misses among four happen in 5 %
     of draws: a test of the benchmark's target at that level)."""
     misses, rows = [], []
-    for case, d in diagnosed:
+    for case, d, _ in diagnosed:
         for row in dc.score(case, d):
             where = (case.describe(), row["parameter"], row["estimate"], row["sigma"],
                      row["truth"], row["verdict"])
@@ -61,7 +61,7 @@ def test_no_false_out_and_the_truth_within_two_sigma(diagnosed):
 
 
 def test_the_estimate_is_the_best_run_the_fit_made(diagnosed):
-    for case, d in diagnosed:
+    for case, d, _ in diagnosed:
         costs = [r["cost"] for r in d.runs if r["stage"] != "step-error"
                  and math.isfinite(r["cost"])]
         assert d.cost == pytest.approx(min(costs)), case.describe()
@@ -71,7 +71,7 @@ def test_identifiability_names_the_signals(diagnosed):
     """Per parameter: sigma from each signal of the trace alone (identifiable from those whose
     sigma is within the tolerance), sigma with each signal the trace lacks, and a suggestion
     for an undetermined parameter."""
-    for case, d in diagnosed:
+    for case, d, _ in diagnosed:
         for n in d.names:
             ident = d.identifiability[n]
             assert set(ident["sigma_alone"]) == set(case.signals), (n, ident)
@@ -80,3 +80,23 @@ def test_identifiability_names_the_signals(diagnosed):
                 s for s in case.signals if ident["sigma_alone"][s] <= fit.PARAMETERS[n][3]]
             if d.verdicts[n].startswith("undetermined: +-"):
                 assert ident["suggest"], (n, ident)
+
+
+def test_the_report_lists_sigma_parts_and_identifiability(diagnosed, tmp_path):
+    """diagnosis.md: per parameter the verdict, then the signals' sigmas and the suggestion;
+    diagnosis.json: sigma's parts, their total the reported sigma."""
+    import json
+
+    from antenna_servo.studies import diagnose as dg
+    case, d, trace = diagnosed[1]
+    md = dg.report(d, tmp_path, trace, SSP).read_text()
+    for n in d.names:              # its estimate's row, then its identifiability row
+        rows = [x for x in md.splitlines() if x.startswith(f"| {n} |")]
+        assert len(rows) == 2, rows
+        assert rows[0].endswith(f"| {d.verdicts[n]} |")
+        assert rows[1].endswith(f"| {d.identifiability[n]['suggest'] or '-'} |")
+    data = json.loads((tmp_path / "diagnosis.json").read_text())
+    for n in d.names:
+        parts = data["sigma_parts"][n]
+        assert set(parts) == {"jacobian", "step_error", "model_error", "cycle_bootstrap", "total"}
+        assert parts["total"] == pytest.approx(d.sigma[n])
