@@ -40,8 +40,10 @@ def _noop(x):
 
 
 def per_run_overhead(ssp, runs=5):
-    """(fresh, pooled): median wall s of studies.worker.simulate on a 0.1 s run, the instances
-    made for each run, and taken from the worker's pool."""
+    """(before, fresh, pooled): median wall s of studies.worker.simulate on a 0.1 s run: as
+    studies ran before (the package loaded and the FMUs instantiated per run, the Python loop),
+    with the instances made for each run (in the worker, then the fork), and taken from the
+    worker's pool."""
     from antenna_servo.orchestrator.supervisor import InstancePool
     from antenna_servo.studies import worker
     data = Path(ssp).read_bytes()
@@ -49,15 +51,25 @@ def per_run_overhead(ssp, runs=5):
                   "parameter_set": "az", "stimulus": {"position_command": "step:3counts@0"}}
     worker.simulate(data, experiment, {}, [])                 # extraction, imports
     out = []
-    for fresh in (True, False):
+    for mode in ("before", "fresh", "pooled"):
         walls = []
-        for i in range(runs):
-            if fresh:
-                worker.POOL = InstancePool()
-            t = time.perf_counter()
-            row = worker.simulate(data, experiment, {"valve.hysteresis": i * 0.001}, [])
-            walls.append(time.perf_counter() - t)
-            assert row["status"] == "ok", row["message"]
+        saved = {k: os.environ.get(k) for k in BEFORE_ENV}
+        if mode == "before":
+            os.environ.update(BEFORE_ENV)
+        try:
+            for i in range(runs):
+                if mode == "fresh":
+                    worker.POOL = InstancePool()
+                t = time.perf_counter()
+                row = worker.simulate(data, experiment, {"valve.hysteresis": i * 0.001}, [])
+                walls.append(time.perf_counter() - t)
+                assert row["status"] == "ok", row["message"]
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         out.append(sorted(walls)[len(walls) // 2])
     return tuple(out)
 
@@ -156,9 +168,10 @@ def main(argv=None):
               f"{now['runs_per_min']:.1f} in this run, {ratio:.2f}x "
               f"({'met' if ratio >= 2 else 'not met'}; {BEFORE_RUNS_PER_MIN} before on an idle "
               f"machine)")
-    fresh, pooled = per_run_overhead(args.ssp.resolve())
-    print(f"per-run overhead (a 0.1 s run, median of 5): instances made for the run "
-          f"{fresh * 1e3:.0f} ms, from the worker's pool {pooled * 1e3:.0f} ms")
+    before, fresh, pooled = per_run_overhead(args.ssp.resolve())
+    print(f"per-run overhead (a 0.1 s run in simulate, median of 5): as before (load, instantiate, "
+          f"Python loop) {before * 1e3:.0f} ms; package loaded once, instances made for the run "
+          f"{fresh * 1e3:.0f} ms; from the worker's pool {pooled * 1e3:.0f} ms")
     return 0
 
 
