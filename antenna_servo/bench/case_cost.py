@@ -10,8 +10,10 @@ over the difference of their lengths, so what a run pays once (instantiating the
 initialization, compiling the schedule) cancels out.
 
 "in FMUs" is counted by a second callgrind run of the compiled loop built to switch collection
-on and off around each FMU call (-DCOUNT_FMU_CALLS, `--collect-atstart=no`): exactly the
-instructions inside the FMUs' fmi2 functions, their Python code included.  The Python loop
+on and off around each FMU call (-DCOUNT_FMU_CALLS, `--collect-atstart=no`): the instructions
+callgrind counts inside the FMUs' fmi2 functions.  (It appears to miss part of the FMUs'
+embedded Python: cProfile puts all of the Python that grows with the run inside the FMUs, so the
+host figure here is an upper bound; docs/orchestrator.md, Performance notes.)  The Python loop
 makes the same calls with the same arguments (the two loops give the same bits), so its FMUs'
 share is the same.  (Counting by function name does not work here: the six FMUs carry the same
 stripped library, which callgrind names in one of them only, and libffi's ffi_call is entered
