@@ -62,8 +62,9 @@ def test_no_false_out_and_the_truth_within_two_sigma(diagnosed):
 
 def test_the_estimate_is_the_best_run_the_fit_made(diagnosed):
     for case, d, _ in diagnosed:
-        costs = [r["cost"] for r in d.runs if r["stage"] != "step-error"
-                 and math.isfinite(r["cost"])]
+        costs = [r["cost"] for r in d.runs if math.isfinite(r["cost"])
+                 and r["stage"] not in ("step-error", "model-error")]   # other models'
+        assert len(costs) >= 10
         assert d.cost == pytest.approx(min(costs)), case.describe()
 
 

@@ -259,7 +259,7 @@ class Diagnoser:
                    for k, v in todo.items()}
         for k, fut in futures.items():
             self.cache[k] = o = fut.result()
-            log.append({"stage": stage, **todo[k], "status": o["status"],
+            log.append({"stage": stage, **todo[k], "status": o["status"], "cost": math.nan,
                         "wall_time": o["wall_time"], "message": o.get("message", "")})
         return [self.cache[k] for k in keys]
 
@@ -318,9 +318,11 @@ class Diagnoser:
         s2 = self._scale2(best.cost, jac["q"], measured, p)
         cov = self._covariance(jac["j"], jac["q"], jac["spans"], s2)
         cov, parts = self._systematic(cov, best, jac, measured, evaluate, stop, log)
-        u, c, cov = self._profile(best.u, best.cost, cov, s2, jac["q"], evaluate)
-        if c < best.cost:
-            best = next(q for q in seen if q.cost == c)
+        cov = self._profile(best.u, best.cost, cov, s2, jac["q"], evaluate)
+        top = min(seen, key=lambda q: q.cost)    # a Jacobian's or the profile's run may be
+        if top.cost < best.cost:                 # better still: within a step or 2 sigma
+            local_worse = local_worse or (best.cost, top.cost)
+            best = top
         cov = cov * SIGMA_CALIBRATION ** 2
         sd = np.sqrt(np.abs(np.diag(cov)))
         parts = {n: dict({k: float(v[i]) for k, v in parts.items()}, total=float(sd[i]))
@@ -508,8 +510,8 @@ class Diagnoser:
         """Check the covariance along its principal axes: runs at +-2 sigma on each axis; where
         the cost rises less than the 4 s^2 the linear model predicts (a curved or flat valley)
         once the jitter's own rise is taken off, that axis's variance is stretched by the
-        ratio.  A profile run better than the estimate becomes the estimate.  (u, cost,
-        covariance in parameter units.)"""
+        ratio (the covariance, in parameter units; a profile run better than the estimate
+        becomes the estimate in diagnose, as any run does)."""
         span = self.span()
         w, v = np.linalg.eigh(cov)
         pts, axes = [], []
@@ -521,7 +523,7 @@ class Diagnoser:
                     pts.append(q)
                     axes.append((k, np.linalg.norm(q - u) / max(np.linalg.norm(d), 1e-300) * 2))
         if not pts:
-            return u, c, cov
+            return cov
         res = evaluate(pts, "profile")
         ratio = {}
         for (k, t), q in zip(axes, res):
@@ -531,10 +533,7 @@ class Diagnoser:
             r = max(float(np.mean(rs)), 0.01)
             if r < 1:
                 w[k] /= r
-        b = int(np.argmin([q.cost for q in res]))
-        if res[b].cost < c:
-            u, c = res[b].u, res[b].cost
-        return u, c, (v * w) @ v.T
+        return (v * w) @ v.T
 
     def _jacobian(self, best, h, evaluate):
         """{"j": d r / d u by differences, "q": Q, "spans": the differences' spans in unit
