@@ -16,9 +16,12 @@ Method (studies/diagnose_fit.py): the signature (studies/signature.py: period, b
 peaks, friction plateaus and their asymmetry, dwell at the friction levels, the phase-aligned
 mean cycle) of runs of the co-simulation is fitted to the trace's: a global search over the
 parameter box on the Dask cluster of studies/execute.py, then Levenberg-Marquardt with
-central-difference Jacobians a tolerance wide; uncertainties from the Jacobian corrected for the
-runs' jitter, scaled by the misfit, and checked on a profile of the misfit; pairs with
-|correlation| > 0.9 cannot be told apart.  Verdicts: in tolerance, out of tolerance by how much
+central-difference Jacobians a tolerance wide, the estimate the best of every run; uncertainties
+from the Jacobian corrected for the runs' jitter, scaled by the misfit, with the model's own
+errors (a finer step, the first structural mode +5 %) and a cycle bootstrap of the trace, checked
+on a profile of the misfit; pairs with |correlation| > 0.9 cannot be told apart; per parameter,
+the signals that identify it and the measurement that would settle it
+(studies/diagnose_identify.py).  Verdicts: in tolerance, out of tolerance by how much
 (outside the band by more than 2 sigma), or undetermined (sigma above the tolerance, or outside
 the band by less than 2 sigma).
 
