@@ -2,7 +2,7 @@
 each diagnosed from its noisy trace, scored against the drawn truth.
 
     python -m antenna_servo.bench.diagnosis_coverage [--cases 30] [--seed 1] [--workers 2]
-        [--parameters motor.static_friction,...]
+        [--first 0] [--parameters motor.static_friction,...]
 
 Prints one line per case and the table: the share of fitted parameters whose truth lies within
 2 sigma (target >= 90 %), the share of clear faults (1.5 tolerances outside the band) named out
@@ -25,11 +25,13 @@ def main(argv=None):
     common_arguments(p)
     p.add_argument("--cases", type=int, default=30, help="fault cases (default 30)")
     p.add_argument("--seed", type=int, default=1, help="the cases' seed (default 1)")
+    p.add_argument("--first", type=int, default=0,
+                   help="index of the first case (default 0: a run can be continued)")
     args = p.parse_args(argv)
     names = parameter_names(args)
     if names is None:
         return 2
-    drawn = cases_.draw(args.seed, args.cases, names)
+    drawn = cases_.draw(args.seed, args.first + args.cases, names)[args.first:]
     load0 = os.getloadavg()
     d = fit.Diagnoser(args.ssp, names, workers=args.workers)
     rows, done = [], []
