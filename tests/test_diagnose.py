@@ -191,3 +191,21 @@ def test_a_short_noisy_trace_leaves_the_valve_undetermined(traces, valve_fit):
     assert d.verdicts["valve.hysteresis"].startswith("undetermined: +-"), d.verdicts
     assert "cannot resolve it" in d.verdicts["valve.hysteresis"]
     assert not d.verdicts["valve.deadband"].startswith("out of tolerance"), d.verdicts
+
+
+def test_a_model_run_on_the_package_read_once_is_a_fresh_load_bit_for_bit():
+    """simulate_trace reads the package once per process and gives each run its values with
+    System.with_parameters: the second and third runs (other values, then the first's again)
+    give what a fresh load with those values gives, bit for bit."""
+    from antenna_servo.servo import system as servo_system
+    from antenna_servo.studies.diagnose_fit import STIMULUS, simulate_trace
+    first, other = FAULTS["static_bias"], {"valve.deadband": 0.05}
+    for values in (first, other, first):
+        got = simulate_trace(SSP, "az", values, 3.0)
+        fresh = servo_system.load(SSP, parameter_set="az", parameters=dict(values)).run(
+            stop_time=3.0, inputs=dict(STIMULUS), output_interval=0.002, error_estimate=False)
+        assert np.array_equal(got["pressure"][1], np.asarray(fresh["motor.pressure"]))
+        assert np.array_equal(got["encoder_counts"][1],
+                              np.asarray(fresh["structure.encoder_counts"]))
+    a, b = simulate_trace(SSP, "az", first, 3.0), simulate_trace(SSP, "az", other, 3.0)
+    assert not np.array_equal(a["pressure"][1], b["pressure"][1])     # the values do apply

@@ -48,6 +48,7 @@ parallel); simulate_trace is the one place a run is made.
 """
 import hashlib
 import math
+import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -97,13 +98,27 @@ PARAMETERS = {
 DEFAULT = tuple(PARAMETERS)
 
 
+_LOADED = {}          # (package path, its mtime and size, parameter set) -> System
+
+
+def _loaded(package_path, set_name):
+    """The package with its parameter set, read once per process: each run takes its values
+    with System.with_parameters (the same System as loading with them, without reading the
+    package and its FMUs again)."""
+    st = os.stat(package_path)
+    key = (str(package_path), st.st_mtime_ns, st.st_size, set_name)
+    if key not in _LOADED:
+        from antenna_servo.servo import system as servo_system  # the stimulus is in counts
+        _LOADED[key] = servo_system.load(package_path, parameter_set=set_name)
+    return _LOADED[key]
+
+
 def simulate_trace(package_path, set_name, values, stop_time, output_interval=0.002,
                    start=0.0, step=None):
     """{signal: (t, y)} of one co-simulation of the 3-count step (the diagnosis's model run;
-    the one place a run is made, where a worker's reused instances would plug in).  step:
+    the one place a run is made; the package is read once per process).  step:
     the communication step [s] (None: the package's negotiated one)."""
-    from antenna_servo.servo import system as servo_system     # the stimulus is in counts
-    system = servo_system.load(package_path, parameter_set=set_name, parameters=dict(values))
+    system = _loaded(package_path, set_name).with_parameters(dict(values))
     res = system.run(stop_time=stop_time, inputs=dict(STIMULUS), output_interval=output_interval,
                      error_estimate=False, step=step)
     t = np.asarray(res.time)
