@@ -1,4 +1,5 @@
-"""The FMUs built on this Python (3.11) in hosts that run Python 3.13: fmpy 0.3.32 and
+"""The FMUs built on this Python (3.11) in hosts that run Python 3.13 (bench/other_python.py
+VERSION; 3.11 for a build on 3.13): fmpy 0.3.32 and
 libcosimpy 0.0.6 on 3.13.
 
 The host's interpreter is of another version, so each instance runs its Python side in a child
@@ -26,7 +27,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from antenna_servo.bench.other_python import NoOtherPython, venv_python
+from antenna_servo.bench.other_python import VERSION, NoOtherPython, venv_python
 from host_reference import FMUS, H, describe, fmpy_replay, sine_inputs
 from test_portable_fmus import PORTABLE
 
@@ -71,7 +72,7 @@ def test_a_python_313_host_runs_the_311_fmus_bit_for_bit(other_python, specs, re
     job = {"steps": STEPS, "h": H, "save_at": SAVE_AT,
            "fmus": [{"path": str(paths[b]), "ins": specs[b][3], "outs": specs[b][4]} for b in FMUS]}
     out = run_other(other_python, job)
-    assert out["python"].startswith("3.13."), out["python"]
+    assert out["python"].startswith(VERSION + "."), out["python"]
     for b, result in zip(FMUS, out["fmus"]):
         rows, ref = np.array(result["rows"]), reference[b]
         assert np.any(ref[:, 1:] != ref[0, 1:]), f"{b}: the excitation did not move the outputs"
@@ -174,7 +175,9 @@ def test_a_python_313_host_runs_the_fmi3_edition_bit_for_bit(other_python):
                                   text=True, timeout=300, cwd=ROOT)
             assert proc.returncode == 0, (fmu.name, proc.stderr[-2000:])
             runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        assert [r["python"][:4] for r in runs] == ["3.11", "3.13"]
+        here = "%d.%d." % sys.version_info[:2]
+        assert runs[0]["python"].startswith(here) and runs[1]["python"].startswith(VERSION + ".")
+        assert here != VERSION + "."
         rows = [np.array(r["rows"]) for r in runs]
         assert runs[0]["inputs"] and np.any(rows[0][:, 1:] != rows[0][0, 1:]), fmu.name
         assert np.array_equal(rows[0], rows[1]), f"{fmu.name}: FMI 3.0 on 3.13 differs from 3.11"

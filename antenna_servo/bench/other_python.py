@@ -1,28 +1,31 @@
-"""A host on another Python version than the build's: a Python 3.13 venv with fmpy and
-libcosimpy, made once (under a lock) in the archive cache folder (fmi.cache.cache_root).
+"""A host on another Python version than the build's: a venv of Python 3.13 (or 3.11, when
+the build's is 3.13) with fmpy and libcosimpy, made once (under a lock) in the archive cache
+folder (fmi.cache.cache_root).
 
-The interpreter is pyenv's (/root/.pyenv/versions/3.13.*, part of the machine image) or a
-python3.13 on PATH; the packages (PACKAGES, the versions pyproject pins) come from PyPI.  Used
+The interpreter is pyenv's (/root/.pyenv/versions/<VERSION>.*, part of the machine image) or a
+python<VERSION> on PATH; the packages (PACKAGES, the versions pyproject pins) come from PyPI.  Used
 by `make bench` (bench/portable_cost.py) and by tests/test_other_python.py.
 """
 import fcntl
 import glob
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 from antenna_servo.fmi.cache import cache_root
 
 PACKAGES = ("fmpy==0.3.32", "libcosimpy==0.0.6")
-VERSION = "3.13"
+#: the other version: 3.13, or 3.11 for a build on 3.13 (`PYTHON=python3.13 make test`)
+VERSION = "3.11" if sys.version_info[:2] == (3, 13) else "3.13"
 
 
 class NoOtherPython(RuntimeError):
-    """No Python 3.13 interpreter on this machine."""
+    """No Python VERSION interpreter on this machine."""
 
 
 def interpreter():
-    """The Python 3.13 executable (NoOtherPython names where it looked)."""
+    """The Python VERSION executable (NoOtherPython names where it looked)."""
     found = sorted(glob.glob(f"/root/.pyenv/versions/{VERSION}*/bin/python{VERSION}"))
     found = found or [p for p in [shutil.which(f"python{VERSION}")] if p and "shims" not in p]
     if not found:
