@@ -1,4 +1,5 @@
-"""Safe extraction of .ssp and .fmu archives (the cache they are extracted into: cache.py).
+"""Safe extraction of .ssp and .fmu archives (the cache they are extracted into: cache.py), and
+their reproducible writing (write_zip: the FMU builds and the SSP packages).
 
 An entry is refused (UnsafeArchiveError) if its name is absolute, has a drive
 letter, contains a '..' component, is a symbolic link, is flagged UTF-8 but is not,
@@ -138,3 +139,31 @@ def cache_root():
 
 def is_zip(path):
     return zipfile.is_zipfile(path) if os.path.isfile(path) else False
+
+
+#: the one timestamp of every entry an archive of ours holds (zip's earliest date)
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def read_entries(path):
+    """[(name, bytes)] of an archive's files."""
+    with zipfile.ZipFile(path) as z:
+        return [(i.filename, z.read(i)) for i in z.infolist() if not i.filename.endswith("/")]
+
+
+def write_zip(path, entries, first=()):
+    """Write [(name, bytes)] to `path` reproducibly: the names of `first` first, the rest
+    sorted, each deflated, dated ZIP_DATE, mode 0644; replaced atomically, so a half-written
+    archive never stands under the real name.  Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    entries = sorted(entries, key=lambda e: (e[0] not in first, e[0]))
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name, data in entries:
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, data)
+    tmp.replace(path)
+    return path

@@ -37,7 +37,7 @@ from pathlib import Path
 from pythonfmu.builder import FmuBuilder
 
 from antenna_servo.fmus import fmi3_package
-from antenna_servo.fmus.archive import read_entries, write_zip
+from antenna_servo.fmi.archive import read_entries, write_zip
 from antenna_servo.fmus.blocks import BLOCKS, VARIANTS
 from antenna_servo.fmus.native.compile import CHILD, CompileError, compile_library, runtime_file
 from antenna_servo.fmus.native.elf import ElfError

@@ -13,7 +13,7 @@ run time the same way (resources/slavemodule.txt).
 import sys
 from pathlib import Path
 
-from antenna_servo.fmus.archive import read_entries, write_zip
+from antenna_servo.fmi.archive import read_entries, write_zip
 from antenna_servo.fmus.fmi3_description import model_description
 from antenna_servo.fmus.native.compile import CHILD
 from antenna_servo.fmus.native.fmi2_adapter import load_class

@@ -14,16 +14,15 @@ twice gives the same bytes.
 """
 import argparse
 import sys
-import zipfile
 from pathlib import Path
 
+from ..fmi.archive import write_zip
 from ..fmi.errors import HostError
 from ..fmi.model_description import read_fmu
 from ..ssp import schema
 from . import parameters, writer
 from .topology import COMPONENTS, PARAMETER_SETS, SSD_NAME, engine_ssd_path, fmu_path, ssv_path
 
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 #: the package each SSP version is written to by default
 DEFAULT_OUT = {"1.0": "build/antenna_servo.ssp", "2.0": "build/antenna_servo_ssp2.ssp"}
 
@@ -60,21 +59,6 @@ def package_files(fmu_dir, version="1.0"):
     return files
 
 
-def write_zip(files, out):
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    order = [SSD_NAME] + sorted(n for n in files if n != SSD_NAME)
-    with zipfile.ZipFile(tmp, "w") as z:
-        for name in order:
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            z.writestr(info, files[name])
-    tmp.replace(out)       # never leave a half-written package under the real name
-    return out
-
-
 def main(argv=None, prog=None):
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     parser.add_argument("--fmus", default="build/fmus", help="folder with <component>.fmu")
@@ -87,7 +71,7 @@ def main(argv=None, prog=None):
         args.out = DEFAULT_OUT[args.ssp]
     try:
         files = package_files(args.fmus, args.ssp)
-        out = write_zip(files, args.out)
+        out = write_zip(args.out, files.items(), first=(SSD_NAME,))
     except (OSError, ValueError, HostError) as exc:
         print(f"servo_package.build: error: {exc}", file=sys.stderr)
         return 1
